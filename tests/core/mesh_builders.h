@@ -1,0 +1,77 @@
+#pragma once
+// Small meshes built in code, with counts known by hand.
+#include <vector>
+
+#include "qmap/mesh.h"
+
+namespace qmap::test {
+
+// Unit cube centred at the origin, 6 outward-facing quads.
+inline PolyMesh cube(double side = 1.0) {
+  PolyMesh m;
+  const double h = side / 2;
+  for (int i = 0; i < 8; ++i)
+    m.positions.push_back({(i & 1) ? h : -h, (i & 2) ? h : -h, (i & 4) ? h : -h});
+  // Faces counter-clockwise seen from outside.
+  m.add_face({0, 2, 3, 1});  // z = -h
+  m.add_face({4, 5, 7, 6});  // z = +h
+  m.add_face({0, 1, 5, 4});  // y = -h
+  m.add_face({2, 6, 7, 3});  // y = +h
+  m.add_face({0, 4, 6, 2});  // x = -h
+  m.add_face({1, 3, 7, 5});  // x = +h
+  return m;
+}
+
+inline PolyMesh tetrahedron() {
+  PolyMesh m;
+  m.positions = {{1, 1, 1}, {1, -1, -1}, {-1, 1, -1}, {-1, -1, 1}};
+  m.add_face({0, 1, 2});
+  m.add_face({0, 2, 3});
+  m.add_face({0, 3, 1});
+  m.add_face({1, 3, 2});
+  return m;
+}
+
+// An n x n grid of unit quads in the plane z = 0 (a disk with one boundary).
+inline PolyMesh grid(int n) {
+  PolyMesh m;
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i) m.positions.push_back({double(i), double(j), 0});
+  auto id = [n](int i, int j) { return Index(j * (n + 1) + i); };
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) m.add_face({id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)});
+  return m;
+}
+
+// A 3 x 3 grid with the middle quad removed: an annulus (2 boundary loops).
+inline PolyMesh grid_with_hole() {
+  PolyMesh full = grid(3);
+  PolyMesh m;
+  m.positions = full.positions;
+  for (std::size_t f = 0; f < full.num_faces(); ++f) {
+    if (f == 4) continue;
+    const Index* v = full.face_vertices(f);
+    m.add_face({v[0], v[1], v[2], v[3]});
+  }
+  return m;
+}
+
+// A quad mesh with a T-junction: two quads on top of one wide quad, whose
+// top edge carries the middle vertex 3 of the upper row. For connectivity the
+// wide quad is the 5-gon (0, 1, 4, 3, 2) with three collinear corners.
+//   5---6---7
+//   |   |   |
+//   2---3---4
+//   |       |
+//   0-------1
+inline PolyMesh quad_with_t_junction() {
+  PolyMesh m;
+  m.positions = {{0, 0, 0}, {2, 0, 0}, {0, 1, 0}, {1, 1, 0}, {2, 1, 0},
+                 {0, 2, 0}, {1, 2, 0}, {2, 2, 0}};
+  m.add_face({0, 1, 4, 3, 2});
+  m.add_face({2, 3, 6, 5});
+  m.add_face({3, 4, 7, 6});
+  return m;
+}
+
+}  // namespace qmap::test
