@@ -18,3 +18,8 @@ catch_discover_tests(qmap_tests TEST_SPEC "[slow]" TEST_SUFFIX " (slow)" PROPERT
 add_executable(qmap_bench bench/qmap_bench.cpp)
 target_link_libraries(qmap_bench PRIVATE qmap_app)
 target_compile_definitions(qmap_bench PRIVATE QMAP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+
+# The command line, end to end, with Debian's python3 (python3-jsonschema).
+add_test(NAME cli COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.py)
+set_tests_properties(cli PROPERTIES LABELS fast ENVIRONMENT
+  "QMAP_CLI=$<TARGET_FILE:qmap>;QMAP_TEST_DATA_DIR=${CMAKE_CURRENT_SOURCE_DIR}/data;QMAP_PROTO_DIR=${PROJECT_SOURCE_DIR}/proto")

@@ -1,1 +1,237 @@
-int main() { return 1; }  // placeholder until the CLI lands
+// qmap: the command-line front end of the core.
+//   qmap info FILE [--json]
+//   qmap split IN -o OUT
+//   qmap convert IN -o OUT
+//   qmap metrics ORIGINAL REMESH [-o METRICS.json] [--samples N] [--seed N]
+// Exit codes: 0 success, 1 internal error, 2 bad usage, 3 invalid input
+// (unreadable file, unknown format, invalid or unrepairable mesh).
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "qmap/errors.h"
+#include "qmap/io/read_mesh.h"
+#include "qmap/io/write_mesh.h"
+#include "qmap/mesh_repair.h"
+#include "qmap/metrics.h"
+#include "qmap/quad_split.h"
+#include "qmap/topology.h"
+#include "qmap_app/report_json.h"
+
+namespace {
+
+constexpr int kExitOk = 0, kExitInternal = 1, kExitUsage = 2, kExitInput = 3;
+
+const char* kUsage =
+    "usage: qmap <command> [options]\n"
+    "\n"
+    "commands:\n"
+    "  info FILE [--json]                  topology report of the mesh after repair\n"
+    "  split IN -o OUT                     one Catmull-Clark split step: a quad-only mesh\n"
+    "  convert IN -o OUT                   read, repair, write (format by extension)\n"
+    "  metrics ORIGINAL REMESH [-o FILE]   Table-1 quality metrics as JSON\n"
+    "          [--samples N] [--seed N]\n"
+    "\n"
+    "formats read: OBJ, OFF, PLY (ascii/binary), STL (ascii/binary), Draco (.drc);\n"
+    "detected from the content. Written: by the extension of OUT (.obj .off .ply .stl .drc).\n"
+    "exit codes: 0 ok, 1 internal error, 2 bad usage, 3 invalid input.\n";
+
+struct UsageError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// Splits argv into positionals and --flags with values.
+struct Args {
+  std::vector<std::string> positional;
+  std::vector<std::pair<std::string, std::string>> options;  // name -> value ("" for flags)
+
+  std::optional<std::string> get(const std::string& name) const {
+    for (const auto& [k, v] : options)
+      if (k == name) return v;
+    return std::nullopt;
+  }
+  bool has(const std::string& name) const { return get(name).has_value(); }
+};
+
+Args parse_args(int argc, char** argv, const std::vector<std::string>& with_value,
+                const std::vector<std::string>& flags) {
+  Args a;
+  for (int i = 2; i < argc; ++i) {
+    std::string s = argv[i];
+    if (s.size() > 1 && s[0] == '-') {
+      std::string value;
+      const auto eq = s.find('=');
+      if (eq != std::string::npos) {
+        value = s.substr(eq + 1);
+        s = s.substr(0, eq);
+      }
+      const bool takes_value = std::find(with_value.begin(), with_value.end(), s) != with_value.end();
+      const bool is_flag = std::find(flags.begin(), flags.end(), s) != flags.end();
+      if (!takes_value && !is_flag) throw UsageError("unknown option " + s);
+      if (takes_value && eq == std::string::npos) {
+        if (i + 1 >= argc) throw UsageError("option " + s + " needs a value");
+        value = argv[++i];
+      }
+      a.options.emplace_back(s, value);
+    } else {
+      a.positional.push_back(s);
+    }
+  }
+  return a;
+}
+
+std::uint64_t parse_count(const std::string& name, const std::string& text) {
+  try {
+    std::size_t used = 0;
+    const long long v = std::stoll(text, &used);
+    if (used != text.size() || v < 0) throw std::invalid_argument("");
+    return static_cast<std::uint64_t>(v);
+  } catch (const std::exception&) {
+    throw UsageError("option " + name + " needs a non-negative integer, got '" + text + "'");
+  }
+}
+
+struct Loaded {
+  qmap::ReadResult read;
+  qmap::RepairReport repairs;
+};
+
+Loaded load(const std::string& path) {
+  Loaded l;
+  l.read = qmap::read_mesh_file(path);
+  l.repairs = qmap::repair_mesh(l.read.mesh);
+  for (const std::string& w : l.read.warnings) std::cerr << "qmap: warning: " << w << "\n";
+  return l;
+}
+
+void print_repairs(const qmap::RepairReport& r) {
+  for (const std::string& line : r.describe()) std::cerr << "qmap: repaired: " << line << "\n";
+}
+
+int cmd_info(const Args& a) {
+  if (a.positional.size() != 1) throw UsageError("info needs exactly one FILE");
+  const Loaded l = load(a.positional[0]);
+  const qmap::TopologyReport t = qmap::analyze_topology(l.read.mesh);
+  if (a.has("--json")) {
+    std::cout << qmap::app::mesh_report_json(t, l.repairs, l.read.format, l.read.warnings).dump(2)
+              << "\n";
+    return kExitOk;
+  }
+  std::cout << a.positional[0] << " (" << qmap::format_name(l.read.format) << ")\n"
+            << "  vertices             " << t.vertices << "\n"
+            << "  faces                " << t.faces << " (";
+  bool first = true;
+  for (const auto& [size, count] : t.faces_by_size) {
+    std::cout << (first ? "" : ", ") << count << (size == 3 ? " triangles" : size == 4 ? " quads"
+                                                           : " " + std::to_string(size) + "-gons");
+    first = false;
+  }
+  std::cout << ")\n"
+            << "  edges                " << t.edges << "\n"
+            << "  components           " << t.components << "\n"
+            << "  boundary loops       " << t.boundary_loops << "\n"
+            << "  euler characteristic " << t.euler_characteristic << "\n"
+            << "  genus                " << t.genus;
+  if (t.components > 1) {
+    std::cout << " (per component:";
+    for (const auto& c : t.per_component) std::cout << " " << c.genus;
+    std::cout << ")";
+  }
+  std::cout << "\n  manifold             " << (t.manifold() ? "yes" : "no") << "\n"
+            << "  repairs              " << (l.repairs.total() ? "" : "none") << "\n";
+  for (const std::string& line : l.repairs.describe()) std::cout << "    " << line << "\n";
+  return kExitOk;
+}
+
+std::string need_output(const Args& a, const char* cmd) {
+  const auto out = a.get("-o");
+  if (!out || out->empty()) throw UsageError(std::string(cmd) + " needs -o OUT");
+  if (qmap::format_from_extension(*out) == qmap::MeshFormat::Unknown)
+    throw UsageError("cannot tell the output format from '" + *out +
+                     "': use .obj, .off, .ply, .stl or .drc");
+  return *out;
+}
+
+int cmd_split(const Args& a) {
+  if (a.positional.size() != 1) throw UsageError("split needs exactly one input file");
+  const std::string out = need_output(a, "split");
+  const Loaded l = load(a.positional[0]);
+  print_repairs(l.repairs);
+  const qmap::PolyMesh m = qmap::catmull_clark_split(l.read.mesh);
+  qmap::write_mesh_file(m, out);
+  std::cerr << "qmap: " << l.read.mesh.num_faces() << " faces -> " << m.num_faces()
+            << " quads, written to " << out << "\n";
+  return kExitOk;
+}
+
+int cmd_convert(const Args& a) {
+  if (a.positional.size() != 1) throw UsageError("convert needs exactly one input file");
+  const std::string out = need_output(a, "convert");
+  const Loaded l = load(a.positional[0]);
+  print_repairs(l.repairs);
+  qmap::write_mesh_file(l.read.mesh, out);
+  return kExitOk;
+}
+
+int cmd_metrics(const Args& a) {
+  if (a.positional.size() != 2) throw UsageError("metrics needs ORIGINAL and REMESH");
+  qmap::MetricsOptions opt;
+  if (auto s = a.get("--samples")) opt.samples = parse_count("--samples", *s);
+  if (auto s = a.get("--seed")) opt.seed = parse_count("--seed", *s);
+  const Loaded original = load(a.positional[0]);
+  const Loaded remesh = load(a.positional[1]);
+  const auto t0 = std::chrono::steady_clock::now();
+  const qmap::RemeshMetrics m = qmap::compute_metrics(original.read.mesh, remesh.read.mesh, opt);
+  nlohmann::json j = qmap::app::metrics_json(m);
+  j["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (remesh.repairs.total()) j["remesh_repairs"] = qmap::app::repairs_json(remesh.repairs);
+  const std::string text = j.dump(2) + "\n";
+  if (auto out = a.get("-o")) {
+    std::ofstream f(*out);
+    if (!(f << text)) throw qmap::IoError("io_error", "cannot write " + *out);
+  } else {
+    std::cout << text;
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    std::cerr << kUsage;
+    return kExitUsage;
+  }
+  const std::string cmd = argv[1];
+  try {
+    if (cmd == "-h" || cmd == "--help" || cmd == "help") {
+      std::cout << kUsage;
+      return kExitOk;
+    }
+    if (cmd == "info") return cmd_info(parse_args(argc, argv, {}, {"--json"}));
+    if (cmd == "split") return cmd_split(parse_args(argc, argv, {"-o"}, {}));
+    if (cmd == "convert") return cmd_convert(parse_args(argc, argv, {"-o"}, {}));
+    if (cmd == "metrics")
+      return cmd_metrics(parse_args(argc, argv, {"-o", "--samples", "--seed"}, {}));
+    throw UsageError("unknown command '" + cmd + "'");
+  } catch (const UsageError& e) {
+    std::cerr << "qmap: " << e.what() << "\n(run 'qmap --help' for usage)\n";
+    return kExitUsage;
+  } catch (const qmap::OptionError& e) {
+    std::cerr << "qmap: error: " << e.code() << ": " << e.what() << "\n";
+    return kExitUsage;
+  } catch (const qmap::Error& e) {
+    std::cerr << "qmap: error: " << e.code() << ": " << e.what() << "\n";
+    return kExitInput;
+  } catch (const std::exception& e) {
+    std::cerr << "qmap: internal error: " << e.what() << "\n";
+    return kExitInternal;
+  }
+}

@@ -1,0 +1,35 @@
+#include "qmap/metrics.h"
+
+#include <algorithm>
+
+#include "qmap/errors.h"
+#include "qmap/progress.h"
+#include "qmap/surface_distance.h"
+
+namespace qmap {
+
+RemeshMetrics compute_metrics(const PolyMesh& original, const PolyMesh& remesh,
+                              const MetricsOptions& options, const std::atomic<bool>* cancel) {
+  RemeshMetrics m;
+  m.quality = mesh_quality(remesh);
+  m.original_topology = analyze_topology(original);
+  m.remesh_topology = analyze_topology(remesh);
+  m.diagonal = bounding_box(original).diagonal();
+  if (!(m.diagonal > 0))
+    throw InvalidMeshError("zero_area", "the original mesh has a zero-size bounding box");
+  check_cancel(cancel);
+
+  SurfaceDistanceOptions d;
+  d.samples_per_surface = options.samples;
+  d.seed = options.seed;
+  d.threads = options.threads;
+  const SurfaceDistance dist = surface_distance(original, remesh, d, cancel);
+  m.hausdorff = dist.hausdorff;
+  m.mean_distance = dist.mean;
+  m.hausdorff_over_diag = dist.hausdorff / m.diagonal;
+  m.mean_distance_over_diag = dist.mean / m.diagonal;
+  m.samples_per_surface = std::max(dist.samples_a, dist.samples_b);
+  return m;
+}
+
+}  // namespace qmap

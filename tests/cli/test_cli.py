@@ -1,0 +1,117 @@
+"""End-to-end tests of the `qmap` command line: exit codes, one-line errors,
+JSON outputs checked against the schemas in proto/.
+
+Run by ctest with QMAP_CLI (path of the binary), QMAP_TEST_DATA_DIR and
+QMAP_PROTO_DIR in the environment. Uses Debian's python3-jsonschema."""
+import json
+import os
+import subprocess
+import tempfile
+import unittest
+
+import jsonschema
+
+QMAP = os.environ["QMAP_CLI"]
+DATA = os.environ["QMAP_TEST_DATA_DIR"]
+PROTO = os.environ["QMAP_PROTO_DIR"]
+
+
+def run(*args):
+    return subprocess.run([QMAP, *args], capture_output=True, text=True, timeout=120)
+
+
+def schema(name):
+    with open(os.path.join(PROTO, name)) as f:
+        return json.load(f)
+
+
+class CliTest(unittest.TestCase):
+    def setUp(self):
+        self.tmp = tempfile.TemporaryDirectory()
+        self.addCleanup(self.tmp.cleanup)
+
+    def path(self, name):
+        return os.path.join(self.tmp.name, name)
+
+    def test_usage_errors_exit_2(self):
+        for args in [(), ("frobnicate",), ("info",), ("split", "x.obj"),
+                     ("split", "x.obj", "-o", "out.xyz"), ("info", "a", "--bogus"),
+                     ("metrics", "a.obj", "b.obj", "--samples", "many")]:
+            r = run(*args)
+            self.assertEqual(r.returncode, 2, (args, r.stderr))
+            self.assertIn("qmap", r.stderr)
+
+    def test_invalid_input_exit_3_with_one_clear_line(self):
+        empty = self.path("empty.obj")
+        open(empty, "w").close()
+        bad_index = self.path("bad.obj")
+        with open(bad_index, "w") as f:
+            f.write("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 7\n")
+        cases = {
+            os.path.join(self.tmp.name, "missing.obj"): "io_error",
+            empty: "empty_file",
+            bad_index: "index_out_of_range",
+        }
+        for path, code in cases.items():
+            r = run("info", path)
+            self.assertEqual(r.returncode, 3, r.stderr)
+            lines = [l for l in r.stderr.splitlines() if l.strip()]
+            self.assertEqual(len(lines), 1, r.stderr)
+            self.assertIn(code, lines[0])
+        r = run("info", bad_index)
+        self.assertIn("line 4", r.stderr)
+
+    def test_non_manifold_edge_is_refused(self):
+        p = self.path("fin.obj")
+        with open(p, "w") as f:
+            f.write("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nf 1 2 3\nf 2 1 4\nf 1 2 5\n")
+        r = run("info", p)
+        self.assertEqual(r.returncode, 3)
+        self.assertIn("non_manifold_edge", r.stderr)
+        self.assertIn("1 non-manifold edge", r.stderr)
+
+    def test_info_json_matches_schema_and_counts(self):
+        r = run("info", os.path.join(DATA, "cow.obj"), "--json")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        report = json.loads(r.stdout)
+        jsonschema.validate(report, schema("mesh_report.schema.json"))
+        self.assertEqual(report["format"], "obj")
+        self.assertEqual(report["genus"], 0)
+        self.assertEqual(report["components"], 1)
+        self.assertGreaterEqual(report["repairs"]["split_vertices"], 1)
+        self.assertTrue(report["manifold"])
+
+    def test_info_text(self):
+        r = run("info", os.path.join(DATA, "fertility.off"))
+        self.assertEqual(r.returncode, 0, r.stderr)
+        self.assertIn("genus                4", r.stdout)
+
+    def test_split_convert_metrics(self):
+        model = os.path.join(DATA, "decimated-knight.off")
+        split = self.path("knight-split.obj")
+        r = run("split", model, "-o", split)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        drc = self.path("knight-split.drc")
+        r = run("convert", split, "-o", drc)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        r = run("info", drc, "--json")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        info = json.loads(r.stdout)
+        self.assertEqual(info["faces_by_size"], {"4": 3000})
+        self.assertEqual(info["format"], "drc")
+        out = self.path("m.json")
+        r = run("metrics", model, drc, "-o", out)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        with open(out) as f:
+            m = json.load(f)
+        jsonschema.validate(m, schema("metrics.schema.json"))
+        self.assertTrue(m["quad_only"])
+        self.assertEqual(m["faces"], 3000)
+        self.assertEqual(m["genus"], {"original": 0, "remesh": 0})
+        # The split lies on the input surface: only float32 rounding of Draco.
+        self.assertLess(m["hausdorff_over_diag"], 1e-6)
+        self.assertGreater(m["scaled_jacobian"]["min"], 0)
+
+
+if __name__ == "__main__":
+    unittest.main(verbosity=2)

@@ -1,0 +1,45 @@
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include "mesh_builders.h"
+#include "qmap/errors.h"
+#include "qmap/metrics.h"
+#include "qmap/quad_split.h"
+
+using namespace qmap;
+
+TEST_CASE("metrics of a cube against the cube scaled by 1.1", "[metrics]") {
+  const PolyMesh original = catmull_clark_split(test::cube(1.0));
+  const PolyMesh remesh = catmull_clark_split(test::cube(1.1));
+  MetricsOptions opt;
+  opt.samples = 20000;
+  const RemeshMetrics m = compute_metrics(original, remesh, opt);
+  // d_B = sqrt(3); the farthest point is a corner of the big cube, at distance
+  // sqrt(3) * 0.05 from the small one: exactly 0.05 d_B.
+  CHECK(m.diagonal == Approx(std::sqrt(3.0)));
+  CHECK(m.hausdorff_over_diag == Approx(0.05).epsilon(1e-9));
+  // Parallel faces 0.05 apart, a little more near edges and corners.
+  CHECK(m.mean_distance == Approx(0.05).epsilon(0.05));
+  CHECK(m.quality.quad_only);
+  CHECK(m.quality.faces == 24);
+  CHECK(m.quality.extraordinary.interior == 8);
+  CHECK(m.quality.scaled_jacobian.median == Approx(1.0));
+  CHECK(m.original_topology.genus == 0);
+  CHECK(m.remesh_topology.boundary_loops == 0);
+}
+
+TEST_CASE("metrics of a mesh against itself", "[metrics]") {
+  const PolyMesh g = catmull_clark_split(test::grid_with_hole());
+  const RemeshMetrics m = compute_metrics(g, g);
+  CHECK(m.hausdorff == Approx(0.0).margin(1e-12));
+  CHECK(m.remesh_topology.boundary_loops == 2);
+  // The four inner corners of the hole have valence 4 on the boundary.
+  CHECK(m.quality.extraordinary.boundary == 4);
+  CHECK(m.quality.extraordinary.interior == 0);
+  CHECK(m.quality.extraordinary.corners == 4);
+}
+
+TEST_CASE("metrics honour the cancel flag", "[metrics]") {
+  std::atomic<bool> cancel{true};
+  CHECK_THROWS_AS(compute_metrics(test::cube(), test::cube(), {}, &cancel), CancelledError);
+}
