@@ -28,6 +28,9 @@ struct ReadOptions {
   // Refuse files that declare or contain more vertices, or more faces, than
   // this, before allocating for them.
   std::size_t max_elements = 100'000'000;
+  // Draco: pair triangles 2k, 2k+1 back into quads when the file carries the
+  // "qmap_quads" = 1 metadata (see write_mesh.h). false = plain triangles.
+  bool restore_draco_quads = true;
 };
 
 struct ReadResult {
