@@ -6,6 +6,7 @@
 // Exit codes: 0 success, 1 internal error, 2 bad usage, 3 invalid input
 // (unreadable file, unknown format, invalid or unrepairable mesh).
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -129,8 +130,10 @@ int cmd_info(const Args& a) {
             << "  faces                " << t.faces << " (";
   bool first = true;
   for (const auto& [size, count] : t.faces_by_size) {
-    std::cout << (first ? "" : ", ") << count << (size == 3 ? " triangles" : size == 4 ? " quads"
-                                                           : " " + std::to_string(size) + "-gons");
+    std::cout << (first ? "" : ", ") << count;
+    if (size == 3) std::cout << " triangles";
+    else if (size == 4) std::cout << " quads";
+    else std::cout << " " << size << "-gons";
     first = false;
   }
   std::cout << ")\n"
