@@ -1,1 +1,94 @@
-int main() { return 1; }
+// qmap_bench: the figures the issues ask for, as medians over repeated runs.
+//   qmap_bench [--repeats N] [--data DIR]
+// Prints, for tests/data/stanford-bunny.obj: read time, repair time, quad
+// split time, metrics (against its own quad split) time; and per model: the
+// counts after repair and the split. Machines are shared and noisy: read the
+// medians, and compare ratios within one run.
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "qmap/io/read_mesh.h"
+#include "qmap/mesh_repair.h"
+#include "qmap/metrics.h"
+#include "qmap/quad_split.h"
+#include "qmap/topology.h"
+
+namespace {
+
+double median_seconds(int repeats, const std::function<void()>& fn) {
+  std::vector<double> t;
+  for (int i = 0; i < repeats; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    fn();
+    t.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  std::sort(t.begin(), t.end());
+  return t[t.size() / 2];
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int repeats = 7;
+  std::string data = QMAP_TEST_DATA_DIR;
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--repeats") && i + 1 < argc) repeats = std::max(1, std::atoi(argv[++i]));
+    else if (!std::strcmp(argv[i], "--data") && i + 1 < argc) data = argv[++i];
+    else {
+      std::fprintf(stderr, "usage: qmap_bench [--repeats N] [--data DIR]\n");
+      return 2;
+    }
+  }
+  try {
+    const std::string bunny_path = data + "/stanford-bunny.obj";
+    qmap::ReadResult bunny;
+    const double t_read = median_seconds(repeats, [&] { bunny = qmap::read_mesh_file(bunny_path); });
+    qmap::PolyMesh repaired;
+    const double t_repair = median_seconds(repeats, [&] {
+      repaired = bunny.mesh;
+      qmap::repair_mesh(repaired);
+    });
+    qmap::PolyMesh split;
+    const double t_split = median_seconds(repeats, [&] { split = qmap::catmull_clark_split(repaired); });
+    qmap::RemeshMetrics m;
+    const double t_metrics = median_seconds(std::max(1, repeats / 2),
+                                            [&] { m = qmap::compute_metrics(repaired, split); });
+    std::printf("stanford-bunny.obj: %zu vertices, %zu faces; split %zu quads (median of %d runs)\n",
+                repaired.num_vertices(), repaired.num_faces(), split.num_faces(), repeats);
+    std::printf("  read         %8.4f s   (target: well under 0.2 s)\n", t_read);
+    std::printf("  repair       %8.4f s\n", t_repair);
+    std::printf("  quad split   %8.4f s\n", t_split);
+    std::printf("  metrics      %8.4f s   (target: under 2 s; %zu samples per surface, "
+                "hausdorff/d_B %.2e)\n",
+                t_metrics, m.samples_per_surface, m.hausdorff_over_diag);
+
+    const char* models[] = {"stanford-bunny.obj", "fertility.off", "3holes.off",
+                            "fandisk.obj",        "camelhead.off", "cow.obj",
+                            "spot.obj",           "horse_quad.obj", "suzanne.obj",
+                            "decimated-knight.off"};
+    std::printf("\n%-22s %8s %8s %6s %6s %6s %7s %8s %8s\n", "model", "verts", "faces", "comps",
+                "loops", "genus", "repairs", "quads", "load_s");
+    for (const char* name : models) {
+      qmap::PolyMesh mesh;
+      qmap::RepairReport rep;
+      const double t = median_seconds(repeats, [&] {
+        mesh = qmap::read_mesh_file(data + "/" + name).mesh;
+        rep = qmap::repair_mesh(mesh);
+      });
+      const qmap::TopologyReport topo = qmap::analyze_topology(mesh);
+      std::printf("%-22s %8zu %8zu %6zu %6zu %6ld %7zu %8zu %8.4f\n", name, topo.vertices,
+                  topo.faces, topo.components, topo.boundary_loops, topo.genus, rep.total(),
+                  qmap::catmull_clark_split(mesh).num_faces(), t);
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "qmap_bench: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
