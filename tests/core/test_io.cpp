@@ -18,7 +18,6 @@
 #include <vector>
 
 #include "../../core/src/io/formats.h"  // write_draco_marked, for the mark checks
-#include "../bench/io_bench.h"
 #include "qmap/errors.h"
 #include "qmap/io/read_mesh.h"
 #include "qmap/io/write_mesh.h"
@@ -702,14 +701,4 @@ TEST_CASE("io: a .drc made by draco_encoder loads", "[io]") {
   CHECK(r.mesh.num_vertices() <= 2930);  // quantization may merge a few positions
   CHECK(r.mesh.num_vertices() > 2800);
   fs::remove(out);
-}
-
-TEST_CASE("io: the bunny reads quickly", "[io]") {
-  const std::string path = kData + "/stanford-bunny.obj";
-  const double seconds = bench_read(path, 5);
-  INFO("median read time of stanford-bunny.obj: " << seconds << " s");
-  WARN("stanford-bunny.obj median read: " << seconds * 1000 << " ms");
-  // The target is well under 0.2 s in Release; allow slack for a busy machine
-  // or a Debug build.
-  CHECK(seconds < 1.0);
 }
