@@ -105,44 +105,46 @@ std::vector<Index> weld_map(const std::vector<Vec3>& pts, double tol, std::size_
     }
     return rep;
   }
-  std::unordered_map<Key, std::vector<Index>, KeyHash> grid;
-  grid.reserve(n);
-  const double inv = 1.0 / tol, tol2 = tol * tol;
+  // Cells much larger than the tolerance hold few vertices each; a vertex
+  // looks into a neighbouring cell only when it lies within `tol` of that
+  // side, so most vertices cost one lookup.
+  const double h = 64 * tol, inv = 1.0 / h, tol2 = tol * tol;
+  std::unordered_map<Key, Index, KeyHash> head;  // cell -> first representative
+  head.reserve(n);
+  std::vector<Index> next(n, kInvalidIndex);     // representatives in the same cell
   for (std::size_t i = 0; i < n; ++i) {
     const Vec3& p = pts[i];
-    const Key k{std::int64_t(std::floor(p.x * inv)), std::int64_t(std::floor(p.y * inv)),
-                std::int64_t(std::floor(p.z * inv))};
+    const double f[3] = {p.x * inv, p.y * inv, p.z * inv};
+    std::int64_t k[3];
+    int lo[3], hi[3];
+    for (int d = 0; d < 3; ++d) {
+      k[d] = std::int64_t(std::floor(f[d]));
+      const double frac = (f[d] - double(k[d])) * h;
+      lo[d] = frac < tol ? -1 : 0;
+      hi[d] = frac > h - tol ? 1 : 0;
+    }
     Index found = kInvalidIndex;
-    for (int dx = -1; dx <= 1 && found == kInvalidIndex; ++dx)
-      for (int dy = -1; dy <= 1 && found == kInvalidIndex; ++dy)
-        for (int dz = -1; dz <= 1 && found == kInvalidIndex; ++dz) {
-          auto it = grid.find(Key{k.x + dx, k.y + dy, k.z + dz});
-          if (it == grid.end()) continue;
-          for (Index j : it->second)
+    for (int dx = lo[0]; dx <= hi[0]; ++dx)
+      for (int dy = lo[1]; dy <= hi[1]; ++dy)
+        for (int dz = lo[2]; dz <= hi[2]; ++dz) {
+          auto it = head.find(Key{k[0] + dx, k[1] + dy, k[2] + dz});
+          if (it == head.end()) continue;
+          for (Index j = it->second; j != kInvalidIndex; j = next[j])
             if (sqr_norm(pts[j] - p) <= tol2 && (found == kInvalidIndex || j < found)) found = j;
         }
     if (found == kInvalidIndex) {
       rep[i] = static_cast<Index>(i);
-      grid[k].push_back(static_cast<Index>(i));
+      auto [it, inserted] = head.try_emplace(Key{k[0], k[1], k[2]}, static_cast<Index>(i));
+      if (!inserted) {
+        next[i] = it->second;
+        it->second = static_cast<Index>(i);
+      }
     } else {
       rep[i] = found;
       ++welded;
     }
   }
   return rep;
-}
-
-// Rebuilds the face list keeping faces for which keep[f] is true.
-void filter_faces(PolyMesh& mesh, const std::vector<std::vector<Index>>& verts,
-                  const std::vector<std::vector<Index>>& uvs, const std::vector<bool>& keep) {
-  const bool has_uv = mesh.has_uvs();
-  mesh.face_start.assign(1, 0);
-  mesh.corner_vertex.clear();
-  mesh.corner_uv.clear();
-  for (std::size_t f = 0; f < verts.size(); ++f) {
-    if (!keep[f]) continue;
-    mesh.add_face(verts[f], has_uv ? uvs[f] : std::vector<Index>{});
-  }
 }
 
 void reverse_face(PolyMesh& mesh, std::size_t f) {
@@ -166,16 +168,19 @@ RepairReport repair_mesh(PolyMesh& mesh, const RepairOptions& options) {
   for (Index& v : mesh.corner_vertex) v = weld[v];
 
   // 2. Clean faces: remove consecutive repeats, drop faces left with < 3
-  //    corners, non-simple faces, zero-area faces and duplicates.
+  //    corners, non-simple faces, zero-area faces and duplicates. The kept
+  //    faces are compacted in place (a face never grows).
+  const bool has_uv = mesh.has_uvs();
   const std::size_t nf = mesh.num_faces();
-  std::vector<std::vector<Index>> verts(nf), uvs(nf);
-  std::vector<bool> keep(nf, true);
   const double min_area = std::pow(options.area_tolerance * diag, 2);
-  std::unordered_map<std::string, Index> seen_faces;
+  std::vector<Index> fv, fu, sorted;
+  std::vector<std::pair<std::uint64_t, Index>> face_keys;  // (hash of vertex set, kept face)
+  std::vector<Index> kept_start{0};
+  Index write = 0;
   for (std::size_t f = 0; f < nf; ++f) {
     const Index b = mesh.face_start[f], n = mesh.face_size(f);
-    auto& fv = verts[f];
-    auto& fu = uvs[f];
+    fv.clear();
+    fu.clear();
     for (Index i = 0; i < n; ++i) {
       const Index v = mesh.corner_vertex[b + i];
       if (!fv.empty() && fv.back() == v) {
@@ -183,23 +188,21 @@ RepairReport repair_mesh(PolyMesh& mesh, const RepairOptions& options) {
         continue;
       }
       fv.push_back(v);
-      if (mesh.has_uvs()) fu.push_back(mesh.corner_uv[b + i]);
+      if (has_uv) fu.push_back(mesh.corner_uv[b + i]);
     }
     while (fv.size() > 1 && fv.back() == fv.front()) {
       fv.pop_back();
-      if (!fu.empty()) fu.pop_back();
+      if (has_uv) fu.pop_back();
       ++rep.repeated_corners;
     }
     if (fv.size() < 3) {
-      keep[f] = false;
       ++rep.repeated_index_faces;
       rep.repeated_corners -= n - fv.size();  // counted as a dropped face instead
       continue;
     }
-    std::vector<Index> sorted = fv;
+    sorted = fv;
     std::sort(sorted.begin(), sorted.end());
     if (std::adjacent_find(sorted.begin(), sorted.end()) != sorted.end()) {
-      keep[f] = false;
       ++rep.non_simple_faces;
       continue;
     }
@@ -207,17 +210,62 @@ RepairReport repair_mesh(PolyMesh& mesh, const RepairOptions& options) {
     for (std::size_t i = 0; i < fv.size(); ++i)
       area += cross(mesh.positions[fv[i]], mesh.positions[fv[(i + 1) % fv.size()]]);
     if (norm(area) * 0.5 <= min_area) {
-      keep[f] = false;
       ++rep.zero_area_faces;
       continue;
     }
-    std::string key(reinterpret_cast<const char*>(sorted.data()), sorted.size() * sizeof(Index));
-    if (!seen_faces.emplace(std::move(key), static_cast<Index>(f)).second) {
-      keep[f] = false;
-      ++rep.duplicate_faces;
+    std::uint64_t hash = 1469598103934665603ull;
+    for (Index v : sorted) hash = (hash ^ v) * 1099511628211ull;
+    face_keys.push_back({hash, Index(kept_start.size() - 1)});
+    std::copy(fv.begin(), fv.end(), mesh.corner_vertex.begin() + write);
+    if (has_uv) std::copy(fu.begin(), fu.end(), mesh.corner_uv.begin() + write);
+    write += Index(fv.size());
+    kept_start.push_back(write);
+  }
+  mesh.corner_vertex.resize(write);
+  if (has_uv) mesh.corner_uv.resize(write);
+  mesh.face_start = std::move(kept_start);
+
+  // Duplicates: faces with the same vertex set; the first one is kept.
+  {
+    std::sort(face_keys.begin(), face_keys.end());
+    auto same_set = [&](Index f, Index g) {
+      if (mesh.face_size(f) != mesh.face_size(g)) return false;
+      std::vector<Index> x(mesh.face_vertices(f), mesh.face_vertices(f) + mesh.face_size(f));
+      std::vector<Index> y(mesh.face_vertices(g), mesh.face_vertices(g) + mesh.face_size(g));
+      std::sort(x.begin(), x.end());
+      std::sort(y.begin(), y.end());
+      return x == y;
+    };
+    std::vector<bool> drop(mesh.num_faces(), false);
+    for (std::size_t i = 0; i < face_keys.size();) {
+      std::size_t j = i + 1;
+      while (j < face_keys.size() && face_keys[j].first == face_keys[i].first) ++j;
+      for (std::size_t x = i; x < j; ++x)
+        for (std::size_t y = i; y < x; ++y)
+          if (!drop[face_keys[y].second] && same_set(face_keys[x].second, face_keys[y].second)) {
+            drop[face_keys[x].second] = true;
+            break;
+          }
+      i = j;
+    }
+    rep.duplicate_faces = std::size_t(std::count(drop.begin(), drop.end(), true));
+    if (rep.duplicate_faces) {
+      PolyMesh kept;
+      kept.positions = std::move(mesh.positions);
+      kept.uvs = std::move(mesh.uvs);
+      for (std::size_t f = 0; f < mesh.num_faces(); ++f) {
+        if (drop[f]) continue;
+        const Index b = mesh.face_start[f], e = mesh.face_start[f + 1];
+        kept.corner_vertex.insert(kept.corner_vertex.end(), mesh.corner_vertex.begin() + b,
+                                  mesh.corner_vertex.begin() + e);
+        if (has_uv)
+          kept.corner_uv.insert(kept.corner_uv.end(), mesh.corner_uv.begin() + b,
+                                mesh.corner_uv.begin() + e);
+        kept.face_start.push_back(Index(kept.corner_vertex.size()));
+      }
+      mesh = std::move(kept);
     }
   }
-  filter_faces(mesh, verts, uvs, keep);
   if (mesh.num_faces() == 0)
     throw InvalidMeshError("no_faces", "all " + std::to_string(input_faces) +
                                            " faces are degenerate (repeated vertices or zero "
@@ -243,7 +291,44 @@ RepairReport repair_mesh(PolyMesh& mesh, const RepairOptions& options) {
     }
   }
 
-  // 4. Orientation: propagate across edges; a neighbour that runs the shared
+  // 4. Split non-manifold vertices: corners at one vertex that are not joined
+  //    through shared edges form separate fans; each extra fan gets its own copy. Splitting never separates the two
+  //    corners of an edge, so the edge index stays valid for step 5.
+  {
+    const std::size_t nc = mesh.num_corners();
+    DisjointSets fans(nc);
+    for (std::size_t e = 0; e < ix.num_edges(); ++e) {
+      if (ix.face_count(e) != 2) continue;
+      const Index c1 = ix.corners(e)[0], c2 = ix.corners(e)[1];
+      // Orientation is not consistent yet: match the corners by vertex.
+      if (mesh.corner_vertex[c1] == mesh.corner_vertex[c2]) {
+        fans.unite(c1, c2);
+        fans.unite(ix.next_corner[c1], ix.next_corner[c2]);
+      } else {
+        fans.unite(c1, ix.next_corner[c2]);
+        fans.unite(ix.next_corner[c1], c2);
+      }
+    }
+    std::vector<Index> root_vertex(nc, kInvalidIndex);  // fan root -> vertex used
+    std::vector<Index> first_root(mesh.num_vertices(), kInvalidIndex);
+    for (std::size_t c = 0; c < nc; ++c) {
+      const Index v = mesh.corner_vertex[c];
+      const Index r = fans.find(static_cast<Index>(c));
+      if (root_vertex[r] == kInvalidIndex) {
+        if (first_root[v] == kInvalidIndex) {
+          first_root[v] = r;
+          root_vertex[r] = v;
+        } else {
+          root_vertex[r] = static_cast<Index>(mesh.positions.size());
+          mesh.positions.push_back(mesh.positions[v]);
+          ++rep.split_vertices;
+        }
+      }
+      mesh.corner_vertex[c] = root_vertex[r];
+    }
+  }
+
+  // 5. Orientation: propagate across edges; a neighbour that runs the shared
   //    edge in the same direction is flipped relative to its parent.
   const std::size_t nfk = mesh.num_faces();
   {
@@ -310,38 +395,6 @@ RepairReport repair_mesh(PolyMesh& mesh, const RepairOptions& options) {
           ++rep.flipped_faces;
         }
       }
-    }
-    ix = detail::build_edge_index(mesh);
-  }
-
-  // 5. Split non-manifold vertices: corners at one vertex that are not joined
-  //    through shared edges form separate fans; each extra fan gets its own copy.
-  {
-    const std::size_t nc = mesh.num_corners();
-    DisjointSets fans(nc);
-    for (std::size_t e = 0; e < ix.num_edges(); ++e) {
-      if (ix.face_count(e) != 2) continue;
-      const Index c1 = ix.corners(e)[0], c2 = ix.corners(e)[1];
-      // Consistent orientation: c1 runs a->b, c2 runs b->a.
-      fans.unite(c1, ix.next_corner[c2]);
-      fans.unite(ix.next_corner[c1], c2);
-    }
-    std::vector<Index> root_vertex(nc, kInvalidIndex);  // fan root -> vertex used
-    std::vector<Index> first_root(mesh.num_vertices(), kInvalidIndex);
-    for (std::size_t c = 0; c < nc; ++c) {
-      const Index v = mesh.corner_vertex[c];
-      const Index r = fans.find(static_cast<Index>(c));
-      if (root_vertex[r] == kInvalidIndex) {
-        if (first_root[v] == kInvalidIndex) {
-          first_root[v] = r;
-          root_vertex[r] = v;
-        } else {
-          root_vertex[r] = static_cast<Index>(mesh.positions.size());
-          mesh.positions.push_back(mesh.positions[v]);
-          ++rep.split_vertices;
-        }
-      }
-      mesh.corner_vertex[c] = root_vertex[r];
     }
   }
 

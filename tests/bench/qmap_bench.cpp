@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "qmap/io/read_mesh.h"
+#include "qmap/io/write_mesh.h"
 #include "qmap/mesh_repair.h"
 #include "qmap/metrics.h"
 #include "qmap/quad_split.h"
@@ -59,6 +60,16 @@ int main(int argc, char** argv) {
     qmap::RemeshMetrics m;
     const double t_metrics = median_seconds(std::max(1, repeats / 2),
                                             [&] { m = qmap::compute_metrics(repaired, split); });
+    // `qmap metrics ORIGINAL REMESH` end to end: read and repair both, then metrics.
+    const std::string split_path = "/tmp/qmap_bench_bunny_split.obj";
+    qmap::write_mesh_file(split, split_path);
+    const double t_metrics_cmd = median_seconds(std::max(1, repeats / 2), [&] {
+      qmap::PolyMesh a = qmap::read_mesh_file(bunny_path).mesh, b = qmap::read_mesh_file(split_path).mesh;
+      qmap::repair_mesh(a);
+      qmap::repair_mesh(b);
+      m = qmap::compute_metrics(a, b);
+    });
+    std::remove(split_path.c_str());
     std::printf("stanford-bunny.obj: %zu vertices, %zu faces; split %zu quads (median of %d runs)\n",
                 repaired.num_vertices(), repaired.num_faces(), split.num_faces(), repeats);
     std::printf("  read         %8.4f s   (target: well under 0.2 s)\n", t_read);
@@ -67,6 +78,9 @@ int main(int argc, char** argv) {
     std::printf("  metrics      %8.4f s   (target: under 2 s; %zu samples per surface, "
                 "hausdorff/d_B %.2e)\n",
                 t_metrics, m.samples_per_surface, m.hausdorff_over_diag);
+    std::printf("  metrics cmd  %8.4f s   (read + repair both meshes + metrics, as `qmap metrics`;"
+                " target: under 2 s)\n",
+                t_metrics_cmd);
 
     const char* models[] = {"stanford-bunny.obj", "fertility.off", "3holes.off",
                             "fandisk.obj",        "camelhead.off", "cow.obj",
