@@ -8,6 +8,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <filesystem>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -23,6 +25,7 @@
 #include "qmap/mesh_repair.h"
 #include "qmap/metrics.h"
 #include "qmap/quad_split.h"
+#include "qmap/simplify.h"
 #include "qmap/topology.h"
 #include "qmap_app/report_json.h"
 
@@ -39,6 +42,9 @@ const char* kUsage =
     "  convert IN -o OUT                   read, repair, write (format by extension)\n"
     "  metrics ORIGINAL REMESH [-o FILE]   Table-1 quality metrics as JSON\n"
     "          [--samples N] [--seed N]\n"
+    "  simplify IN -o BASE                 quad split, then quad simplification to a base\n"
+    "          [--base-quads N | --max-extraordinary N]   domain (paper 3.1, 3.2); JSON summary\n"
+    "          [--keyframe-distance D] [--keyframes-dir DIR]\n"
     "\n"
     "formats read: OBJ, OFF, PLY (ascii/binary), STL (ascii/binary), Draco (.drc);\n"
     "detected from the content. Written: by the extension of OUT (.obj .off .ply .stl .drc).\n"
@@ -205,6 +211,59 @@ int cmd_metrics(const Args& a) {
   return kExitOk;
 }
 
+double parse_number(const std::string& name, const std::string& text) {
+  try {
+    std::size_t used = 0;
+    const double v = std::stod(text, &used);
+    if (used != text.size() || !std::isfinite(v)) throw std::invalid_argument("");
+    return v;
+  } catch (const std::exception&) {
+    throw UsageError("option " + name + " needs a number, got '" + text + "'");
+  }
+}
+
+int cmd_simplify(const Args& a) {
+  if (a.positional.size() != 1) throw UsageError("simplify needs exactly one input file");
+  const std::string out = need_output(a, "simplify");
+  qmap::SimplifyOptions opt;
+  if (auto s = a.get("--base-quads")) opt.base_quads = parse_count("--base-quads", *s);
+  if (auto s = a.get("--max-extraordinary"))
+    opt.max_extraordinary = long(parse_count("--max-extraordinary", *s));
+  if (a.has("--base-quads") && a.has("--max-extraordinary"))
+    throw UsageError("give --base-quads or --max-extraordinary, not both");
+  if (auto s = a.get("--keyframe-distance"))
+    opt.keyframe_distance = parse_number("--keyframe-distance", *s);
+  if (a.has("--feature-angle"))
+    throw qmap::OptionError("feature_angle",
+                            "--feature-angle is not supported yet: feature curves are not "
+                            "preserved by this version of the simplifier");
+  const auto dir = a.get("--keyframes-dir");
+  opt.keep_keyframes = dir.has_value();
+  const Loaded l = load(a.positional[0]);
+  print_repairs(l.repairs);
+  const auto t0 = std::chrono::steady_clock::now();
+  const qmap::PolyMesh m = qmap::catmull_clark_split(l.read.mesh);
+  const qmap::SimplifyResult r = qmap::simplify_to_base_domain(m, opt);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  qmap::write_mesh_file(r.base, out);
+  nlohmann::json j = qmap::app::simplify_json(r);
+  j["seconds"] = seconds;
+  j["output"] = out;
+  if (dir) {
+    std::filesystem::create_directories(*dir);
+    // K^M = M is keyframe 0 in the file names' order of the stack (M first).
+    for (std::size_t k = 0; k < r.keyframes.size(); ++k) {
+      char name[64];
+      std::snprintf(name, sizeof name, "keyframe-%04zu.obj", k);
+      qmap::write_mesh_file(r.keyframes[k], (std::filesystem::path(*dir) / name).string());
+    }
+    j["keyframes_dir"] = *dir;
+  }
+  std::cout << j.dump(2) << "\n";
+  return kExitOk;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -223,6 +282,12 @@ int main(int argc, char** argv) {
     if (cmd == "convert") return cmd_convert(parse_args(argc, argv, {"-o"}, {}));
     if (cmd == "metrics")
       return cmd_metrics(parse_args(argc, argv, {"-o", "--samples", "--seed"}, {}));
+    if (cmd == "simplify")
+      return cmd_simplify(parse_args(
+          argc, argv,
+          {"-o", "--base-quads", "--max-extraordinary", "--keyframe-distance", "--keyframes-dir",
+           "--feature-angle"},
+          {}));
     throw UsageError("unknown command '" + cmd + "'");
   } catch (const UsageError& e) {
     std::cerr << "qmap: " << e.what() << "\n(run 'qmap --help' for usage)\n";

@@ -97,4 +97,23 @@ json metrics_json(const RemeshMetrics& m) {
                     {"faces", m.original_topology.faces}}}};
 }
 
+json simplify_json(const SimplifyResult& r) {
+  json sizes = json::array();
+  for (const PolyMesh& k : r.keyframes) sizes.push_back(k.num_faces());
+  return {{"input_quads", r.input_quads},
+          {"base_quads", r.base_quads},
+          {"extraordinary_vertices", r.extraordinary},
+          {"target_reached", r.target_reached},
+          {"stop_reason", r.stop_reason},
+          {"keyframes", {{"count", r.keyframes.size()}, {"quads", sizes},
+                         {"by_distance", r.stats.keyframes_by_distance},
+                         {"by_flip", r.stats.keyframes_by_flip}}},
+          {"operations",
+           {{"diagonal_collapses", r.stats.collapses},
+            {"doublet_removals", r.stats.doublets},
+            {"edge_rotations", r.stats.rotations},
+            {"rejected", r.stats.rejected},
+            {"smoothing_moves", r.stats.smoothing_moves}}}};
+}
+
 }  // namespace qmap::app

@@ -10,6 +10,7 @@
 #include "qmap/io/read_mesh.h"
 #include "qmap/mesh_repair.h"
 #include "qmap/metrics.h"
+#include "qmap/simplify.h"
 #include "qmap/topology.h"
 
 namespace qmap::app {
@@ -21,5 +22,7 @@ nlohmann::json mesh_report_json(const TopologyReport& topology, const RepairRepo
                                 MeshFormat format, const std::vector<std::string>& warnings);
 // The metrics JSON of proto/metrics.schema.json.
 nlohmann::json metrics_json(const RemeshMetrics& metrics);
+// The summary of `qmap simplify`: base domain size, keyframes, operation counts.
+nlohmann::json simplify_json(const SimplifyResult& result);
 
 }  // namespace qmap::app

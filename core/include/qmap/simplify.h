@@ -1,0 +1,74 @@
+#pragma once
+// Quad-only simplification to a coarse base domain with the keyframe stack of
+// sections 3.1 and 3.2 of the paper (Daniels, Silva, Cohen 2009), using the
+// local deletion operators of quad-mesh simplification (Daniels et al. 2008;
+// Tarini et al. 2010): diagonal collapse, doublet removal and edge rotation.
+//
+// Guarantees after every operation (PIPELINE.md, stage "simplify"): quad-only,
+// manifold, no degenerate quad, consistent orientation; genus, boundary loops
+// and components unchanged (every operation keeps V - E + F, never joins two
+// boundary vertices and keeps every vertex fan a single disk or half-disk);
+// boundary vertices stay on the boundary; every vertex lies on the input
+// surface (closest-point projection on M). An operation that would break one
+// of these, or produce a quad folded with respect to the surface, is not
+// applied.
+
+#include <atomic>
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "qmap/mesh.h"
+#include "qmap/progress.h"
+
+namespace qmap {
+
+struct SimplifyOptions {
+  // Stop when the domain has at most this many quads; 0 = no quad target.
+  std::size_t base_quads = 0;
+  // Stop when the domain has at most this many extraordinary vertices;
+  // negative = no such target. With neither target, simplify as far as the
+  // operators allow (the coarsest domain).
+  long max_extraordinary = -1;
+  // A keyframe is committed when the current mesh is farther than this from
+  // the last keyframe (relative to the bounding-box diagonal d_B), or when
+  // projecting the last keyframe onto it flips an element (section 3.2).
+  double keyframe_distance = 0.01;
+  // Keep the intermediate keyframes (K^M .. K^0) in the result. The mapping
+  // stage needs them; `qmap simplify` without --keyframes-dir does not.
+  bool keep_keyframes = true;
+  // Minimum corner quality (scaled Jacobian measured against the surface
+  // normals at the quad's vertices) an operation may leave behind.
+  double min_quality = 0.05;
+};
+
+struct SimplifyStats {
+  std::size_t collapses = 0;
+  std::size_t doublets = 0;
+  std::size_t rotations = 0;
+  std::size_t rejected = 0;  // operations refused by a topology or geometry check
+  std::size_t smoothing_moves = 0;
+  std::size_t keyframes_by_distance = 0;  // committed: farther than d from the last
+  std::size_t keyframes_by_flip = 0;      // committed: the last would flip on projection
+};
+
+struct SimplifyResult {
+  PolyMesh base;                    // M^0 = K^0
+  std::vector<PolyMesh> keyframes;  // K^M = M first, K^0 = base last
+  std::size_t input_quads = 0;
+  std::size_t base_quads = 0;
+  std::size_t extraordinary = 0;  // of the base domain
+  bool target_reached = false;    // false when the topology stopped short of the target
+  std::string stop_reason;
+  SimplifyStats stats;
+};
+
+// `quads` is the quad split M of the input (quad-only, manifold, consistently
+// oriented: repair_mesh + catmull_clark_split). Throws InvalidMeshError when it
+// is not quad-only, OptionError for invalid options, CancelledError when
+// `cancel` is set (checked every few operations).
+SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOptions& options = {},
+                                       const ProgressFn& progress = {},
+                                       const std::atomic<bool>* cancel = nullptr);
+
+}  // namespace qmap

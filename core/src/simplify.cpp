@@ -1,0 +1,854 @@
+#include "qmap/simplify.h"
+
+#include <algorithm>
+#include <array>
+#include <cassert>
+#include <cmath>
+#include <queue>
+#include <unordered_map>
+#include <utility>
+
+#include "qmap/errors.h"
+#include "qmap/raycast/embree_scene.h"
+
+namespace qmap {
+namespace {
+
+using Quad = std::array<Index, 4>;
+
+// A local change to the mesh, proposed before it is applied so that every
+// check runs on the result without an undo log.
+struct Proposal {
+  std::vector<Index> removed;   // quads removed
+  std::vector<Quad> added;      // quads added
+  std::vector<Index> dead;      // vertices that disappear
+  std::vector<std::pair<Index, Index>> merged;  // (dead vertex, survivor)
+  std::vector<Index> moved;     // vertices given a new position
+  std::vector<Vec3> moved_pos, moved_normal;
+  void clear() {
+    removed.clear();
+    added.clear();
+    dead.clear();
+    merged.clear();
+    moved.clear();
+    moved_pos.clear();
+    moved_normal.clear();
+  }
+};
+
+// The shape of the quads around one vertex.
+struct FanShape {
+  bool ok = false;        // a single disk (interior) or half-disk (boundary) fan
+  bool boundary = false;
+  std::size_t quads = 0;
+  Index valence() const { return Index(quads + (boundary ? 1 : 0)); }
+};
+
+// `qs` are the quads around v (each contains v once). Checks that every edge
+// at v is used at most once in each direction and that the quads form one
+// chain: a cycle (interior vertex) or a path (boundary vertex).
+FanShape fan_shape(Index v, const std::vector<const Quad*>& qs) {
+  FanShape s;
+  s.quads = qs.size();
+  const std::size_t k = qs.size();
+  if (k == 0) return s;
+  Index nxt[64], prv[64];
+  if (k > 64) return s;  // absurd valence: refuse rather than grow
+  for (std::size_t j = 0; j < k; ++j) {
+    const Quad& q = *qs[j];
+    int at = -1;
+    for (int i = 0; i < 4; ++i) {
+      if (q[i] == v) {
+        if (at >= 0) return s;
+        at = i;
+      }
+    }
+    if (at < 0) return s;
+    nxt[j] = q[(at + 1) % 4];
+    prv[j] = q[(at + 3) % 4];
+  }
+  for (std::size_t a = 0; a < k; ++a)
+    for (std::size_t b = a + 1; b < k; ++b)
+      if (nxt[a] == nxt[b] || prv[a] == prv[b]) return s;
+  // Starts: quads whose incoming edge (prv -> v) has no quad on the other side.
+  std::size_t starts = 0, start = 0;
+  for (std::size_t j = 0; j < k; ++j) {
+    bool matched = false;
+    for (std::size_t i = 0; i < k && !matched; ++i) matched = nxt[i] == prv[j];
+    if (!matched) {
+      ++starts;
+      start = j;
+    }
+  }
+  if (starts > 1) return s;
+  s.boundary = starts == 1;
+  std::size_t cur = start, visited = 1;
+  for (;;) {
+    std::size_t found = k;
+    for (std::size_t i = 0; i < k; ++i)
+      if (prv[i] == nxt[cur]) found = i;
+    if (found == k || found == start) break;
+    cur = found;
+    if (++visited > k) return s;
+  }
+  s.ok = visited == k;
+  return s;
+}
+
+// Corner quality of a quad against a reference normal: the scaled Jacobian
+// with the surface normal in place of the quad's own (so a quad folded over
+// the surface scores negative even when it is planar and convex).
+double quad_quality(const Vec3 (&p)[4], const Vec3& n) {
+  // Also against the quad's own normal (Knupp's definition, which the
+  // metrics report): a quad must be good in both senses.
+  const Vec3 own = normalized(cross((p[1] - p[0]) + (p[2] - p[3]), (p[2] - p[1]) + (p[3] - p[0])));
+  if (dot(own, n) <= 0) return -1.0;
+  double worst = 1.0;
+  for (int i = 0; i < 4; ++i) {
+    const Vec3 in = p[i] - p[(i + 3) % 4];
+    const Vec3 out = p[(i + 1) % 4] - p[i];
+    const double l = norm(in) * norm(out);
+    if (!(l > 0)) return -1.0;
+    const Vec3 c = cross(in, out);
+    worst = std::min({worst, dot(c, n) / l, dot(c, own) / l});
+  }
+  return worst;
+}
+
+// Knupp's scaled Jacobian sign test: every corner turns the same way as the
+// quad's own normal. Whatever the surface normals say, no operation may leave
+// a quad that fails it (the metrics would call it inverted).
+bool knupp_positive(const Vec3 (&p)[4]) {
+  const Vec3 own = cross((p[1] - p[0]) + (p[2] - p[3]), (p[2] - p[1]) + (p[3] - p[0]));
+  for (int i = 0; i < 4; ++i) {
+    const Vec3 in = p[i] - p[(i + 3) % 4];
+    const Vec3 out = p[(i + 1) % 4] - p[i];
+    const double l = norm(in) * norm(out) * norm(own);
+    if (!(l > 0) || dot(cross(in, out), own) <= 1e-6 * l) return false;
+  }
+  return true;
+}
+
+struct HeapEntry {
+  double cost;
+  Index quad;
+  std::uint32_t version;
+  std::uint8_t diagonal;  // 0: corners 0-2, 1: corners 1-3
+  bool operator<(const HeapEntry& o) const {
+    if (cost != o.cost) return cost > o.cost;  // min-heap on cost
+    return quad > o.quad;                      // deterministic ties
+  }
+};
+
+class Simplifier {
+ public:
+  Simplifier(const PolyMesh& m, const SimplifyOptions& opt, const std::atomic<bool>* cancel)
+      : opt_(opt), cancel_(cancel), surface_(m) {
+    pos_ = m.positions;
+    nrm_.resize(pos_.size());
+    vq_.resize(pos_.size());
+    valive_.assign(pos_.size(), 1);
+    quads_.reserve(m.num_faces() * 3);
+    for (std::size_t f = 0; f < m.num_faces(); ++f) {
+      const Index* v = m.face_vertices(f);
+      add_quad({v[0], v[1], v[2], v[3]});
+    }
+    // Vertex normals: area-weighted quad normals (the surface normal of M).
+    for (std::size_t q = 0; q < quads_.size(); ++q) {
+      const Quad& Q = quads_[q];
+      const Vec3 n = cross(pos_[Q[2]] - pos_[Q[0]], pos_[Q[3]] - pos_[Q[1]]);
+      for (Index v : Q) nrm_[v] += n;
+    }
+    for (Vec3& n : nrm_) n = normalized(n);
+    // The surface's normal field: M's vertex normals, interpolated
+    // barycentrically at projected points (smooth across edges and corners,
+    // where a triangle normal would be an arbitrary pick).
+    surface_normals_ = nrm_;
+    for (std::size_t v = 0; v < pos_.size(); ++v) {
+      if (vq_[v].empty()) {
+        valive_[v] = 0;
+        continue;
+      }
+      const FanShape s = shape(Index(v));
+      boundary_.push_back(s.boundary);
+      irregular_.push_back(is_irregular(s));
+      extraordinary_ += irregular_.back();
+    }
+    boundary_.resize(pos_.size());
+    irregular_.resize(pos_.size());
+    // boundary_ / irregular_ were pushed only for used vertices; recompute by index.
+    extraordinary_ = 0;
+    for (std::size_t v = 0; v < pos_.size(); ++v) {
+      if (!valive_[v]) continue;
+      const FanShape s = shape(Index(v));
+      boundary_[v] = s.boundary;
+      irregular_[v] = is_irregular(s);
+      extraordinary_ += irregular_[v];
+    }
+    diag_ = bounding_box(m).diagonal();
+  }
+
+  std::size_t alive_quads() const { return alive_quads_; }
+  std::size_t extraordinary() const { return extraordinary_; }
+  const SimplifyStats& stats() const { return stats_; }
+
+  PolyMesh snapshot() const {
+    PolyMesh out;
+    std::vector<Index> remap(pos_.size(), kInvalidIndex);
+    for (std::size_t q = 0; q < quads_.size(); ++q) {
+      if (!qalive_[q]) continue;
+      std::vector<Index> f(4);
+      for (int i = 0; i < 4; ++i) {
+        Index& r = remap[quads_[q][i]];
+        if (r == kInvalidIndex) {
+          r = Index(out.positions.size());
+          out.positions.push_back(pos_[quads_[q][i]]);
+        }
+        f[i] = r;
+      }
+      out.add_face(f);
+    }
+    return out;
+  }
+
+  // Runs the simplification until a target is met or no operation applies.
+  void run(const ProgressFn& progress, std::string& stop_reason, bool& target_reached) {
+    const std::size_t start = alive_quads_;
+    const bool has_target = opt_.base_quads > 0 || opt_.max_extraordinary >= 0;
+    auto reached = [&] {
+      return (opt_.base_quads > 0 && alive_quads_ <= opt_.base_quads) ||
+             (opt_.max_extraordinary >= 0 &&
+              extraordinary_ <= std::size_t(opt_.max_extraordinary));
+    };
+    std::size_t ops = 0;
+    check_cancel(cancel_);
+    if (opt_.keep_keyframes) start_keyframe();
+    for (std::size_t q = 0; q < quads_.size(); ++q) push_quad(Index(q));
+    std::size_t applied_since_refill = 0;
+    while (!reached()) {
+      if (heap_.empty()) {
+        // Smoothing and rotations change the neighbourhoods of operations
+        // that failed before: try everything again while that still helps.
+        if (applied_since_refill == 0) break;
+        applied_since_refill = 0;
+        for (std::size_t q = 0; q < quads_.size(); ++q) push_quad(Index(q));
+        continue;
+      }
+      const HeapEntry e = heap_.top();
+      heap_.pop();
+      if (!qalive_[e.quad] || qversion_[e.quad] != e.version) continue;
+      if ((++ops & 255) == 0) {
+        check_cancel(cancel_);
+        if (progress)
+          progress("simplify", 1.0 - std::log(double(alive_quads_)) / std::log(double(start)));
+      }
+      if (try_collapse(e.quad, e.diagonal) || try_collapse(e.quad, e.diagonal ^ 1)) {
+        ++applied_since_refill;
+        maybe_commit_keyframe();
+      } else {
+        ++stats_.rejected;
+      }
+    }
+    target_reached = reached();
+    if (target_reached) {
+      stop_reason = "target reached";
+    } else {
+      stop_reason = has_target ? "no operation can simplify further without breaking a guarantee; "
+                                 "stopped before the target"
+                               : "coarsest domain the operators allow";
+    }
+    if (progress) progress("simplify", 1.0);
+  }
+
+ private:
+  bool is_irregular(const FanShape& s) const {
+    const Index val = s.valence();
+    return s.boundary ? (val != 3 && val != 2) : val != 4;
+  }
+
+  Index add_quad(const Quad& q) {
+    const Index id = Index(quads_.size());
+    quads_.push_back(q);
+    qalive_.push_back(1);
+    qversion_.push_back(0);
+    for (Index v : q) vq_[v].push_back(id);
+    ++alive_quads_;
+    return id;
+  }
+
+  void remove_quad(Index id) {
+    qalive_[id] = 0;
+    ++qversion_[id];
+    for (Index v : quads_[id]) {
+      auto& l = vq_[v];
+      const auto it = std::find(l.begin(), l.end(), id);
+      assert(it != l.end());
+      l.erase(it);
+    }
+    --alive_quads_;
+  }
+
+  FanShape shape(Index v) const {
+    std::vector<const Quad*> qs;
+    for (Index q : vq_[v]) qs.push_back(&quads_[q]);
+    return fan_shape(v, qs);
+  }
+
+  void push_quad(Index q) {
+    if (!qalive_[q]) return;
+    // One entry per quad, keyed by its shorter diagonal (the collapse tries
+    // that one first, then the other).
+    const Quad& Q = quads_[q];
+    const double d0 = sqr_norm(pos_[Q[0]] - pos_[Q[2]]), d1 = sqr_norm(pos_[Q[1]] - pos_[Q[3]]);
+    heap_.push({std::min(d0, d1), q, qversion_[q], std::uint8_t(d1 < d0 ? 1 : 0)});
+  }
+
+  // Position/normal of vertex v as the proposal leaves it.
+  void proposed(const Proposal& p, Index v, Vec3& x, Vec3& n) const {
+    for (std::size_t i = 0; i < p.moved.size(); ++i)
+      if (p.moved[i] == v) {
+        x = p.moved_pos[i];
+        n = p.moved_normal[i];
+        return;
+      }
+    x = pos_[v];
+    n = nrm_[v];
+  }
+
+  double proposed_quality(const Proposal& p, const Quad& q) const {
+    Vec3 x[4], n[4];
+    for (int i = 0; i < 4; ++i) proposed(p, q[i], x[i], n[i]);
+    if (!knupp_positive(x)) return -1.0;
+    const Vec3 ref = normalized(n[0] + n[1] + n[2] + n[3]);
+    return quad_quality(x, ref);
+  }
+
+  double current_quality(Index q) const {
+    Vec3 x[4];
+    Vec3 ref;
+    for (int i = 0; i < 4; ++i) {
+      x[i] = pos_[quads_[q][i]];
+      ref += nrm_[quads_[q][i]];
+    }
+    if (!knupp_positive(x)) return -1.0;
+    return quad_quality(x, normalized(ref));
+  }
+
+  // Checks every guarantee on the proposal's result.
+  bool valid(const Proposal& p, bool doublet = false, bool allow_doublets = false) {
+    // Vertices whose fans change.
+    touched_.clear();
+    for (Index q : p.removed)
+      for (Index v : quads_[q]) touched_.push_back(v);
+    for (const Quad& q : p.added)
+      for (Index v : q) touched_.push_back(v);
+    std::sort(touched_.begin(), touched_.end());
+    touched_.erase(std::unique(touched_.begin(), touched_.end()), touched_.end());
+    std::vector<const Quad*> qs;
+    for (Index v : touched_) {
+      const bool dies = std::find(p.dead.begin(), p.dead.end(), v) != p.dead.end();
+      qs.clear();
+      for (Index q : vq_[v])
+        if (std::find(p.removed.begin(), p.removed.end(), q) == p.removed.end())
+          qs.push_back(&quads_[q]);
+      for (const Quad& q : p.added)
+        if (q[0] == v || q[1] == v || q[2] == v || q[3] == v) qs.push_back(&q);
+      if (dies) {
+        if (!qs.empty()) return false;
+        continue;
+      }
+      const FanShape s = fan_shape(v, qs);
+      if (!s.ok) return false;
+      // Boundary status is kept; a survivor of merges is on the boundary iff
+      // one of the merged vertices was.
+      bool was_boundary = boundary_[v];
+      for (const auto& [dead, survivor] : p.merged)
+        if (survivor == v) was_boundary = was_boundary || boundary_[dead];
+      if (s.boundary != was_boundary) return false;
+      // Interior valence 2 (a doublet) only as the transient of a collapse,
+      // which removes it at once.
+      if (!s.boundary && s.valence() < (allow_doublets ? 2u : 3u)) return false;
+    }
+    // Geometry: no quad folded over the surface, and none much worse than
+    // what it replaces.
+    double old_min = 1.0;
+    for (Index q : p.removed) old_min = std::min(old_min, current_quality(q));
+    // A doublet is always worth removing: its result need only be unfolded.
+    const double floor =
+        doublet ? 1e-3 : std::min(opt_.min_quality, std::max(old_min, 1e-3));
+    for (const Quad& q : p.added)
+      if (proposed_quality(p, q) < floor) return false;
+    // Quads that stay but have a moved corner.
+    for (Index v : p.moved)
+      for (Index q : vq_[v])
+        if (std::find(p.removed.begin(), p.removed.end(), q) == p.removed.end()) {
+          const double after = proposed_quality(p, quads_[q]);
+          if (after <= -1.0 || after < std::min(floor, current_quality(q))) return false;
+        }
+    return true;
+  }
+
+  // What apply() changed, so that a group of operations can be taken back.
+  struct Applied {
+    std::vector<Index> added_ids;
+    std::vector<Index> removed_ids;
+    std::vector<Index> moved, dead, touched;
+    std::vector<Vec3> old_pos, old_nrm;
+  };
+
+  void apply(const Proposal& p, Applied* log = nullptr) {
+    if (log) {
+      log->removed_ids = p.removed;
+      log->moved = p.moved;
+      log->old_pos.clear();
+      log->old_nrm.clear();
+      for (Index v : p.moved) {
+        log->old_pos.push_back(pos_[v]);
+        log->old_nrm.push_back(nrm_[v]);
+      }
+      log->dead = p.dead;
+      log->touched = touched_;
+    }
+    for (Index q : p.removed) remove_quad(q);
+    for (std::size_t i = 0; i < p.moved.size(); ++i) {
+      pos_[p.moved[i]] = p.moved_pos[i];
+      nrm_[p.moved[i]] = p.moved_normal[i];
+    }
+    for (Index v : p.dead) valive_[v] = 0;
+    new_quads_.clear();
+    for (const Quad& q : p.added) new_quads_.push_back(add_quad(q));
+    if (log) log->added_ids = new_quads_;
+    for (Index v : touched_) update_vertex(v);
+    for (Index q : new_quads_) push_quad(q);
+  }
+
+  // Restores the state before apply(p, &log) (quads come back under new ids).
+  void revert(const Applied& log) {
+    for (Index q : log.added_ids) remove_quad(q);
+    for (std::size_t i = 0; i < log.moved.size(); ++i) {
+      pos_[log.moved[i]] = log.old_pos[i];
+      nrm_[log.moved[i]] = log.old_nrm[i];
+    }
+    for (Index v : log.dead) valive_[v] = 1;
+    // Revived under their own ids (remove_quad keeps a quad's corners), so
+    // that logs of earlier operations stay valid. Not queued again: the same
+    // operation would fail the same way; they return to the queue when a
+    // later operation or smoothing changes them.
+    for (Index q : log.removed_ids) {
+      qalive_[q] = 1;
+      ++qversion_[q];
+      for (Index v : quads_[q]) vq_[v].push_back(q);
+      ++alive_quads_;
+    }
+    for (Index v : log.touched) update_vertex(v);
+  }
+
+  void update_vertex(Index v) {
+    extraordinary_ -= irregular_[v];
+    irregular_[v] = 0;
+    if (!valive_[v]) return;
+    const FanShape s = shape(v);
+    boundary_[v] = s.boundary;
+    irregular_[v] = is_irregular(s);
+    extraordinary_ += irregular_[v];
+  }
+
+  // Closest point on the input surface M and its normal.
+  void project(const Vec3& x, Vec3& p, Vec3& n) const {
+    const ClosestHit h = surface_.closest_point(x);
+    p = h.point;
+    const auto& t = surface_.triangle(h.triangle);
+    n = normalized(surface_normals_[t[0]] * h.barycentric[0] +
+                   surface_normals_[t[1]] * h.barycentric[1] +
+                   surface_normals_[t[2]] * h.barycentric[2]);
+    if (sqr_norm(n) == 0) {
+      const auto& P = surface_.positions();
+      n = normalized(cross(P[t[1]] - P[t[0]], P[t[2]] - P[t[0]]));
+    }
+  }
+
+  // Replaces every quad around `from` by a copy using `to` instead.
+  void rewrite_fan(Proposal& p, Index from, Index to, Index skip_quad) {
+    for (Index q : vq_[from]) {
+      if (q == skip_quad) continue;
+      if (std::find(p.removed.begin(), p.removed.end(), q) != p.removed.end()) continue;
+      p.removed.push_back(q);
+      Quad nq = quads_[q];
+      for (Index& v : nq)
+        if (v == from) v = to;
+      p.added.push_back(nq);
+    }
+  }
+
+  // Diagonal collapse (quad-mesh simplification's "quad collapse"): merge the
+  // two corners of a diagonal, removing the quad; then remove the doublets it
+  // leaves at the other two corners.
+  bool try_collapse(Index q, std::uint8_t d) {
+    const Quad Q = quads_[q];
+    Index a = Q[d], c = Q[d + 2];
+    if (boundary_[a] && boundary_[c]) return false;
+    if (boundary_[c]) std::swap(a, c);
+    Proposal& p = proposal_;
+    p.clear();
+    p.removed.push_back(q);
+    rewrite_fan(p, c, a, q);
+    p.dead.push_back(c);
+    p.merged.push_back({c, a});
+    // Candidate positions for the merged vertex, best first: the midpoint of
+    // the diagonal, the centroid of the merged fan's quads, either end. The
+    // first one that passes every check is taken.
+    p.moved.push_back(a);
+    p.moved_pos.push_back({});
+    p.moved_normal.push_back({});
+    Vec3 cand[4];
+    int ncand = 0;
+    if (boundary_[a]) {
+      cand[ncand++] = pos_[a];
+    } else {
+      cand[ncand++] = (pos_[a] + pos_[c]) * 0.5;
+      Vec3 centroid;
+      for (const Quad& nq : p.added)
+        for (Index v : nq)
+          if (v != a) centroid += pos_[v];
+      if (!p.added.empty()) cand[ncand++] = centroid / (3.0 * double(p.added.size()));
+      cand[ncand++] = pos_[a];
+      cand[ncand++] = pos_[c];
+    }
+    bool ok = false;
+    for (int i = 0; i < ncand && !ok; ++i) {
+      if (boundary_[a]) {
+        p.moved_pos[0] = pos_[a];
+        p.moved_normal[0] = nrm_[a];
+      } else {
+        project(cand[i], p.moved_pos[0], p.moved_normal[0]);
+      }
+      ok = valid(p, false, true);
+    }
+    if (!ok) return false;
+    apply(p, &collapse_log_);
+    // The other two corners lost a quad; interior ones left with valence 2
+    // are doublets, removed at once. If one cannot be removed, the collapse
+    // is taken back: a base domain never keeps a doublet.
+    int done = 0;
+    for (int k : {1, 3}) {
+      const Index b = Q[(d + k) % 4];
+      if (!valive_[b] || boundary_[b] || vq_[b].size() != 2) continue;
+      if (!try_doublet(b, &doublet_log_[done])) {
+        for (int i = done - 1; i >= 0; --i) revert(doublet_log_[i]);
+        revert(collapse_log_);
+        return false;
+      }
+      ++done;
+    }
+    ++stats_.collapses;
+    stats_.doublets += done;
+    group_removed_ = collapse_log_.removed_ids;
+    group_added_ = collapse_log_.added_ids;
+    for (int i = 0; i < done; ++i) {
+      group_removed_.insert(group_removed_.end(), doublet_log_[i].removed_ids.begin(),
+                            doublet_log_[i].removed_ids.end());
+      group_added_.insert(group_added_.end(), doublet_log_[i].added_ids.begin(),
+                          doublet_log_[i].added_ids.end());
+    }
+    rehost(group_removed_, group_added_);
+    improve_valences_around(a);
+    smooth_around(a);
+    return true;
+  }
+
+  // Doublet removal: an interior vertex with two quads is removed and the two
+  // quads become one.
+  bool try_doublet(Index v, Applied* log) {
+    const Index q1 = vq_[v][0], q2 = vq_[v][1];
+    const Quad& A = quads_[q1];
+    int i = 0;
+    while (A[i] != v) ++i;
+    const Index pv = A[(i + 1) % 4], m1 = A[(i + 2) % 4], r = A[(i + 3) % 4];
+    const Quad& B = quads_[q2];
+    int j = 0;
+    while (B[j] != v) ++j;
+    if (B[(j + 1) % 4] != r || B[(j + 3) % 4] != pv) return false;
+    const Index m2 = B[(j + 2) % 4];
+    if (m1 == m2) return false;
+    Proposal& p = proposal_;
+    p.clear();
+    p.removed = {q1, q2};
+    p.added.push_back({pv, m1, r, m2});
+    p.dead.push_back(v);
+    if (!valid(p, true)) return false;
+    apply(p, log);
+    return true;
+  }
+
+  // --- Keyframes (section 3.2) -------------------------------------------
+  // Every vertex of the last keyframe K^m is hosted by the current quad it
+  // projects onto. An operation hands the points of the quads it removes to
+  // the quads it adds (closest point on their four-triangle split around the
+  // centroid, section 3.3), so only the operation's neighbourhood is
+  // inspected. When a point lands farther than d from its new host, or on a
+  // sub-triangle whose normal opposes the point's normal in K^m (the
+  // projection of K^m would flip there), the current mesh becomes a keyframe.
+
+  void start_keyframe() {
+    kf_pos_.clear();
+    kf_nrm_.clear();
+    host_.assign(quads_.size(), {});
+    for (std::size_t v = 0; v < pos_.size(); ++v) {
+      if (!valive_[v] || vq_[v].empty()) continue;
+      host_[vq_[v].front()].push_back(Index(kf_pos_.size()));
+      kf_pos_.push_back(pos_[v]);
+      kf_nrm_.push_back(nrm_[v]);
+    }
+  }
+
+  void rehost(const std::vector<Index>& removed, const std::vector<Index>& added) {
+    if (!opt_.keep_keyframes) return;
+    if (host_.size() < quads_.size()) host_.resize(quads_.size());
+    targets_.clear();
+    // Candidate hosts: the new quads and the quads around them (a point near
+    // the edge of the changed region may now be closest to a neighbour).
+    for (Index q : added)
+      if (qalive_[q])
+        for (Index v : quads_[q])
+          for (Index n : vq_[v]) targets_.push_back(n);
+    std::sort(targets_.begin(), targets_.end());
+    targets_.erase(std::unique(targets_.begin(), targets_.end()), targets_.end());
+    if (targets_.empty()) return;
+    const double limit2 = std::pow(opt_.keyframe_distance * diag_, 2);
+    for (Index r : removed) {
+      if (qalive_[r]) continue;
+      for (Index k : host_[r]) {
+        const Vec3& x = kf_pos_[k];
+        double best = HUGE_VAL;
+        Index best_q = targets_[0];
+        Vec3 best_n;
+        for (Index q : targets_) {
+          const Quad& Q = quads_[q];
+          const Vec3 c = (pos_[Q[0]] + pos_[Q[1]] + pos_[Q[2]] + pos_[Q[3]]) * 0.25;
+          for (int i = 0; i < 4; ++i) {
+            const Vec3& a = pos_[Q[i]];
+            const Vec3& b = pos_[Q[(i + 1) % 4]];
+            const TrianglePoint t = closest_point_on_triangle(x, a, b, c);
+            if (t.sq_distance < best) {
+              best = t.sq_distance;
+              best_q = q;
+              best_n = cross((pos_[Q[1]] - pos_[Q[0]]) + (pos_[Q[2]] - pos_[Q[3]]),
+                             (pos_[Q[2]] - pos_[Q[1]]) + (pos_[Q[3]] - pos_[Q[0]]));
+            }
+          }
+        }
+        host_[best_q].push_back(k);
+        if (best > limit2) {
+          keyframe_due_ = true;
+          due_to_distance_ = true;
+        } else if (dot(best_n, kf_nrm_[k]) < 0) {
+          keyframe_due_ = true;
+        }
+      }
+      host_[r].clear();
+    }
+  }
+
+  void maybe_commit_keyframe() {
+    if (!keyframe_due_ || !opt_.keep_keyframes) return;
+    keyframe_due_ = false;
+    ++(due_to_distance_ ? stats_.keyframes_by_distance : stats_.keyframes_by_flip);
+    due_to_distance_ = false;
+    keyframes_.push_back(snapshot());
+    start_keyframe();
+  }
+
+ public:
+  std::vector<PolyMesh> take_keyframes() { return std::move(keyframes_); }
+
+ private:
+  // Valence energy of a vertex for a given valence: distance from regular.
+  int valence_cost(Index v, int valence) const {
+    const int ideal = boundary_[v] ? 3 : 4;
+    return (valence - ideal) * (valence - ideal);
+  }
+  int valence_of(Index v) const { return int(vq_[v].size()) + (boundary_[v] ? 1 : 0); }
+
+  // Edge rotation: the two quads on an interior edge (u, w) form a hexagon;
+  // replacing the edge by one of the hexagon's other two diagonals moves one
+  // valence from u and w to the new edge's ends. Applied when it brings the
+  // four valences closer to regular (Tarini et al. 2010).
+  bool try_rotate(Index u, Index w) {
+    Index q1 = kInvalidIndex, q2 = kInvalidIndex;
+    int i1 = 0, i2 = 0;
+    for (Index q : vq_[u]) {
+      const Quad& Q = quads_[q];
+      for (int i = 0; i < 4; ++i) {
+        if (Q[i] == u && Q[(i + 1) % 4] == w) {
+          q1 = q;
+          i1 = i;
+        }
+        if (Q[i] == w && Q[(i + 1) % 4] == u) {
+          q2 = q;
+          i2 = i;
+        }
+      }
+    }
+    if (q1 == kInvalidIndex || q2 == kInvalidIndex || q1 == q2) return false;
+    const Quad A = quads_[q1], B = quads_[q2];
+    const Index x = A[(i1 + 2) % 4], y = A[(i1 + 3) % 4];
+    const Index z = B[(i2 + 2) % 4], t = B[(i2 + 3) % 4];
+    const int vu = valence_of(u), vw = valence_of(w);
+    const int base = valence_cost(u, vu) + valence_cost(w, vw);
+    const int after_uw = valence_cost(u, vu - 1) + valence_cost(w, vw - 1);
+    // Option a: diagonal x-z; option b: diagonal y-t.
+    const int gain_a = base + valence_cost(x, valence_of(x)) + valence_cost(z, valence_of(z)) -
+                       (after_uw + valence_cost(x, valence_of(x) + 1) +
+                        valence_cost(z, valence_of(z) + 1));
+    const int gain_b = base + valence_cost(y, valence_of(y)) + valence_cost(t, valence_of(t)) -
+                       (after_uw + valence_cost(y, valence_of(y) + 1) +
+                        valence_cost(t, valence_of(t) + 1));
+    for (int option = 0; option < 2; ++option) {
+      const bool use_a = (gain_a >= gain_b) == (option == 0);
+      if ((use_a ? gain_a : gain_b) <= 0) continue;
+      Proposal& p = proposal_;
+      p.clear();
+      p.removed = {q1, q2};
+      if (use_a) {
+        p.added.push_back({x, y, u, z});
+        p.added.push_back({z, t, w, x});
+      } else {
+        p.added.push_back({y, u, z, t});
+        p.added.push_back({t, w, x, y});
+      }
+      if (!valid(p)) continue;
+      apply(p, &rotate_log_);
+      rehost(rotate_log_.removed_ids, rotate_log_.added_ids);
+      ++stats_.rotations;
+      return true;
+    }
+    return false;
+  }
+
+  void improve_valences_around(Index centre) {
+    ring_.clear();
+    ring_.push_back(centre);
+    for (Index q : vq_[centre])
+      for (Index v : quads_[q]) ring_.push_back(v);
+    std::sort(ring_.begin(), ring_.end());
+    ring_.erase(std::unique(ring_.begin(), ring_.end()), ring_.end());
+    const std::vector<Index> ring = ring_;
+    for (Index v : ring) {
+      if (!valive_[v] || !irregular_[v]) continue;
+      // Neighbours by edge: the next corner in each quad around v.
+      std::vector<Index> nbrs;
+      for (Index q : vq_[v]) {
+        const Quad& Q = quads_[q];
+        for (int i = 0; i < 4; ++i)
+          if (Q[i] == v) nbrs.push_back(Q[(i + 1) % 4]);
+      }
+      for (Index w : nbrs)
+        if (valive_[v] && valive_[w] && try_rotate(v, w)) break;
+    }
+  }
+
+  // Tangential relaxation of a vertex and its neighbours toward the centroid
+  // of their quads' centroids (section 3.3's relaxation, used here to keep the
+  // domain's quads well shaped), reprojected onto the surface; a move is kept
+  // only if no quad around the vertex gets worse than the floor.
+  void smooth_around(Index centre) {
+    ring_.clear();
+    ring_.push_back(centre);
+    for (Index q : vq_[centre])
+      for (Index v : quads_[q]) ring_.push_back(v);
+    std::sort(ring_.begin(), ring_.end());
+    ring_.erase(std::unique(ring_.begin(), ring_.end()), ring_.end());
+    for (Index v : ring_) {
+      if (!valive_[v] || boundary_[v] || vq_[v].empty()) continue;
+      Vec3 target;
+      for (Index q : vq_[v]) {
+        const Quad& Q = quads_[q];
+        target += (pos_[Q[0]] + pos_[Q[1]] + pos_[Q[2]] + pos_[Q[3]]) * 0.25;
+      }
+      target = target / double(vq_[v].size());
+      Vec3 delta = target - pos_[v];
+      delta -= nrm_[v] * dot(delta, nrm_[v]);
+      if (sqr_norm(delta) < 1e-24 * diag_ * diag_) continue;
+      before_.clear();
+      for (Index q : vq_[v]) before_.push_back(current_quality(q));
+      const Vec3 old_p = pos_[v], old_n = nrm_[v];
+      project(old_p + delta * 0.5, pos_[v], nrm_[v]);
+      // Kept only if no quad around v ends folded or below min(its own
+      // quality before, the floor).
+      bool keep = true;
+      for (std::size_t i = 0; i < vq_[v].size() && keep; ++i) {
+        const double after = current_quality(vq_[v][i]);
+        keep = after > -1.0 && after >= std::min(before_[i], opt_.min_quality);
+      }
+      if (!keep) {
+        pos_[v] = old_p;
+        nrm_[v] = old_n;
+        continue;
+      }
+      // Heap keys of the quads around v go slightly stale; that only
+      // perturbs the order of later collapses, not their checks.
+      ++stats_.smoothing_moves;
+    }
+  }
+
+  SimplifyOptions opt_;
+  const std::atomic<bool>* cancel_;
+  TriangleBvh surface_;
+  double diag_ = 0;
+  std::vector<Vec3> pos_, nrm_, surface_normals_;
+  std::vector<std::vector<Index>> vq_;
+  std::vector<std::uint8_t> valive_, boundary_, irregular_;
+  std::vector<Quad> quads_;
+  std::vector<std::uint8_t> qalive_;
+  std::vector<std::uint32_t> qversion_;
+  std::size_t alive_quads_ = 0, extraordinary_ = 0;
+  std::priority_queue<HeapEntry> heap_;
+  SimplifyStats stats_;
+  Proposal proposal_;
+  Applied collapse_log_, doublet_log_[2], rotate_log_;
+  std::vector<Index> group_removed_, group_added_, targets_;
+  // Keyframes: committed meshes, and the points of the last one.
+  std::vector<PolyMesh> keyframes_;
+  std::vector<Vec3> kf_pos_, kf_nrm_;
+  std::vector<std::vector<Index>> host_;
+  bool keyframe_due_ = false, due_to_distance_ = false;
+  std::vector<Index> touched_, new_quads_, ring_;
+  std::vector<double> before_;
+};
+
+}  // namespace
+
+SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOptions& options,
+                                       const ProgressFn& progress,
+                                       const std::atomic<bool>* cancel) {
+  if (!quads.is_quad_only())
+    throw InvalidMeshError("not_quad_only",
+                           "simplification needs a quad-only mesh (run the quad split first)");
+  if (options.max_extraordinary < -1)
+    throw OptionError("max_extraordinary", "max_extraordinary must be >= 0");
+  if (!(options.keyframe_distance > 0) || !std::isfinite(options.keyframe_distance))
+    throw OptionError("keyframe_distance", "keyframe_distance must be a positive number");
+  SimplifyResult r;
+  r.input_quads = quads.num_faces();
+  Simplifier s(quads, options, cancel);
+  s.run(progress, r.stop_reason, r.target_reached);
+  if (options.keep_keyframes) {
+    r.keyframes.push_back(quads);
+    for (PolyMesh& k : s.take_keyframes()) r.keyframes.push_back(std::move(k));
+  }
+  r.base = s.snapshot();
+  r.base_quads = s.alive_quads();
+  r.extraordinary = s.extraordinary();
+  r.stats = s.stats();
+  // K^0 is the base domain; drop a last committed keyframe equal to it.
+  if (options.keep_keyframes) {
+    if (r.keyframes.size() > 1 && r.keyframes.back().num_faces() == r.base.num_faces() &&
+        r.keyframes.back().corner_vertex == r.base.corner_vertex &&
+        r.keyframes.back().positions == r.base.positions)
+      r.keyframes.pop_back();
+    r.keyframes.push_back(r.base);
+  }
+  return r;
+}
+
+}  // namespace qmap

@@ -1,0 +1,129 @@
+#include <catch2/catch.hpp>
+#include <string>
+
+#include "mesh_builders.h"
+#include "qmap/errors.h"
+#include "qmap/io/read_mesh.h"
+#include "qmap/mesh_repair.h"
+#include "qmap/quad_quality.h"
+#include "qmap/quad_split.h"
+#include "qmap/raycast/embree_scene.h"
+#include "qmap/simplify.h"
+#include "qmap/topology.h"
+
+using namespace qmap;
+
+namespace {
+
+PolyMesh load_split(const std::string& name) {
+  PolyMesh m = read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/" + name).mesh;
+  repair_mesh(m);
+  return catmull_clark_split(m);
+}
+
+// The guarantees of PIPELINE.md's "simplify" stage, checked on a result.
+void check_guarantees(const PolyMesh& input, const PolyMesh& base) {
+  const TopologyReport a = analyze_topology(input), b = analyze_topology(base);
+  CHECK(base.is_quad_only());
+  CHECK(b.manifold());
+  CHECK(b.consistently_oriented());
+  CHECK(b.genus == a.genus);
+  CHECK(b.boundary_loops == a.boundary_loops);
+  CHECK(b.components == a.components);
+  CHECK(b.isolated_vertices == 0);
+  const MeshQuality q = mesh_quality(base);
+  CHECK(q.inverted == 0);  // no degenerate or folded quad
+  // Every vertex lies on the input surface.
+  const TriangleBvh surface(input);
+  const double diag = bounding_box(input).diagonal();
+  double worst = 0;
+  for (const Vec3& p : base.positions) worst = std::max(worst, surface.closest_point(p).distance());
+  CHECK(worst <= 1e-9 * diag);
+}
+
+}  // namespace
+
+TEST_CASE("simplify: a cube's split goes back to a cube", "[simplify]") {
+  const PolyMesh m = catmull_clark_split(catmull_clark_split(test::cube()));
+  const SimplifyResult r = simplify_to_base_domain(m);
+  check_guarantees(m, r.base);
+  CHECK(r.base_quads == 6);
+  CHECK(r.extraordinary == 8);
+  CHECK(r.input_quads == 96);
+  REQUIRE(r.keyframes.size() >= 2);
+  CHECK(r.keyframes.front().num_faces() == 96);
+  CHECK(r.keyframes.back().num_faces() == 6);
+}
+
+TEST_CASE("simplify: closed models keep their topology at the coarsest domain", "[simplify]") {
+  for (const char* name : {"decimated-knight.off", "spot.obj", "3holes.off"}) {
+    INFO(name);
+    const PolyMesh m = load_split(name);
+    const SimplifyResult r = simplify_to_base_domain(m);
+    check_guarantees(m, r.base);
+    CHECK(r.base_quads < m.num_faces() / 20);
+    CHECK(r.base_quads == r.base.num_faces());
+    CHECK(r.extraordinary == mesh_quality(r.base).extraordinary.total());
+  }
+}
+
+TEST_CASE("simplify: spot reaches a cube-like domain of 6 to 12 quads", "[simplify]") {
+  const PolyMesh m = load_split("spot.obj");
+  const SimplifyResult r = simplify_to_base_domain(m);
+  CHECK(r.base_quads >= 6);
+  CHECK(r.base_quads <= 12);
+}
+
+TEST_CASE("simplify: open and multi-component meshes keep boundaries", "[simplify]") {
+  const PolyMesh m = load_split("suzanne.obj");
+  const SimplifyResult r = simplify_to_base_domain(m);
+  check_guarantees(m, r.base);
+}
+
+TEST_CASE("simplify: stopping rules", "[simplify]") {
+  const PolyMesh m = load_split("decimated-knight.off");
+  SECTION("base quads") {
+    SimplifyOptions o;
+    o.base_quads = 500;
+    const SimplifyResult r = simplify_to_base_domain(m, o);
+    CHECK(r.target_reached);
+    CHECK(r.base_quads <= 500);
+    CHECK(r.base_quads >= 495);  // stops as soon as the target is met
+    check_guarantees(m, r.base);
+  }
+  SECTION("extraordinary vertices") {
+    SimplifyOptions o;
+    o.max_extraordinary = 200;
+    const SimplifyResult r = simplify_to_base_domain(m, o);
+    CHECK(r.target_reached);
+    CHECK(r.extraordinary <= 200);
+  }
+  SECTION("an unreachable target stops at the coarsest domain, not an error") {
+    SimplifyOptions o;
+    o.base_quads = 1;
+    const SimplifyResult r = simplify_to_base_domain(m, o);
+    CHECK_FALSE(r.target_reached);
+    CHECK(r.base_quads > 1);
+    CHECK_THAT(r.stop_reason, Catch::Contains("before the target"));
+  }
+}
+
+TEST_CASE("simplify: bad input and options", "[simplify]") {
+  CHECK_THROWS_AS(simplify_to_base_domain(test::tetrahedron()), InvalidMeshError);
+  SimplifyOptions o;
+  o.max_extraordinary = -5;
+  CHECK_THROWS_AS(simplify_to_base_domain(test::cube(), o), OptionError);
+  o = {};
+  o.keyframe_distance = -1;
+  CHECK_THROWS_AS(simplify_to_base_domain(test::cube(), o), OptionError);
+  std::atomic<bool> cancel{true};
+  const PolyMesh m = catmull_clark_split(catmull_clark_split(catmull_clark_split(test::cube())));
+  CHECK_THROWS_AS(simplify_to_base_domain(m, {}, {}, &cancel), CancelledError);
+}
+
+TEST_CASE("simplify: results are deterministic", "[simplify]") {
+  const PolyMesh m = load_split("decimated-knight.off");
+  const SimplifyResult a = simplify_to_base_domain(m), b = simplify_to_base_domain(m);
+  CHECK(a.base.corner_vertex == b.base.corner_vertex);
+  CHECK(a.base.positions == b.base.positions);
+}
