@@ -13,11 +13,17 @@
 #include <string>
 #include <vector>
 
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include "qmap/io/read_mesh.h"
 #include "qmap/io/write_mesh.h"
 #include "qmap/mesh_repair.h"
 #include "qmap/metrics.h"
 #include "qmap/quad_split.h"
+#include "qmap/quad_quality.h"
+#include "qmap/simplify.h"
 #include "qmap/topology.h"
 
 namespace {
@@ -99,6 +105,56 @@ int main(int argc, char** argv) {
       std::printf("%-22s %8zu %8zu %6zu %6zu %6ld %7zu %8zu %8.4f\n", name, topo.vertices,
                   topo.faces, topo.components, topo.boundary_loops, topo.genus, rep.total(),
                   qmap::catmull_clark_split(mesh).num_faces(), t);
+    }
+    // Simplification to the coarsest domain (issue 3): each model in a child
+    // process, so that its peak memory (max RSS, from wait4) is its own.
+    std::printf("\nsimplify to the coarsest domain (keyframes kept; peak = max RSS of a process "
+                "that reads, splits and simplifies)\n");
+    std::printf("%-22s %8s %6s %6s %6s %9s %8s %8s\n", "model", "quads", "base", "extra",
+                "keyfr", "seconds", "peak_MB", "inverted");
+    std::fflush(stdout);
+    for (const char* name : models) {
+      int fds[2];
+      if (pipe(fds) != 0) throw std::runtime_error("pipe failed");
+      const pid_t pid = fork();
+      if (pid == 0) {
+        close(fds[0]);
+        char line[256];
+        try {
+          qmap::PolyMesh mesh = qmap::read_mesh_file(data + "/" + name).mesh;
+          qmap::repair_mesh(mesh);
+          const qmap::PolyMesh quads = qmap::catmull_clark_split(mesh);
+          const auto t0 = std::chrono::steady_clock::now();
+          const qmap::SimplifyResult r = qmap::simplify_to_base_domain(quads);
+          const double t =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          std::snprintf(line, sizeof line, "%8zu %6zu %6zu %6zu %9.3f", r.input_quads,
+                        r.base_quads, r.extraordinary, r.keyframes.size(), t);
+          std::string out = line;
+          std::snprintf(line, sizeof line, " %zu", qmap::mesh_quality(r.base).inverted);
+          out += line;
+          if (write(fds[1], out.data(), out.size()) < 0) _exit(3);
+          _exit(0);
+        } catch (const std::exception& e) {
+          std::snprintf(line, sizeof line, "failed: %s", e.what());
+          if (write(fds[1], line, std::strlen(line)) < 0) _exit(3);
+          _exit(1);
+        }
+      }
+      close(fds[1]);
+      std::string got;
+      char buf[256];
+      for (ssize_t n; (n = read(fds[0], buf, sizeof buf)) > 0;) got.append(buf, std::size_t(n));
+      close(fds[0]);
+      int status = 0;
+      struct rusage ru {};
+      wait4(pid, &status, 0, &ru);
+      // Split off the trailing inverted count to print peak memory before it.
+      const auto sp = got.rfind(' ');
+      std::printf("%-22s %s %8.1f %8s\n", name, got.substr(0, sp).c_str(),
+                  double(ru.ru_maxrss) / 1024.0,
+                  sp == std::string::npos ? "" : got.substr(sp + 1).c_str());
+      std::fflush(stdout);
     }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "qmap_bench: %s\n", e.what());
