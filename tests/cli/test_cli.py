@@ -112,6 +112,39 @@ class CliTest(unittest.TestCase):
         self.assertLess(m["hausdorff_over_diag"], 1e-6)
         self.assertGreater(m["scaled_jacobian"]["min"], 0)
 
+    def test_simplify(self):
+        model = os.path.join(DATA, "decimated-knight.off")
+        base = self.path("base.obj")
+        kf = self.path("kf")
+        r = run("simplify", model, "-o", base, "--keyframes-dir", kf)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        summary = json.loads(r.stdout)
+        self.assertEqual(summary["input_quads"], 3000)
+        self.assertLess(summary["base_quads"], 300)
+        self.assertEqual(summary["keyframes"]["count"], len(os.listdir(kf)))
+        self.assertEqual(summary["keyframes"]["quads"][0], 3000)
+        self.assertEqual(summary["keyframes"]["quads"][-1], summary["base_quads"])
+        r = run("info", base, "--json")
+        info = json.loads(r.stdout)
+        self.assertEqual(info["faces_by_size"], {"4": summary["base_quads"]})
+        self.assertEqual(info["genus"], 0)
+        r = run("simplify", model, "-o", base, "--base-quads", "2000")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        summary = json.loads(r.stdout)
+        self.assertTrue(summary["target_reached"])
+        self.assertLessEqual(summary["base_quads"], 2000)
+
+    def test_simplify_bad_options(self):
+        model = os.path.join(DATA, "decimated-knight.off")
+        base = self.path("base.obj")
+        for args, needle in [(("--base-quads", "abc"), "--base-quads"),
+                             (("--base-quads", "5", "--max-extraordinary", "5"), "not both"),
+                             (("--feature-angle", "40"), "feature_angle"),
+                             (("--keyframe-distance", "-1"), "keyframe_distance")]:
+            r = run("simplify", model, "-o", base, *args)
+            self.assertEqual(r.returncode, 2, (args, r.stderr))
+            self.assertIn(needle, r.stderr)
+
 
 if __name__ == "__main__":
     unittest.main(verbosity=2)
