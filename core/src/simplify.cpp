@@ -164,22 +164,13 @@ class Simplifier {
     // barycentrically at projected points (smooth across edges and corners,
     // where a triangle normal would be an arbitrary pick).
     surface_normals_ = nrm_;
+    boundary_.assign(pos_.size(), 0);
+    irregular_.assign(pos_.size(), 0);
     for (std::size_t v = 0; v < pos_.size(); ++v) {
       if (vq_[v].empty()) {
         valive_[v] = 0;
         continue;
       }
-      const FanShape s = shape(Index(v));
-      boundary_.push_back(s.boundary);
-      irregular_.push_back(is_irregular(s));
-      extraordinary_ += irregular_.back();
-    }
-    boundary_.resize(pos_.size());
-    irregular_.resize(pos_.size());
-    // boundary_ / irregular_ were pushed only for used vertices; recompute by index.
-    extraordinary_ = 0;
-    for (std::size_t v = 0; v < pos_.size(); ++v) {
-      if (!valive_[v]) continue;
       const FanShape s = shape(Index(v));
       boundary_[v] = s.boundary;
       irregular_[v] = is_irregular(s);
@@ -725,13 +716,18 @@ class Simplifier {
     return false;
   }
 
-  void improve_valences_around(Index centre) {
+  // ring_ = the centre and every vertex sharing a quad with it, sorted.
+  void collect_ring(Index centre) {
     ring_.clear();
     ring_.push_back(centre);
     for (Index q : vq_[centre])
       for (Index v : quads_[q]) ring_.push_back(v);
     std::sort(ring_.begin(), ring_.end());
     ring_.erase(std::unique(ring_.begin(), ring_.end()), ring_.end());
+  }
+
+  void improve_valences_around(Index centre) {
+    collect_ring(centre);
     const std::vector<Index> ring = ring_;
     for (Index v : ring) {
       if (!valive_[v] || !irregular_[v]) continue;
@@ -752,12 +748,7 @@ class Simplifier {
   // domain's quads well shaped), reprojected onto the surface; a move is kept
   // only if no quad around the vertex gets worse than the floor.
   void smooth_around(Index centre) {
-    ring_.clear();
-    ring_.push_back(centre);
-    for (Index q : vq_[centre])
-      for (Index v : quads_[q]) ring_.push_back(v);
-    std::sort(ring_.begin(), ring_.end());
-    ring_.erase(std::unique(ring_.begin(), ring_.end()), ring_.end());
+    collect_ring(centre);
     for (Index v : ring_) {
       if (!valive_[v] || boundary_[v] || vq_[v].empty()) continue;
       Vec3 target;

@@ -184,6 +184,16 @@ inline void append_number(std::string& out, std::uint32_t value) {
   append_number(out, static_cast<std::uint64_t>(value));
 }
 
+// "x y z\n" with shortest round-trip numbers (OBJ, OFF and ASCII STL lines).
+inline void append_point_line(std::string& out, const Vec3& p) {
+  append_number(out, p.x);
+  out += ' ';
+  append_number(out, p.y);
+  out += ' ';
+  append_number(out, p.z);
+  out += '\n';
+}
+
 // Checks that the faces of a mesh to be written index existing vertices and
 // uvs (writers must not emit files our readers reject).
 void check_mesh_for_writing(const PolyMesh& mesh);

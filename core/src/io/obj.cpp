@@ -245,12 +245,7 @@ std::string write_obj(const PolyMesh& mesh, const WriteOptions&) {
   out += "# qmap\n";
   for (const Vec3& p : mesh.positions) {
     out += "v ";
-    append_number(out, p.x);
-    out += ' ';
-    append_number(out, p.y);
-    out += ' ';
-    append_number(out, p.z);
-    out += '\n';
+    append_point_line(out, p);
   }
   const bool uv = mesh.has_uvs();
   if (uv) {

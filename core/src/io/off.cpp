@@ -166,12 +166,7 @@ std::string write_off(const PolyMesh& mesh, const WriteOptions&) {
   append_number(out, static_cast<std::uint64_t>(mesh.num_faces()));
   out += " 0\n";
   for (const Vec3& p : mesh.positions) {
-    append_number(out, p.x);
-    out += ' ';
-    append_number(out, p.y);
-    out += ' ';
-    append_number(out, p.z);
-    out += '\n';
+    append_point_line(out, p);
   }
   for (std::size_t f = 0; f < mesh.num_faces(); ++f) {
     append_number(out, mesh.face_size(f));

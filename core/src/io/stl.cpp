@@ -283,14 +283,7 @@ std::string write_stl(const PolyMesh& mesh, const WriteOptions& options) {
   } else {
     out.reserve(32 + triangles * 260);
     out += "solid qmap\n";
-    const auto put_vec = [&](const Vec3& p) {
-      append_number(out, p.x);
-      out += ' ';
-      append_number(out, p.y);
-      out += ' ';
-      append_number(out, p.z);
-      out += '\n';
-    };
+    const auto put_vec = [&](const Vec3& p) { append_point_line(out, p); };
     each_triangle([&](const Vec3& n, const Vec3& a, const Vec3& b, const Vec3& c) {
       out += "facet normal ";
       put_vec(n);
