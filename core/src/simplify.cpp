@@ -206,11 +206,7 @@ class Simplifier {
   void run(const ProgressFn& progress, std::string& stop_reason, bool& target_reached) {
     const std::size_t start = alive_quads_;
     const bool has_target = opt_.base_quads > 0 || opt_.max_extraordinary >= 0;
-    auto reached = [&] {
-      return (opt_.base_quads > 0 && alive_quads_ <= opt_.base_quads) ||
-             (opt_.max_extraordinary >= 0 &&
-              extraordinary_ <= std::size_t(opt_.max_extraordinary));
-    };
+    auto reached = [&] { return target_met(); };
     std::size_t ops = 0;
     check_cancel(cancel_);
     if (opt_.keep_keyframes) start_keyframe();
@@ -220,7 +216,7 @@ class Simplifier {
       if (heap_.empty()) {
         // Smoothing and rotations change the neighbourhoods of operations
         // that failed before: try everything again while that still helps.
-        if (applied_since_refill == 0) break;
+        if (applied_since_refill == 0 && !try_polychords()) break;
         applied_since_refill = 0;
         for (std::size_t q = 0; q < quads_.size(); ++q) push_quad(Index(q));
         continue;
@@ -326,7 +322,7 @@ class Simplifier {
   }
 
   // Checks every guarantee on the proposal's result.
-  bool valid(const Proposal& p, bool doublet = false, bool allow_doublets = false) {
+  bool valid(const Proposal& p, bool relaxed = false, bool allow_doublets = false) {
     // Vertices whose fans change.
     touched_.clear();
     for (Index q : p.removed)
@@ -364,9 +360,10 @@ class Simplifier {
     // what it replaces.
     double old_min = 1.0;
     for (Index q : p.removed) old_min = std::min(old_min, current_quality(q));
-    // A doublet is always worth removing: its result need only be unfolded.
+    // Doublet removals and polychord collapses (tried only when nothing else
+    // applies) need only leave unfolded quads; smoothing then improves them.
     const double floor =
-        doublet ? 1e-3 : std::min(opt_.min_quality, std::max(old_min, 1e-3));
+        relaxed ? 1e-3 : std::min(opt_.min_quality, std::max(old_min, 1e-3));
     for (const Quad& q : p.added)
       if (proposed_quality(p, q) < floor) return false;
     // Quads that stay but have a moved corner.
@@ -474,6 +471,183 @@ class Simplifier {
   // Diagonal collapse (quad-mesh simplification's "quad collapse"): merge the
   // two corners of a diagonal, removing the quad; then remove the doublets it
   // leaves at the other two corners.
+  bool target_met() const {
+    return (opt_.base_quads > 0 && alive_quads_ <= opt_.base_quads) ||
+           (opt_.max_extraordinary >= 0 && extraordinary_ <= std::size_t(opt_.max_extraordinary));
+  }
+
+  // --- Polychord collapse ------------------------------------------------
+  // The quad across the edge (q[i] -> q[i+1]) of quad q, and the index of the
+  // same edge in it; kInvalidIndex on the boundary.
+  Index across(Index q, int i, int& j) const {
+    const Index u = quads_[q][i], w = quads_[q][(i + 1) % 4];
+    for (Index r : vq_[u]) {
+      if (r == q) continue;
+      const Quad& R = quads_[r];
+      for (int k = 0; k < 4; ++k)
+        if (R[k] == w && R[(k + 1) % 4] == u) {
+          j = k;
+          return r;
+        }
+    }
+    return kInvalidIndex;
+  }
+
+  struct Polychord {
+    std::vector<Index> quads;
+    std::vector<std::pair<Index, Index>> edges;  // transverse edges, in order
+    bool closed = false;
+    double cost = 0;
+  };
+
+  // The polychord through the transverse edge i of quad q. Returns false for
+  // a self-intersecting one (a quad crossed twice).
+  bool trace_polychord(Index q, int i, Polychord& pc) const {
+    pc = {};
+    // Walk backward first to find one end (or the whole ring).
+    Index cq = q;
+    int ci = i;
+    for (std::size_t steps = 0;; ++steps) {
+      int j = 0;
+      const Index r = across(cq, ci, j);
+      if (r == kInvalidIndex) break;  // cq's edge ci is on the boundary: an end
+      // In r the shared edge is j; the strip continues through r's opposite edge.
+      cq = r;
+      ci = (j + 2) % 4;
+      if (cq == q && ci == i) {
+        pc.closed = true;
+        break;
+      }
+      if (steps > quads_.size()) return false;
+    }
+    // Now walk forward from (cq, ci): record edge ci, cross to the opposite edge.
+    const Index start_q = cq;
+    const int start_i = ci;
+    for (;;) {
+      const Quad& Q = quads_[cq];
+      if (std::find(pc.quads.begin(), pc.quads.end(), cq) != pc.quads.end()) {
+        if (pc.closed && cq == start_q) break;
+        return false;  // crosses itself
+      }
+      pc.quads.push_back(cq);
+      pc.edges.push_back({Q[ci], Q[(ci + 1) % 4]});
+      const int oi = (ci + 2) % 4;
+      int j = 0;
+      const Index r = across(cq, oi, j);
+      if (r == kInvalidIndex) {
+        pc.edges.push_back({Q[oi], Q[(oi + 1) % 4]});
+        break;
+      }
+      cq = r;
+      ci = j;
+      if (pc.closed && cq == start_q && ci == start_i) break;
+      if (pc.quads.size() > quads_.size()) return false;
+    }
+    double len = 0;
+    for (const auto& [x, y] : pc.edges) len += norm(pos_[x] - pos_[y]);
+    pc.cost = len / double(pc.edges.size());
+    return true;
+  }
+
+  // Collapses a polychord: every transverse edge (x, y) merges into one
+  // vertex and the strip's quads disappear.
+  bool try_collapse_polychord(const Polychord& pc) {
+    Proposal& p = proposal_;
+    p.clear();
+    // Each vertex may be in one pair only (else merges would chain).
+    std::vector<Index> seen;
+    for (const auto& [x, y] : pc.edges) {
+      seen.push_back(x);
+      seen.push_back(y);
+    }
+    std::sort(seen.begin(), seen.end());
+    if (std::adjacent_find(seen.begin(), seen.end()) != seen.end()) return false;
+    std::unordered_map<Index, Index> survivor;
+    for (std::size_t k = 0; k < pc.edges.size(); ++k) {
+      auto [x, y] = pc.edges[k];
+      const bool end_edge = !pc.closed && (k == 0 || k + 1 == pc.edges.size());
+      if (boundary_[x] && boundary_[y] && !end_edge) return false;  // would pinch
+      if (boundary_[y] && !boundary_[x]) std::swap(x, y);
+      survivor[y] = x;
+      p.dead.push_back(y);
+      p.merged.push_back({y, x});
+      p.moved.push_back(x);
+      if (boundary_[x]) {
+        p.moved_pos.push_back(pos_[x]);
+        p.moved_normal.push_back(nrm_[x]);
+      } else {
+        Vec3 mx, mn;
+        project((pos_[x] + pos_[y]) * 0.5, mx, mn);
+        p.moved_pos.push_back(mx);
+        p.moved_normal.push_back(mn);
+      }
+    }
+    p.removed = pc.quads;
+    std::vector<Index> rewrite;
+    for (const auto& [dead, surv] : p.merged)
+      for (Index q : vq_[dead]) rewrite.push_back(q);
+    std::sort(rewrite.begin(), rewrite.end());
+    rewrite.erase(std::unique(rewrite.begin(), rewrite.end()), rewrite.end());
+    for (Index q : rewrite) {
+      if (std::find(pc.quads.begin(), pc.quads.end(), q) != pc.quads.end()) continue;
+      Quad nq = quads_[q];
+      for (Index& v : nq) {
+        const auto it = survivor.find(v);
+        if (it != survivor.end()) v = it->second;
+      }
+      p.removed.push_back(q);
+      p.added.push_back(nq);
+    }
+    if (!valid(p, true)) return false;
+    apply(p, &rotate_log_);
+    rehost(rotate_log_.removed_ids, rotate_log_.added_ids);
+    ++stats_.polychords;
+    for (const auto& [dead, surv] : p.merged) smooth_around(surv);
+    return true;
+  }
+
+  // One round: every polychord, narrowest first; each is traced again when
+  // its turn comes (earlier collapses change the strips). True if any collapsed.
+  bool try_polychords() {
+    std::vector<std::uint8_t> seen(quads_.size() * 4, 0);
+    std::vector<std::pair<double, std::pair<Index, int>>> order;
+    Polychord pc;
+    for (std::size_t q = 0; q < quads_.size(); ++q) {
+      if (!qalive_[q]) continue;
+      for (int i = 0; i < 2; ++i) {
+        if (seen[q * 4 + i]) continue;
+        if (!trace_polychord(Index(q), i, pc)) {
+          seen[q * 4 + i] = 1;
+          continue;
+        }
+        // Mark both parities of each strip quad's transverse edges as seen.
+        for (Index s : pc.quads)
+          for (int k = 0; k < 4; ++k) {
+            const Quad& S = quads_[s];
+            for (const auto& [x, y] : pc.edges)
+              if (S[k] == x && S[(k + 1) % 4] == y) {
+                seen[s * 4 + (k % 2)] = 1;
+              }
+          }
+        seen[q * 4 + i] = 1;
+        order.push_back({pc.cost, {Index(q), i}});
+      }
+    }
+    std::sort(order.begin(), order.end());
+    bool any = false;
+    for (const auto& [cost, start] : order) {
+      check_cancel(cancel_);
+      if (target_met()) break;
+      if (!qalive_[start.first]) continue;
+      if (!trace_polychord(start.first, start.second, pc)) continue;
+      if (try_collapse_polychord(pc)) {
+        maybe_commit_keyframe();
+        any = true;
+      }
+    }
+    return any;
+  }
+
   bool try_collapse(Index q, std::uint8_t d) {
     const Quad Q = quads_[q];
     Index a = Q[d], c = Q[d + 2];
@@ -592,41 +766,61 @@ class Simplifier {
     }
   }
 
+  // Closest point of x on the four-triangle split of quad q; squared distance
+  // and the quad's normal.
+  double host_distance(const Vec3& x, Index q, Vec3& normal) const {
+    const Quad& Q = quads_[q];
+    const Vec3 c = (pos_[Q[0]] + pos_[Q[1]] + pos_[Q[2]] + pos_[Q[3]]) * 0.25;
+    double best = HUGE_VAL;
+    for (int i = 0; i < 4; ++i)
+      best = std::min(best,
+                      closest_point_on_triangle(x, pos_[Q[i]], pos_[Q[(i + 1) % 4]], c).sq_distance);
+    normal = cross((pos_[Q[1]] - pos_[Q[0]]) + (pos_[Q[2]] - pos_[Q[3]]),
+                   (pos_[Q[2]] - pos_[Q[1]]) + (pos_[Q[3]] - pos_[Q[0]]));
+    return best;
+  }
+
   void rehost(const std::vector<Index>& removed, const std::vector<Index>& added) {
     if (!opt_.keep_keyframes) return;
     if (host_.size() < quads_.size()) host_.resize(quads_.size());
     targets_.clear();
-    // Candidate hosts: the new quads and the quads around them (a point near
-    // the edge of the changed region may now be closest to a neighbour).
     for (Index q : added)
-      if (qalive_[q])
-        for (Index v : quads_[q])
-          for (Index n : vq_[v]) targets_.push_back(n);
-    std::sort(targets_.begin(), targets_.end());
-    targets_.erase(std::unique(targets_.begin(), targets_.end()), targets_.end());
+      if (qalive_[q]) targets_.push_back(q);
     if (targets_.empty()) return;
+    ring_targets_.clear();
     const double limit2 = std::pow(opt_.keyframe_distance * diag_, 2);
     for (Index r : removed) {
       if (qalive_[r]) continue;
       for (Index k : host_[r]) {
         const Vec3& x = kf_pos_[k];
+        auto best_of = [&](const std::vector<Index>& cands, double& best, Index& best_q,
+                           Vec3& best_n) {
+          for (Index q : cands) {
+            Vec3 n;
+            const double d = host_distance(x, q, n);
+            if (d < best) {
+              best = d;
+              best_q = q;
+              best_n = n;
+            }
+          }
+        };
         double best = HUGE_VAL;
         Index best_q = targets_[0];
         Vec3 best_n;
-        for (Index q : targets_) {
-          const Quad& Q = quads_[q];
-          const Vec3 c = (pos_[Q[0]] + pos_[Q[1]] + pos_[Q[2]] + pos_[Q[3]]) * 0.25;
-          for (int i = 0; i < 4; ++i) {
-            const Vec3& a = pos_[Q[i]];
-            const Vec3& b = pos_[Q[(i + 1) % 4]];
-            const TrianglePoint t = closest_point_on_triangle(x, a, b, c);
-            if (t.sq_distance < best) {
-              best = t.sq_distance;
-              best_q = q;
-              best_n = cross((pos_[Q[1]] - pos_[Q[0]]) + (pos_[Q[2]] - pos_[Q[3]]),
-                             (pos_[Q[2]] - pos_[Q[1]]) + (pos_[Q[3]] - pos_[Q[0]]));
-            }
+        best_of(targets_, best, best_q, best_n);
+        // A point near the rim of the changed region may now be closest to a
+        // neighbouring quad: look there only when the new quads fail the test.
+        if (best > limit2 || dot(best_n, kf_nrm_[k]) < 0) {
+          if (ring_targets_.empty()) {
+            for (Index q : targets_)
+              for (Index v : quads_[q])
+                for (Index n : vq_[v]) ring_targets_.push_back(n);
+            std::sort(ring_targets_.begin(), ring_targets_.end());
+            ring_targets_.erase(std::unique(ring_targets_.begin(), ring_targets_.end()),
+                                ring_targets_.end());
           }
+          best_of(ring_targets_, best, best_q, best_n);
         }
         host_[best_q].push_back(k);
         if (best > limit2) {
@@ -797,7 +991,7 @@ class Simplifier {
   SimplifyStats stats_;
   Proposal proposal_;
   Applied collapse_log_, doublet_log_[2], rotate_log_;
-  std::vector<Index> group_removed_, group_added_, targets_;
+  std::vector<Index> group_removed_, group_added_, targets_, ring_targets_;
   // Keyframes: committed meshes, and the points of the last one.
   std::vector<PolyMesh> keyframes_;
   std::vector<Vec3> kf_pos_, kf_nrm_;

@@ -1,8 +1,10 @@
 #pragma once
 // Quad-only simplification to a coarse base domain with the keyframe stack of
 // sections 3.1 and 3.2 of the paper (Daniels, Silva, Cohen 2009), using the
-// local deletion operators of quad-mesh simplification (Daniels et al. 2008;
-// Tarini et al. 2010): diagonal collapse, doublet removal and edge rotation.
+// deletion operators of quad-mesh simplification (Daniels et al. 2008; Tarini
+// et al. 2010): diagonal collapse, doublet removal and edge rotation, and the
+// global polychord collapse when no local operation applies (it is also what
+// shortens boundary loops: diagonal collapses never remove a boundary vertex).
 //
 // Guarantees after every operation (PIPELINE.md, stage "simplify"): quad-only,
 // manifold, no degenerate quad, consistent orientation; genus, boundary loops
@@ -46,6 +48,7 @@ struct SimplifyStats {
   std::size_t collapses = 0;
   std::size_t doublets = 0;
   std::size_t rotations = 0;
+  std::size_t polychords = 0;  // polychord collapses
   std::size_t rejected = 0;  // operations refused by a topology or geometry check
   std::size_t smoothing_moves = 0;
   std::size_t keyframes_by_distance = 0;  // committed: farther than d from the last
