@@ -19,4 +19,7 @@ mkdir -p "$out"
 "$qmap" convert "$out/bunny-split.obj" -o "$out/bunny-split.drc"
 "$qmap" metrics "$model" "$out/bunny-split.drc" -o "$out/bunny-split-metrics.json"
 cat "$out/bunny-split-metrics.json"
+# The base domain of section 3.1 (simplification is in progress: issue 3).
+"$qmap" simplify "$root/tests/data/spot.obj" -o "$out/spot-base.obj" > "$out/spot-base.json"
+cat "$out/spot-base.json"
 echo "qmap: results in $out (open bunny-split.obj in Blender or MeshLab)" >&2
