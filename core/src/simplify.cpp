@@ -598,7 +598,15 @@ class Simplifier {
       p.removed.push_back(q);
       p.added.push_back(nq);
     }
-    if (!valid(p, true)) return false;
+    if (!valid(p, true)) {
+      // Second try: every pair merges onto its survivor's position (the
+      // strip folds onto one side instead of its middle).
+      for (std::size_t i = 0; i < p.moved.size(); ++i) {
+        p.moved_pos[i] = pos_[p.moved[i]];
+        p.moved_normal[i] = nrm_[p.moved[i]];
+      }
+      if (!valid(p, true)) return false;
+    }
     apply(p, &rotate_log_);
     rehost(rotate_log_.removed_ids, rotate_log_.added_ids);
     ++stats_.polychords;
