@@ -210,6 +210,7 @@ class Simplifier {
     std::size_t ops = 0;
     check_cancel(cancel_);
     if (opt_.keep_keyframes) start_keyframe();
+    next_boundary_check_ = alive_quads_ - alive_quads_ / 20;
     for (std::size_t q = 0; q < quads_.size(); ++q) push_quad(Index(q));
     std::size_t applied_since_refill = 0;
     while (!reached()) {
@@ -232,6 +233,12 @@ class Simplifier {
       if (try_collapse(e.quad, e.diagonal) || try_collapse(e.quad, e.diagonal ^ 1)) {
         ++applied_since_refill;
         maybe_commit_keyframe();
+        // Diagonal collapses coarsen the interior only: every time the mesh
+        // has lost another 5% of its quads, let the boundary catch up.
+        if (alive_quads_ < next_boundary_check_) {
+          next_boundary_check_ = alive_quads_ - alive_quads_ / 20;
+          balance_boundary();
+        }
       } else {
         ++stats_.rejected;
       }
@@ -612,6 +619,49 @@ class Simplifier {
     ++stats_.polychords;
     for (const auto& [dead, surv] : p.merged) smooth_around(surv);
     return true;
+  }
+
+  // Boundary loops keep every vertex under diagonal collapses. When their
+  // edges have become much shorter than the interior's, collapse polychords
+  // that start on a boundary edge (each removes one vertex from each end),
+  // shortest boundary edge first, until the two scales match again.
+  void balance_boundary() {
+    double interior = 0, boundary = 0;
+    std::size_t ni = 0;
+    std::vector<std::pair<double, std::pair<Index, int>>> starts;
+    for (std::size_t q = 0; q < quads_.size(); ++q) {
+      if (!qalive_[q]) continue;
+      const Quad& Q = quads_[q];
+      for (int i = 0; i < 4; ++i) {
+        const double len = norm(pos_[Q[i]] - pos_[Q[(i + 1) % 4]]);
+        int j = 0;
+        if (boundary_[Q[i]] && boundary_[Q[(i + 1) % 4]] && across(Index(q), i, j) == kInvalidIndex) {
+          boundary += len;
+          starts.push_back({len, {Index(q), i}});
+        } else {
+          interior += len;
+          ++ni;
+        }
+      }
+    }
+    if (starts.empty() || ni == 0) return;
+    const double mean_b = boundary / double(starts.size()), mean_i = interior / double(ni);
+    if (mean_b > 0.5 * mean_i) return;
+    std::sort(starts.begin(), starts.end());
+    // Each collapse shortens a loop by 2 edges; aim at the interior's scale.
+    std::size_t budget = std::size_t(double(starts.size()) * (1.0 - mean_b / mean_i) / 2.0);
+    Polychord pc;
+    for (const auto& [len, start] : starts) {
+      if (budget == 0 || target_met()) break;
+      check_cancel(cancel_);
+      if (!qalive_[start.first]) continue;
+      if (!trace_polychord(start.first, start.second, pc)) continue;
+      if (pc.quads.size() > 64) continue;  // keep each step local
+      if (try_collapse_polychord(pc)) {
+        maybe_commit_keyframe();
+        --budget;
+      }
+    }
   }
 
   // One round: every polychord, narrowest first; each is traced again when
@@ -995,6 +1045,7 @@ class Simplifier {
   std::vector<std::uint8_t> qalive_;
   std::vector<std::uint32_t> qversion_;
   std::size_t alive_quads_ = 0, extraordinary_ = 0;
+  std::size_t next_boundary_check_ = 0;
   std::priority_queue<HeapEntry> heap_;
   SimplifyStats stats_;
   Proposal proposal_;

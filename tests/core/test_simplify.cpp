@@ -127,3 +127,17 @@ TEST_CASE("simplify: results are deterministic", "[simplify]") {
   CHECK(a.base.corner_vertex == b.base.corner_vertex);
   CHECK(a.base.positions == b.base.positions);
 }
+
+TEST_CASE("simplify: every shipped model keeps every guarantee", "[simplify][slow]") {
+  for (const char* name : {"stanford-bunny.obj", "fertility.off", "3holes.off", "fandisk.obj",
+                           "camelhead.off", "cow.obj", "spot.obj", "horse_quad.obj",
+                           "suzanne.obj", "decimated-knight.off"}) {
+    INFO(name);
+    const PolyMesh m = load_split(name);
+    SimplifyOptions o;
+    o.keep_keyframes = false;
+    const SimplifyResult r = simplify_to_base_domain(m, o);
+    check_guarantees(m, r.base);
+    CHECK(r.base_quads < m.num_faces() / 20);
+  }
+}
