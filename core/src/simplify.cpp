@@ -98,7 +98,9 @@ FanShape fan_shape(Index v, const std::vector<const Quad*>& qs) {
 // Corner quality of a quad against a reference normal: the scaled Jacobian
 // with the surface normal in place of the quad's own (so a quad folded over
 // the surface scores negative even when it is planar and convex).
-double quad_quality(const Vec3 (&p)[4], const Vec3& n) {
+// With `corners_against_surface` false, only the quad as a whole must face
+// the surface's way; its corners are judged against its own normal.
+double quad_quality(const Vec3 (&p)[4], const Vec3& n, bool corners_against_surface = true) {
   // Also against the quad's own normal (Knupp's definition, which the
   // metrics report): a quad must be good in both senses.
   const Vec3 own = normalized(cross((p[1] - p[0]) + (p[2] - p[3]), (p[2] - p[1]) + (p[3] - p[0])));
@@ -110,7 +112,7 @@ double quad_quality(const Vec3 (&p)[4], const Vec3& n) {
     const double l = norm(in) * norm(out);
     if (!(l > 0)) return -1.0;
     const Vec3 c = cross(in, out);
-    worst = std::min({worst, dot(c, n) / l, dot(c, own) / l});
+    worst = std::min({worst, corners_against_surface ? dot(c, n) / l : 1.0, dot(c, own) / l});
   }
   return worst;
 }
@@ -211,13 +213,24 @@ class Simplifier {
     check_cancel(cancel_);
     if (opt_.keep_keyframes) start_keyframe();
     next_boundary_check_ = alive_quads_ - alive_quads_ / 20;
+    min_quality_ = opt_.min_quality;
     for (std::size_t q = 0; q < quads_.size(); ++q) push_quad(Index(q));
     std::size_t applied_since_refill = 0;
     while (!reached()) {
       if (heap_.empty()) {
         // Smoothing and rotations change the neighbourhoods of operations
         // that failed before: try everything again while that still helps.
-        if (applied_since_refill == 0 && !try_polychords()) break;
+        if (applied_since_refill == 0 && !try_polychords()) {
+          // Last phase: accept any unfolded quad. Coarse domains of curved
+          // or thin shapes need it; the floor kept the fine levels well shaped.
+          if (min_quality_ > 1e-3) {
+            min_quality_ = 1e-3;
+          } else if (corners_against_surface_) {
+            corners_against_surface_ = false;
+          } else {
+            break;
+          }
+        }
         applied_since_refill = 0;
         for (std::size_t q = 0; q < quads_.size(); ++q) push_quad(Index(q));
         continue;
@@ -237,6 +250,7 @@ class Simplifier {
         // has lost another 5% of its quads, let the boundary catch up.
         if (alive_quads_ < next_boundary_check_) {
           next_boundary_check_ = alive_quads_ - alive_quads_ / 20;
+    min_quality_ = opt_.min_quality;
           balance_boundary();
         }
       } else {
@@ -314,7 +328,7 @@ class Simplifier {
     for (int i = 0; i < 4; ++i) proposed(p, q[i], x[i], n[i]);
     if (!knupp_positive(x)) return -1.0;
     const Vec3 ref = normalized(n[0] + n[1] + n[2] + n[3]);
-    return quad_quality(x, ref);
+    return quad_quality(x, ref, corners_against_surface_);
   }
 
   double current_quality(Index q) const {
@@ -325,7 +339,7 @@ class Simplifier {
       ref += nrm_[quads_[q][i]];
     }
     if (!knupp_positive(x)) return -1.0;
-    return quad_quality(x, normalized(ref));
+    return quad_quality(x, normalized(ref), corners_against_surface_);
   }
 
   // Checks every guarantee on the proposal's result.
@@ -370,7 +384,7 @@ class Simplifier {
     // Doublet removals and polychord collapses (tried only when nothing else
     // applies) need only leave unfolded quads; smoothing then improves them.
     const double floor =
-        relaxed ? 1e-3 : std::min(opt_.min_quality, std::max(old_min, 1e-3));
+        relaxed ? 1e-3 : std::min(min_quality_, std::max(old_min, 1e-3));
     for (const Quad& q : p.added)
       if (proposed_quality(p, q) < floor) return false;
     // Quads that stay but have a moved corner.
@@ -1021,7 +1035,7 @@ class Simplifier {
       bool keep = true;
       for (std::size_t i = 0; i < vq_[v].size() && keep; ++i) {
         const double after = current_quality(vq_[v][i]);
-        keep = after > -1.0 && after >= std::min(before_[i], opt_.min_quality);
+        keep = after > -1.0 && after >= std::min(before_[i], min_quality_);
       }
       if (!keep) {
         pos_[v] = old_p;
@@ -1046,6 +1060,8 @@ class Simplifier {
   std::vector<std::uint32_t> qversion_;
   std::size_t alive_quads_ = 0, extraordinary_ = 0;
   std::size_t next_boundary_check_ = 0;
+  double min_quality_ = 0;
+  bool corners_against_surface_ = true;
   std::priority_queue<HeapEntry> heap_;
   SimplifyStats stats_;
   Proposal proposal_;
