@@ -296,10 +296,10 @@ class Simplifier {
     --alive_quads_;
   }
 
-  FanShape shape(Index v) const {
-    std::vector<const Quad*> qs;
-    for (Index q : vq_[v]) qs.push_back(&quads_[q]);
-    return fan_shape(v, qs);
+  FanShape shape(Index v) {
+    fan_buffer_.clear();
+    for (Index q : vq_[v]) fan_buffer_.push_back(&quads_[q]);
+    return fan_shape(v, fan_buffer_);
   }
 
   void push_quad(Index q) {
@@ -344,6 +344,12 @@ class Simplifier {
 
   // Checks every guarantee on the proposal's result.
   bool valid(const Proposal& p, bool relaxed = false, bool allow_doublets = false) {
+    return valid_topology(p, allow_doublets) && valid_geometry(p, relaxed);
+  }
+
+  // The topological half of valid(): depends on the quads only, not on the
+  // positions, so candidates that differ only in positions check it once.
+  bool valid_topology(const Proposal& p, bool allow_doublets) {
     // Vertices whose fans change.
     touched_.clear();
     for (Index q : p.removed)
@@ -352,7 +358,7 @@ class Simplifier {
       for (Index v : q) touched_.push_back(v);
     std::sort(touched_.begin(), touched_.end());
     touched_.erase(std::unique(touched_.begin(), touched_.end()), touched_.end());
-    std::vector<const Quad*> qs;
+    std::vector<const Quad*>& qs = fan_buffer_;
     for (Index v : touched_) {
       const bool dies = std::find(p.dead.begin(), p.dead.end(), v) != p.dead.end();
       qs.clear();
@@ -377,6 +383,10 @@ class Simplifier {
       // which removes it at once.
       if (!s.boundary && s.valence() < (allow_doublets ? 2u : 3u)) return false;
     }
+    return true;
+  }
+
+  bool valid_geometry(const Proposal& p, bool relaxed) {
     // Geometry: no quad folded over the surface, and none much worse than
     // what it replaces.
     double old_min = 1.0;
@@ -463,8 +473,11 @@ class Simplifier {
   }
 
   // Closest point on the input surface M and its normal.
-  void project(const Vec3& x, Vec3& p, Vec3& n) const {
-    const ClosestHit h = surface_.closest_point(x);
+  // `bound`: a distance within which the surface is known to lie (a smaller
+  // search radius makes the BVH query cheaper).
+  void project(const Vec3& x, Vec3& p, Vec3& n, double bound = HUGE_VAL) const {
+    ClosestHit h = surface_.closest_point(x, bound * (1 + 1e-9) + 1e-12 * diag_);
+    if (!h.found()) h = surface_.closest_point(x);
     p = h.point;
     const auto& t = surface_.triangle(h.triangle);
     n = normalized(surface_normals_[t[0]] * h.barycentric[0] +
@@ -751,15 +764,18 @@ class Simplifier {
       cand[ncand++] = pos_[a];
       cand[ncand++] = pos_[c];
     }
+    if (!valid_topology(p, true)) return false;
     bool ok = false;
     for (int i = 0; i < ncand && !ok; ++i) {
       if (boundary_[a]) {
         p.moved_pos[0] = pos_[a];
         p.moved_normal[0] = nrm_[a];
       } else {
-        project(cand[i], p.moved_pos[0], p.moved_normal[0]);
+        // The midpoint is within half the diagonal of the surface (a is on it).
+        project(cand[i], p.moved_pos[0], p.moved_normal[0],
+                i == 0 ? 0.5 * norm(pos_[a] - pos_[c]) : HUGE_VAL);
       }
-      ok = valid(p, false, true);
+      ok = valid_geometry(p, false);
     }
     if (!ok) return false;
     apply(p, &collapse_log_);
@@ -1029,7 +1045,7 @@ class Simplifier {
       before_.clear();
       for (Index q : vq_[v]) before_.push_back(current_quality(q));
       const Vec3 old_p = pos_[v], old_n = nrm_[v];
-      project(old_p + delta * 0.5, pos_[v], nrm_[v]);
+      project(old_p + delta * 0.5, pos_[v], nrm_[v], 0.5 * norm(delta));
       // Kept only if no quad around v ends folded or below min(its own
       // quality before, the floor).
       bool keep = true;
@@ -1074,6 +1090,7 @@ class Simplifier {
   bool keyframe_due_ = false, due_to_distance_ = false;
   std::vector<Index> touched_, new_quads_, ring_;
   std::vector<double> before_;
+  std::vector<const Quad*> fan_buffer_;
 };
 
 }  // namespace
