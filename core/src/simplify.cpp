@@ -6,6 +6,7 @@
 #include <cmath>
 #include <queue>
 #include <unordered_map>
+#include <unordered_set>
 #include <utility>
 
 #include "qmap/errors.h"
@@ -179,13 +180,25 @@ class Simplifier {
       extraordinary_ += irregular_[v];
     }
     diag_ = bounding_box(m).diagonal();
+    if (opt_.feature_angle > 0) detect_features();
+  }
+
+  std::size_t feature_edge_count() const { return input_features_; }
+  std::vector<std::array<Index, 2>> feature_edges_of(const std::vector<Index>& remap) const {
+    std::vector<std::array<Index, 2>> out;
+    for (std::uint64_t k : features_) {
+      const Index a = remap[Index(k >> 32)], b = remap[Index(k & 0xffffffffu)];
+      if (a != kInvalidIndex && b != kInvalidIndex) out.push_back({std::min(a, b), std::max(a, b)});
+    }
+    std::sort(out.begin(), out.end());
+    return out;
   }
 
   std::size_t alive_quads() const { return alive_quads_; }
   std::size_t extraordinary() const { return extraordinary_; }
   const SimplifyStats& stats() const { return stats_; }
 
-  PolyMesh snapshot() const {
+  PolyMesh snapshot(std::vector<Index>* remap_out = nullptr) const {
     PolyMesh out;
     std::vector<Index> remap(pos_.size(), kInvalidIndex);
     for (std::size_t q = 0; q < quads_.size(); ++q) {
@@ -201,6 +214,7 @@ class Simplifier {
       }
       out.add_face(f);
     }
+    if (remap_out) *remap_out = std::move(remap);
     return out;
   }
 
@@ -505,6 +519,41 @@ class Simplifier {
   // Diagonal collapse (quad-mesh simplification's "quad collapse"): merge the
   // two corners of a diagonal, removing the quad; then remove the doublets it
   // leaves at the other two corners.
+  // --- Feature curves ----------------------------------------------------
+  static std::uint64_t edge_key(Index a, Index b) {
+    if (a > b) std::swap(a, b);
+    return (std::uint64_t(a) << 32) | b;
+  }
+  bool is_feature(Index a, Index b) const {
+    return !features_.empty() && features_.count(edge_key(a, b)) > 0;
+  }
+
+  void detect_features() {
+    const double cos_limit = std::cos(opt_.feature_angle * 3.14159265358979323846 / 180.0);
+    for (std::size_t q = 0; q < quads_.size(); ++q) {
+      const Quad& Q = quads_[q];
+      const Vec3 nq = normalized(cross(pos_[Q[2]] - pos_[Q[0]], pos_[Q[3]] - pos_[Q[1]]));
+      for (int i = 0; i < 4; ++i) {
+        int j = 0;
+        const Index r = across(Index(q), i, j);
+        if (r == kInvalidIndex || r < q) continue;
+        const Quad& R = quads_[r];
+        const Vec3 nr = normalized(cross(pos_[R[2]] - pos_[R[0]], pos_[R[3]] - pos_[R[1]]));
+        if (dot(nq, nr) < cos_limit) features_.insert(edge_key(Q[i], Q[(i + 1) % 4]));
+      }
+    }
+    input_features_ = features_.size();
+    fdeg_.assign(pos_.size(), 0);
+    for (std::uint64_t k : features_) {
+      ++fdeg_[Index(k >> 32)];
+      ++fdeg_[Index(k & 0xffffffffu)];
+    }
+  }
+  // Vertices on a feature curve do not move; corners of the curve network
+  // (one or three and more feature edges) are never removed.
+  bool on_feature(Index v) const { return !fdeg_.empty() && fdeg_[v] > 0; }
+  bool feature_corner(Index v) const { return on_feature(v) && fdeg_[v] != 2; }
+
   bool target_met() const {
     return (opt_.base_quads > 0 && alive_quads_ <= opt_.base_quads) ||
            (opt_.max_extraordinary >= 0 && extraordinary_ <= std::size_t(opt_.max_extraordinary));
@@ -596,17 +645,52 @@ class Simplifier {
     }
     std::sort(seen.begin(), seen.end());
     if (std::adjacent_find(seen.begin(), seen.end()) != seen.end()) return false;
+    // Feature curves: the two longitudinal edges of a strip quad merge, so at
+    // most one of them may be a feature edge (its curve vertices survive, so
+    // the curve keeps that edge); a transverse feature edge shortens its
+    // curve, which is allowed between two plain curve vertices (the survivor
+    // stays put).
+    if (!features_.empty()) {
+      for (Index q : pc.quads) {
+        const Quad& Q = quads_[q];
+        int longitudinal = 0;
+        for (int i = 0; i < 4; ++i) {
+          const Index u = Q[i], w = Q[(i + 1) % 4];
+          if (!is_feature(u, w)) continue;
+          bool transverse = false;
+          for (const auto& [x, y] : pc.edges)
+            transverse = transverse || edge_key(x, y) == edge_key(u, w);
+          longitudinal += !transverse;
+        }
+        if (longitudinal > 1) return false;
+      }
+    }
+    feature_moves_.clear();
     std::unordered_map<Index, Index> survivor;
     for (std::size_t k = 0; k < pc.edges.size(); ++k) {
       auto [x, y] = pc.edges[k];
       const bool end_edge = !pc.closed && (k == 0 || k + 1 == pc.edges.size());
       if (boundary_[x] && boundary_[y] && !end_edge) return false;  // would pinch
       if (boundary_[y] && !boundary_[x]) std::swap(x, y);
+      if (on_feature(x) || on_feature(y)) {
+        if (is_feature(x, y)) {
+          if (feature_corner(x) && feature_corner(y)) return false;
+          if (feature_corner(y)) std::swap(x, y);
+          if (boundary_[y] && !boundary_[x]) return false;
+          feature_moves_.push_back({y, x});
+        } else {
+          if (on_feature(x) && on_feature(y)) return false;  // two curves would touch
+          if (on_feature(y)) {
+            if (boundary_[x]) return false;
+            std::swap(x, y);
+          }
+        }
+      }
       survivor[y] = x;
       p.dead.push_back(y);
       p.merged.push_back({y, x});
       p.moved.push_back(x);
-      if (boundary_[x]) {
+      if (boundary_[x] || on_feature(x)) {
         p.moved_pos.push_back(pos_[x]);
         p.moved_normal.push_back(nrm_[x]);
       } else {
@@ -643,15 +727,36 @@ class Simplifier {
     }
     apply(p, &rotate_log_);
     rehost(rotate_log_.removed_ids, rotate_log_.added_ids);
+    // The transverse feature edge (y, x) is gone; y's other feature edges now
+    // end at x.
+    for (const auto& [y, x] : feature_moves_) {
+      features_.erase(edge_key(x, y));
+      --fdeg_[x];
+      --fdeg_[y];
+      std::vector<std::uint64_t> moved;
+      for (Index q : vq_[x])
+        for (Index w : quads_[q])
+          if (w != x && features_.count(edge_key(y, w))) moved.push_back(edge_key(y, w));
+      std::sort(moved.begin(), moved.end());  // each w shows up in two quads
+      moved.erase(std::unique(moved.begin(), moved.end()), moved.end());
+      for (std::uint64_t k : moved) {
+        const Index w = Index(k >> 32) == y ? Index(k & 0xffffffffu) : Index(k >> 32);
+        features_.erase(k);
+        --fdeg_[y];
+        if (features_.insert(edge_key(x, w)).second) ++fdeg_[x];
+        else --fdeg_[w];
+      }
+    }
     ++stats_.polychords;
     for (const auto& [dead, surv] : p.merged) smooth_around(surv);
     return true;
   }
 
-  // Boundary loops keep every vertex under diagonal collapses. When their
-  // edges have become much shorter than the interior's, collapse polychords
-  // that start on a boundary edge (each removes one vertex from each end),
-  // shortest boundary edge first, until the two scales match again.
+  // Boundary loops and feature curves keep every vertex under diagonal
+  // collapses. When their edges have become much shorter than the interior's,
+  // collapse polychords that start on such an edge (each removes a vertex at
+  // each boundary end, or shortens the curves it crosses), shortest first,
+  // until the two scales match again.
   void balance_boundary() {
     double interior = 0, boundary = 0;
     std::size_t ni = 0;
@@ -662,7 +767,12 @@ class Simplifier {
       for (int i = 0; i < 4; ++i) {
         const double len = norm(pos_[Q[i]] - pos_[Q[(i + 1) % 4]]);
         int j = 0;
-        if (boundary_[Q[i]] && boundary_[Q[(i + 1) % 4]] && across(Index(q), i, j) == kInvalidIndex) {
+        const bool on_boundary = boundary_[Q[i]] && boundary_[Q[(i + 1) % 4]] &&
+                                 across(Index(q), i, j) == kInvalidIndex;
+        // Feature edges are seen from both quads; count them once.
+        const bool feature = !on_boundary && is_feature(Q[i], Q[(i + 1) % 4]) &&
+                             Q[i] < Q[(i + 1) % 4];
+        if (on_boundary || feature) {
           boundary += len;
           starts.push_back({len, {Index(q), i}});
         } else {
@@ -737,7 +847,10 @@ class Simplifier {
     const Quad Q = quads_[q];
     Index a = Q[d], c = Q[d + 2];
     if (boundary_[a] && boundary_[c]) return false;
-    if (boundary_[c]) std::swap(a, c);
+    // A feature vertex survives in place; two never merge across a quad.
+    if (on_feature(a) && on_feature(c)) return false;
+    if ((boundary_[a] || on_feature(a)) && (boundary_[c] || on_feature(c))) return false;
+    if (boundary_[c] || on_feature(c)) std::swap(a, c);
     Proposal& p = proposal_;
     p.clear();
     p.removed.push_back(q);
@@ -752,7 +865,8 @@ class Simplifier {
     p.moved_normal.push_back({});
     Vec3 cand[4];
     int ncand = 0;
-    if (boundary_[a]) {
+    const bool a_fixed = boundary_[a] || on_feature(a);
+    if (a_fixed) {
       cand[ncand++] = pos_[a];
     } else {
       cand[ncand++] = (pos_[a] + pos_[c]) * 0.5;
@@ -767,7 +881,7 @@ class Simplifier {
     if (!valid_topology(p, true)) return false;
     bool ok = false;
     for (int i = 0; i < ncand && !ok; ++i) {
-      if (boundary_[a]) {
+      if (a_fixed) {
         p.moved_pos[0] = pos_[a];
         p.moved_normal[0] = nrm_[a];
       } else {
@@ -812,6 +926,7 @@ class Simplifier {
   // Doublet removal: an interior vertex with two quads is removed and the two
   // quads become one.
   bool try_doublet(Index v, Applied* log) {
+    if (on_feature(v)) return false;
     const Index q1 = vq_[v][0], q2 = vq_[v][1];
     const Quad& A = quads_[q1];
     int i = 0;
@@ -963,6 +1078,7 @@ class Simplifier {
       }
     }
     if (q1 == kInvalidIndex || q2 == kInvalidIndex || q1 == q2) return false;
+    if (is_feature(u, w)) return false;
     const Quad A = quads_[q1], B = quads_[q2];
     const Index x = A[(i1 + 2) % 4], y = A[(i1 + 3) % 4];
     const Index z = B[(i2 + 2) % 4], t = B[(i2 + 3) % 4];
@@ -1032,7 +1148,7 @@ class Simplifier {
   void smooth_around(Index centre) {
     collect_ring(centre);
     for (Index v : ring_) {
-      if (!valive_[v] || boundary_[v] || vq_[v].empty()) continue;
+      if (!valive_[v] || boundary_[v] || on_feature(v) || vq_[v].empty()) continue;
       Vec3 target;
       for (Index q : vq_[v]) {
         const Quad& Q = quads_[q];
@@ -1076,6 +1192,9 @@ class Simplifier {
   std::vector<std::uint32_t> qversion_;
   std::size_t alive_quads_ = 0, extraordinary_ = 0;
   std::size_t next_boundary_check_ = 0;
+  std::unordered_set<std::uint64_t> features_;  // feature edges, by vertex pair
+  std::vector<std::uint8_t> fdeg_;              // feature edges per vertex
+  std::size_t input_features_ = 0;
   double min_quality_ = 0;
   bool corners_against_surface_ = true;
   std::priority_queue<HeapEntry> heap_;
@@ -1091,6 +1210,7 @@ class Simplifier {
   std::vector<Index> touched_, new_quads_, ring_;
   std::vector<double> before_;
   std::vector<const Quad*> fan_buffer_;
+  std::vector<std::pair<Index, Index>> feature_moves_;
 };
 
 }  // namespace
@@ -1103,6 +1223,8 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
                            "simplification needs a quad-only mesh (run the quad split first)");
   if (options.max_extraordinary < -1)
     throw OptionError("max_extraordinary", "max_extraordinary must be >= 0");
+  if (!(options.feature_angle >= 0 && options.feature_angle <= 180))
+    throw OptionError("feature_angle", "feature_angle must be between 0 and 180 degrees");
   if (!(options.keyframe_distance > 0) || !std::isfinite(options.keyframe_distance))
     throw OptionError("keyframe_distance", "keyframe_distance must be a positive number");
   SimplifyResult r;
@@ -1113,7 +1235,10 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
     r.keyframes.push_back(quads);
     for (PolyMesh& k : s.take_keyframes()) r.keyframes.push_back(std::move(k));
   }
-  r.base = s.snapshot();
+  std::vector<Index> remap;
+  r.base = s.snapshot(&remap);
+  r.feature_edges = s.feature_edge_count();
+  r.base_feature_edges = s.feature_edges_of(remap);
   r.base_quads = s.alive_quads();
   r.extraordinary = s.extraordinary();
   r.stats = s.stats();

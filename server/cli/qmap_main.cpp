@@ -44,7 +44,7 @@ const char* kUsage =
     "          [--samples N] [--seed N]\n"
     "  simplify IN -o BASE                 quad split, then quad simplification to a base\n"
     "          [--base-quads N | --max-extraordinary N]   domain (paper 3.1, 3.2); JSON summary\n"
-    "          [--keyframe-distance D] [--keyframes-dir DIR]\n"
+    "          [--feature-angle DEG] [--keyframe-distance D] [--keyframes-dir DIR]\n"
     "\n"
     "formats read: OBJ, OFF, PLY (ascii/binary), STL (ascii/binary), Draco (.drc);\n"
     "detected from the content. Written: by the extension of OUT (.obj .off .ply .stl .drc).\n"
@@ -233,10 +233,7 @@ int cmd_simplify(const Args& a) {
     throw UsageError("give --base-quads or --max-extraordinary, not both");
   if (auto s = a.get("--keyframe-distance"))
     opt.keyframe_distance = parse_number("--keyframe-distance", *s);
-  if (a.has("--feature-angle"))
-    throw qmap::OptionError("feature_angle",
-                            "--feature-angle is not supported yet: feature curves are not "
-                            "preserved by this version of the simplifier");
+  if (auto s = a.get("--feature-angle")) opt.feature_angle = parse_number("--feature-angle", *s);
   const auto dir = a.get("--keyframes-dir");
   opt.keep_keyframes = dir.has_value();
   const Loaded l = load(a.positional[0]);

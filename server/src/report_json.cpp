@@ -104,6 +104,7 @@ json simplify_json(const SimplifyResult& r) {
           {"base_quads", r.base_quads},
           {"extraordinary_vertices", r.extraordinary},
           {"target_reached", r.target_reached},
+          {"feature_edges", {{"input", r.feature_edges}, {"base", r.base_feature_edges.size()}}},
           {"stop_reason", r.stop_reason},
           {"keyframes", {{"count", r.keyframes.size()}, {"quads", sizes},
                          {"by_distance", r.stats.keyframes_by_distance},

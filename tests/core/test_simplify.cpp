@@ -1,4 +1,8 @@
 #include <catch2/catch.hpp>
+#include <array>
+#include <cmath>
+#include <map>
+#include <set>
 #include <string>
 
 #include "mesh_builders.h"
@@ -140,4 +144,60 @@ TEST_CASE("simplify: every shipped model keeps every guarantee", "[simplify][slo
     check_guarantees(m, r.base);
     CHECK(r.base_quads < m.num_faces() / 20);
   }
+}
+
+namespace {
+// Feature edges of a quad mesh by the dihedral angle between quad normals.
+std::vector<std::array<Index, 2>> dihedral_features(const PolyMesh& m, double degrees) {
+  std::map<std::pair<Index, Index>, std::vector<Vec3>> normals;
+  for (std::size_t f = 0; f < m.num_faces(); ++f) {
+    const Index* v = m.face_vertices(f);
+    const Vec3 n = normalized(cross(m.positions[v[2]] - m.positions[v[0]],
+                                    m.positions[v[3]] - m.positions[v[1]]));
+    for (int i = 0; i < 4; ++i)
+      normals[{std::min(v[i], v[(i + 1) % 4]), std::max(v[i], v[(i + 1) % 4])}].push_back(n);
+  }
+  std::vector<std::array<Index, 2>> out;
+  const double c = std::cos(degrees * 3.14159265358979 / 180.0);
+  for (const auto& [e, ns] : normals)
+    if (ns.size() == 2 && dot(ns[0], ns[1]) < c) out.push_back({e.first, e.second});
+  return out;
+}
+}  // namespace
+
+TEST_CASE("simplify: feature curves stay base-domain edges", "[simplify]") {
+  // A cube split three times: its 12 sharp edges are the feature curves.
+  const PolyMesh m =
+      catmull_clark_split(catmull_clark_split(catmull_clark_split(test::cube())));
+  SimplifyOptions o;
+  o.feature_angle = 40;
+  const SimplifyResult r = simplify_to_base_domain(m, o);
+  check_guarantees(m, r.base);
+  const auto input_features = dihedral_features(m, 40);
+  CHECK(r.feature_edges == input_features.size());
+  CHECK(input_features.size() == 12 * 8);
+  // The tracked feature edges of the base domain join vertices on the cube's
+  // edges (feature vertices never move), and all 8 corners are among them.
+  REQUIRE(!r.base_feature_edges.empty());
+  std::set<Index> corners;
+  for (const auto& e : r.base_feature_edges)
+    for (Index v : e) {
+      const Vec3 p = r.base.positions[v];
+      int on_face_planes = 0;
+      for (int k = 0; k < 3; ++k) on_face_planes += std::abs(std::abs(p[k]) - 0.5) < 1e-12;
+      CHECK(on_face_planes >= 2);
+      if (on_face_planes == 3) corners.insert(v);
+    }
+  CHECK(corners.size() == 8);
+  // Without features the same input goes down to a cube as well, but its
+  // corners need not stay on the cube's edges.
+  CHECK(simplify_to_base_domain(m).base_quads <= r.base_quads);
+}
+
+TEST_CASE("simplify: feature_angle must be an angle", "[simplify]") {
+  SimplifyOptions o;
+  o.feature_angle = -1;
+  CHECK_THROWS_AS(simplify_to_base_domain(test::cube(), o), OptionError);
+  o.feature_angle = 181;
+  CHECK_THROWS_AS(simplify_to_base_domain(test::cube(), o), OptionError);
 }

@@ -15,6 +15,7 @@
 // of these, or produce a quad folded with respect to the surface, is not
 // applied.
 
+#include <array>
 #include <atomic>
 #include <cstddef>
 #include <string>
@@ -39,6 +40,11 @@ struct SimplifyOptions {
   // Keep the intermediate keyframes (K^M .. K^0) in the result. The mapping
   // stage needs them; `qmap simplify` without --keyframes-dir does not.
   bool keep_keyframes = true;
+  // Edges of M whose dihedral angle (between the two quads' normals) is above
+  // this many degrees are feature curves: no operation collapses across them,
+  // so they stay base-domain edges. 0 = off (the default, as in Blender's and
+  // Instant Meshes' remeshers).
+  double feature_angle = 0;
   // Minimum corner quality (scaled Jacobian measured against the surface
   // normals at the quad's vertices) an operation may leave behind.
   double min_quality = 0.05;
@@ -61,6 +67,8 @@ struct SimplifyResult {
   std::size_t input_quads = 0;
   std::size_t base_quads = 0;
   std::size_t extraordinary = 0;  // of the base domain
+  std::size_t feature_edges = 0;  // of M, with feature_angle > 0
+  std::vector<std::array<Index, 2>> base_feature_edges;  // base-domain vertex pairs
   bool target_reached = false;    // false when the topology stopped short of the target
   std::string stop_reason;
   SimplifyStats stats;
