@@ -139,7 +139,7 @@ class CliTest(unittest.TestCase):
         base = self.path("base.obj")
         for args, needle in [(("--base-quads", "abc"), "--base-quads"),
                              (("--base-quads", "5", "--max-extraordinary", "5"), "not both"),
-                             (("--feature-angle", "40"), "feature_angle"),
+                             (("--feature-angle", "200"), "feature_angle"),
                              (("--keyframe-distance", "-1"), "keyframe_distance")]:
             r = run("simplify", model, "-o", base, *args)
             self.assertEqual(r.returncode, 2, (args, r.stderr))
