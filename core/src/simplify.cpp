@@ -1083,6 +1083,8 @@ class Simplifier {
     const Index x = A[(i1 + 2) % 4], y = A[(i1 + 3) % 4];
     const Index z = B[(i2 + 2) % 4], t = B[(i2 + 3) % 4];
     const int vu = valence_of(u), vw = valence_of(w);
+    // Cheap refusals before the full check: u and w each lose an edge.
+    if (vu - 1 < (boundary_[u] ? 2 : 3) || vw - 1 < (boundary_[w] ? 2 : 3)) return false;
     const int base = valence_cost(u, vu) + valence_cost(w, vw);
     const int after_uw = valence_cost(u, vu - 1) + valence_cost(w, vw - 1);
     // Option a: diagonal x-z; option b: diagonal y-t.
@@ -1095,6 +1097,7 @@ class Simplifier {
     for (int option = 0; option < 2; ++option) {
       const bool use_a = (gain_a >= gain_b) == (option == 0);
       if ((use_a ? gain_a : gain_b) <= 0) continue;
+      if (use_a ? edge_exists(x, z) : edge_exists(y, t)) continue;  // would double an edge
       Proposal& p = proposal_;
       p.clear();
       p.removed = {q1, q2};
@@ -1122,6 +1125,15 @@ class Simplifier {
       for (Index v : quads_[q]) ring_.push_back(v);
     std::sort(ring_.begin(), ring_.end());
     ring_.erase(std::unique(ring_.begin(), ring_.end()), ring_.end());
+  }
+
+  bool edge_exists(Index a, Index b) const {
+    for (Index q : vq_[a]) {
+      const Quad& Q = quads_[q];
+      for (int i = 0; i < 4; ++i)
+        if (Q[i] == a && (Q[(i + 1) % 4] == b || Q[(i + 3) % 4] == b)) return true;
+    }
+    return false;
   }
 
   void improve_valences_around(Index centre) {
@@ -1157,7 +1169,19 @@ class Simplifier {
       target = target / double(vq_[v].size());
       Vec3 delta = target - pos_[v];
       delta -= nrm_[v] * dot(delta, nrm_[v]);
-      if (sqr_norm(delta) < 1e-24 * diag_ * diag_) continue;
+      {
+        // Skip moves under a tenth of the mean edge length at v: they cost a
+        // projection and buy nothing visible.
+        double edge = 0;
+        for (Index q : vq_[v]) {
+          const Quad& Q = quads_[q];
+          int i = 0;
+          while (Q[i] != v) ++i;
+          edge += norm(pos_[Q[(i + 1) % 4]] - pos_[v]);
+        }
+        edge /= double(vq_[v].size());
+        if (sqr_norm(delta) < 0.01 * edge * edge) continue;
+      }
       before_.clear();
       for (Index q : vq_[v]) before_.push_back(current_quality(q));
       const Vec3 old_p = pos_[v], old_n = nrm_[v];
