@@ -695,7 +695,7 @@ class Simplifier {
         p.moved_normal.push_back(nrm_[x]);
       } else {
         Vec3 mx, mn;
-        project((pos_[x] + pos_[y]) * 0.5, mx, mn);
+        project((pos_[x] + pos_[y]) * 0.5, mx, mn, 0.5 * norm(pos_[x] - pos_[y]));
         p.moved_pos.push_back(mx);
         p.moved_normal.push_back(mn);
       }
@@ -863,31 +863,41 @@ class Simplifier {
     p.moved.push_back(a);
     p.moved_pos.push_back({});
     p.moved_normal.push_back({});
-    Vec3 cand[4];
+    // In the relaxed phases (coarse domains, where every collapse counts) two
+    // more points along the diagonal are tried.
+    Vec3 cand[6];
+    Index on_surface[6];  // vertex already at the candidate, or kInvalidIndex
     int ncand = 0;
+    auto add = [&](const Vec3& x, Index v) {
+      on_surface[ncand] = v;
+      cand[ncand++] = x;
+    };
     const bool a_fixed = boundary_[a] || on_feature(a);
     if (a_fixed) {
-      cand[ncand++] = pos_[a];
+      add(pos_[a], a);
     } else {
-      cand[ncand++] = (pos_[a] + pos_[c]) * 0.5;
+      add((pos_[a] + pos_[c]) * 0.5, kInvalidIndex);
       Vec3 centroid;
       for (const Quad& nq : p.added)
         for (Index v : nq)
           if (v != a) centroid += pos_[v];
-      if (!p.added.empty()) cand[ncand++] = centroid / (3.0 * double(p.added.size()));
-      cand[ncand++] = pos_[a];
-      cand[ncand++] = pos_[c];
+      if (!p.added.empty()) add(centroid / (3.0 * double(p.added.size())), kInvalidIndex);
+      if (min_quality_ < opt_.min_quality) {
+        add(pos_[a] * 0.75 + pos_[c] * 0.25, kInvalidIndex);
+        add(pos_[a] * 0.25 + pos_[c] * 0.75, kInvalidIndex);
+      }
+      add(pos_[a], a);
+      add(pos_[c], c);
     }
     if (!valid_topology(p, true)) return false;
     bool ok = false;
     for (int i = 0; i < ncand && !ok; ++i) {
-      if (a_fixed) {
-        p.moved_pos[0] = pos_[a];
-        p.moved_normal[0] = nrm_[a];
+      if (on_surface[i] != kInvalidIndex) {
+        p.moved_pos[0] = pos_[on_surface[i]];
+        p.moved_normal[0] = nrm_[on_surface[i]];
       } else {
-        // The midpoint is within half the diagonal of the surface (a is on it).
-        project(cand[i], p.moved_pos[0], p.moved_normal[0],
-                i == 0 ? 0.5 * norm(pos_[a] - pos_[c]) : HUGE_VAL);
+        // a is on the surface, so the surface is within |candidate - a|.
+        project(cand[i], p.moved_pos[0], p.moved_normal[0], norm(cand[i] - pos_[a]));
       }
       ok = valid_geometry(p, false);
     }
