@@ -68,6 +68,46 @@ inline bool is_space(char c) {
   return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f';
 }
 
+inline char ascii_lower(char c) { return (c >= 'A' && c <= 'Z') ? static_cast<char>(c - 'A' + 'a') : c; }
+
+// Case-insensitive comparison of ASCII strings.
+inline bool iequals(std::string_view a, std::string_view b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (ascii_lower(a[i]) != ascii_lower(b[i])) return false;
+  return true;
+}
+
+// Whitespace-separated tokens of a text format, counting lines (1-based).
+class TextTokens {
+ public:
+  explicit TextTokens(std::string_view data, std::size_t pos = 0, std::size_t line = 1)
+      : data_(data), pos_(pos), line_(line) {}
+  bool next(std::string_view& tok) {
+    while (pos_ < data_.size()) {
+      const char c = data_[pos_];
+      if (c == '\n') ++line_;
+      else if (!is_space(c)) break;
+      ++pos_;
+    }
+    if (pos_ >= data_.size()) return false;
+    const std::size_t start = pos_;
+    while (pos_ < data_.size() && data_[pos_] != '\n' && !is_space(data_[pos_])) ++pos_;
+    tok = data_.substr(start, pos_ - start);
+    return true;
+  }
+  void skip_line() {
+    while (pos_ < data_.size() && data_[pos_] != '\n') ++pos_;
+  }
+  std::size_t line() const { return line_; }
+  std::size_t remaining() const { return data_.size() - pos_; }
+
+ private:
+  std::string_view data_;
+  std::size_t pos_;
+  std::size_t line_;
+};
+
 // Lines of a text file, without the '\n' and without a trailing '\r'.
 // line_number() is 1-based and names the line last returned.
 class LineCursor {

@@ -133,13 +133,13 @@ class BinarySource {
 class AsciiSource {
  public:
   AsciiSource(std::string_view data, std::size_t pos, std::size_t line)
-      : data_(data), pos_(pos), line_(line) {}
+      : tokens_(data, pos, line) {}
 
   bool scalar(Type, double& out) {
     std::string_view tok;
     if (!token(tok)) return false;
     if (!parse_double(tok, out))
-      fail("parse_error", at_line(line_) + ": cannot read " + excerpt(tok) + " as a number");
+      fail("parse_error", at_line(tokens_.line()) + ": cannot read " + excerpt(tok) + " as a number");
     return true;
   }
 
@@ -150,31 +150,14 @@ class AsciiSource {
     return true;
   }
 
-  bool could_hold(Type, std::uint64_t n) const { return n <= (data_.size() - pos_ + 1) / 2; }
-  std::string where() const { return at_line(line_); }
+  bool could_hold(Type, std::uint64_t n) const { return n <= (tokens_.remaining() + 1) / 2; }
+  std::string where() const { return at_line(tokens_.line()); }
   std::size_t trailing() const { return 0; }
 
  private:
-  bool token(std::string_view& tok) {
-    while (pos_ < data_.size()) {
-      const char c = data_[pos_];
-      if (c == '\n') {
-        ++line_;
-      } else if (!is_space(c)) {
-        break;
-      }
-      ++pos_;
-    }
-    if (pos_ >= data_.size()) return false;
-    const std::size_t start = pos_;
-    while (pos_ < data_.size() && data_[pos_] != '\n' && !is_space(data_[pos_])) ++pos_;
-    tok = data_.substr(start, pos_ - start);
-    return true;
-  }
+  bool token(std::string_view& tok) { return tokens_.next(tok); }
 
-  std::string_view data_;
-  std::size_t pos_;
-  std::size_t line_;
+  TextTokens tokens_;
 };
 
 // An integer-valued number (list counts and indices may have any type).

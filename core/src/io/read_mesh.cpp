@@ -15,18 +15,12 @@ namespace qmap {
 
 namespace {
 
+using io::iequals;
+
 bool starts_with(std::string_view s, std::string_view prefix) {
   return s.size() >= prefix.size() && s.compare(0, prefix.size(), prefix) == 0;
 }
 
-char lower(char c) { return (c >= 'A' && c <= 'Z') ? static_cast<char>(c - 'A' + 'a') : c; }
-
-bool iequals(std::string_view a, std::string_view b) {
-  if (a.size() != b.size()) return false;
-  for (std::size_t i = 0; i < a.size(); ++i)
-    if (lower(a[i]) != lower(b[i])) return false;
-  return true;
-}
 
 // Skips whitespace (newlines included) and '#' comments from `pos`.
 std::size_t skip_blank_and_comments(std::string_view s, std::size_t pos) {

@@ -18,14 +18,6 @@ namespace {
 
 std::string at_line(std::size_t line) { return "line " + std::to_string(line); }
 
-char lower(char c) { return (c >= 'A' && c <= 'Z') ? static_cast<char>(c - 'A' + 'a') : c; }
-
-bool iequals(std::string_view a, std::string_view b) {
-  if (a.size() != b.size()) return false;
-  for (std::size_t i = 0; i < a.size(); ++i)
-    if (lower(a[i]) != lower(b[i])) return false;
-  return true;
-}
 
 std::uint32_t read_u32_le(const char* p) {
   const auto* b = reinterpret_cast<const unsigned char*>(p);
@@ -66,33 +58,6 @@ class Welder {
   std::unordered_map<Key, Index, KeyHash> map_;
 };
 
-// Whitespace-separated tokens with line numbers.
-class Tokens {
- public:
-  explicit Tokens(std::string_view data) : data_(data) {}
-  bool next(std::string_view& tok) {
-    while (pos_ < data_.size()) {
-      const char c = data_[pos_];
-      if (c == '\n') ++line_;
-      else if (!is_space(c)) break;
-      ++pos_;
-    }
-    if (pos_ >= data_.size()) return false;
-    const std::size_t start = pos_;
-    while (pos_ < data_.size() && data_[pos_] != '\n' && !is_space(data_[pos_])) ++pos_;
-    tok = data_.substr(start, pos_ - start);
-    return true;
-  }
-  void skip_line() {
-    while (pos_ < data_.size() && data_[pos_] != '\n') ++pos_;
-  }
-  std::size_t line() const { return line_; }
-
- private:
-  std::string_view data_;
-  std::size_t pos_ = 0;
-  std::size_t line_ = 1;
-};
 
 ReadResult read_stl_binary(std::string_view bytes, const ReadOptions& options) {
   ReadResult result;
@@ -140,7 +105,7 @@ ReadResult read_stl_ascii(std::string_view bytes, const ReadOptions& options) {
   ReadResult result;
   PolyMesh& mesh = result.mesh;
   Welder welder(mesh);
-  Tokens tokens(bytes);
+  TextTokens tokens(bytes);
   std::string_view tok;
   std::vector<Index> face;
 
