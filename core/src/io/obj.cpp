@@ -143,46 +143,33 @@ ReadResult read_obj(std::string_view bytes, const ReadOptions& options) {
             (!c.empty() && !parse_int(c, ic)))
           fail("parse_error", at_line(line_no) + ": cannot read face corner " + excerpt(tok) +
                                   " (expected v, v/vt, v//vn or v/vt/vn)");
-        const long long nv = static_cast<long long>(mesh.positions.size());
-        long long vi;
-        if (ia > 0) {
-          vi = ia - 1;
-          max_v.note(ia, face, line_no);
-        } else if (ia < 0) {
-          vi = nv + ia;
-          if (vi < 0)
+        // OBJ indices are 1-based, negative ones count back from the last
+        // element read so far; positive ones are checked at the end of the
+        // file (they may refer forward).
+        auto resolve = [&](long long index, std::size_t count, ForwardRef& forward,
+                           const char* what) -> Index {
+          if (index > 0) {
+            forward.note(index, face, line_no);
+            return static_cast<Index>(index - 1);
+          }
+          if (index == 0)
             fail("index_out_of_range", "face " + std::to_string(face) + " at " +
-                                           at_line(line_no) + " references vertex " +
-                                           std::to_string(ia) + " (relative), but only " +
-                                           std::to_string(nv) + " vertices precede it");
-        } else {
-          fail("index_out_of_range", "face " + std::to_string(face) + " at " + at_line(line_no) +
-                                         " references vertex 0; OBJ indices start at 1 "
-                                         "(negative ones count back from the last vertex)");
-        }
-        fv.push_back(static_cast<Index>(vi));
+                                           at_line(line_no) + " references " + what +
+                                           " 0; OBJ indices start at 1 (negative ones count "
+                                           "back from the last one read)");
+          const long long resolved = static_cast<long long>(count) + index;
+          if (resolved < 0)
+            fail("index_out_of_range", "face " + std::to_string(face) + " at " +
+                                           at_line(line_no) + " references " + what + " " +
+                                           std::to_string(index) + " (relative), but only " +
+                                           std::to_string(count) + " precede it");
+          return static_cast<Index>(resolved);
+        };
+        fv.push_back(resolve(ia, mesh.positions.size(), max_v, "vertex"));
         if (b.empty()) {
           all_uv = false;
         } else {
-          const long long nt = static_cast<long long>(texcoords.size());
-          long long ti;
-          if (ib > 0) {
-            ti = ib - 1;
-            max_vt.note(ib, face, line_no);
-          } else if (ib < 0) {
-            ti = nt + ib;
-            if (ti < 0)
-              fail("index_out_of_range", "face " + std::to_string(face) + " at " +
-                                             at_line(line_no) + " references texture coordinate " +
-                                             std::to_string(ib) + " (relative), but only " +
-                                             std::to_string(nt) + " precede it");
-          } else {
-            fail("index_out_of_range", "face " + std::to_string(face) + " at " +
-                                           at_line(line_no) +
-                                           " references texture coordinate 0; OBJ indices "
-                                           "start at 1");
-          }
-          ft.push_back(static_cast<Index>(ti));
+          ft.push_back(resolve(ib, texcoords.size(), max_vt, "texture coordinate"));
         }
       }
       if (fv.size() < 3)
