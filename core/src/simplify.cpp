@@ -970,7 +970,11 @@ class Simplifier {
   void start_keyframe() {
     kf_pos_.clear();
     kf_nrm_.clear();
-    host_.assign(quads_.size(), {});
+    // Lists are cleared, not reallocated: quads_ holds every quad ever made
+    // (dead ones have empty lists already), and there are hundreds of keyframes.
+    if (host_.size() < quads_.size()) host_.resize(quads_.size());
+    for (std::size_t q = 0; q < quads_.size(); ++q)
+      if (qalive_[q]) host_[q].clear();
     for (std::size_t v = 0; v < pos_.size(); ++v) {
       if (!valive_[v] || vq_[v].empty()) continue;
       host_[vq_[v].front()].push_back(Index(kf_pos_.size()));
@@ -1001,14 +1005,37 @@ class Simplifier {
       if (qalive_[q]) targets_.push_back(q);
     if (targets_.empty()) return;
     ring_targets_.clear();
+    if (bounds_.size() < quads_.size()) bounds_.resize(quads_.size());
+    auto bound = [&](Index q) {
+      const Quad& Q = quads_[q];
+      const Vec3 c = (pos_[Q[0]] + pos_[Q[1]] + pos_[Q[2]] + pos_[Q[3]]) * 0.25;
+      double r = 0;
+      for (Index v : Q) r = std::max(r, norm(pos_[v] - c));
+      bounds_[q] = {c, r};
+    };
+    for (Index q : targets_) bound(q);
     const double limit2 = std::pow(opt_.keyframe_distance * diag_, 2);
     for (Index r : removed) {
       if (qalive_[r]) continue;
       for (Index k : host_[r]) {
         const Vec3& x = kf_pos_[k];
+        // Exact distances only for quads whose bounding sphere could beat the
+        // best so far, starting with the one whose centre is nearest.
         auto best_of = [&](const std::vector<Index>& cands, double& best, Index& best_q,
                            Vec3& best_n) {
-          for (Index q : cands) {
+          std::size_t first = 0;
+          double near = HUGE_VAL;
+          for (std::size_t i = 0; i < cands.size(); ++i) {
+            const double d = sqr_norm(x - bounds_[cands[i]].first);
+            if (d < near) {
+              near = d;
+              first = i;
+            }
+          }
+          for (std::size_t k = 0; k < cands.size(); ++k) {
+            const Index q = cands[k == 0 ? first : (k == first ? 0 : k)];
+            const double lb = std::max(0.0, norm(x - bounds_[q].first) - bounds_[q].second);
+            if (lb * lb >= best) continue;
             Vec3 n;
             const double d = host_distance(x, q, n);
             if (d < best) {
@@ -1032,6 +1059,7 @@ class Simplifier {
             std::sort(ring_targets_.begin(), ring_targets_.end());
             ring_targets_.erase(std::unique(ring_targets_.begin(), ring_targets_.end()),
                                 ring_targets_.end());
+            for (Index q : ring_targets_) bound(q);
           }
           best_of(ring_targets_, best, best_q, best_n);
         }
@@ -1236,6 +1264,7 @@ class Simplifier {
   Proposal proposal_;
   Applied collapse_log_, doublet_log_[2], rotate_log_;
   std::vector<Index> group_removed_, group_added_, targets_, ring_targets_;
+  std::vector<std::pair<Vec3, double>> bounds_;  // centre and radius of candidate hosts
   // Keyframes: committed meshes, and the points of the last one.
   std::vector<PolyMesh> keyframes_;
   std::vector<Vec3> kf_pos_, kf_nrm_;
