@@ -201,3 +201,32 @@ TEST_CASE("simplify: feature_angle must be an angle", "[simplify]") {
   o.feature_angle = 181;
   CHECK_THROWS_AS(simplify_to_base_domain(test::cube(), o), OptionError);
 }
+
+TEST_CASE("simplify: the keyframe stack runs from M to the base domain", "[simplify]") {
+  const PolyMesh m = load_split("decimated-knight.off");
+  SimplifyOptions o;
+  o.keyframe_distance = 0.05;
+  const SimplifyResult r = simplify_to_base_domain(m, o);
+  REQUIRE(r.keyframes.size() >= 3);
+  CHECK(r.keyframes.front().corner_vertex == m.corner_vertex);  // K^M = M
+  CHECK(r.keyframes.back().corner_vertex == r.base.corner_vertex);  // K^0 = M^0
+  CHECK(r.stats.keyframes_by_distance + r.stats.keyframes_by_flip + 2 >= r.keyframes.size());
+  const TopologyReport t = analyze_topology(m);
+  for (std::size_t k = 1; k < r.keyframes.size(); ++k) {
+    INFO("keyframe " << k);
+    CHECK(r.keyframes[k].num_faces() < r.keyframes[k - 1].num_faces());
+    const TopologyReport tk = analyze_topology(r.keyframes[k]);
+    CHECK(tk.genus == t.genus);
+    CHECK(tk.manifold());
+    CHECK(r.keyframes[k].is_quad_only());
+  }
+  // A larger d commits fewer keyframes.
+  o.keyframe_distance = 0.2;
+  CHECK(simplify_to_base_domain(m, o).keyframes.size() < r.keyframes.size());
+  // Without keep_keyframes none are kept, and the domain is the same.
+  o.keyframe_distance = 0.05;
+  o.keep_keyframes = false;
+  const SimplifyResult bare = simplify_to_base_domain(m, o);
+  CHECK(bare.keyframes.empty());
+  CHECK(bare.base.corner_vertex == r.base.corner_vertex);
+}
