@@ -6,7 +6,7 @@ set -euo pipefail
 
 packages=(
   cmake g++ make pkg-config
-  nlohmann-json3-dev
+  nlohmann-json3-dev libsqlite3-dev
   libdraco-dev draco
   libembree-dev libtbb-dev
   catch2
