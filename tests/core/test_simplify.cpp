@@ -230,3 +230,23 @@ TEST_CASE("simplify: the keyframe stack runs from M to the base domain", "[simpl
   CHECK(bare.keyframes.empty());
   CHECK(bare.base.corner_vertex == r.base.corner_vertex);
 }
+
+TEST_CASE("simplify: fandisk keeps its sharp edges at 40 degrees", "[simplify][slow]") {
+  const PolyMesh m = load_split("fandisk.obj");
+  SimplifyOptions o;
+  o.feature_angle = 40;
+  o.keep_keyframes = false;
+  const SimplifyResult r = simplify_to_base_domain(m, o);
+  check_guarantees(m, r.base);
+  CHECK(r.base_quads < m.num_faces() / 10);
+  // Every base feature edge joins two vertices that were on M's feature curves.
+  std::set<std::array<double, 3>> curve_points;
+  for (const auto& e : dihedral_features(m, 40))
+    for (Index v : e) curve_points.insert({m.positions[v].x, m.positions[v].y, m.positions[v].z});
+  REQUIRE(!r.base_feature_edges.empty());
+  for (const auto& e : r.base_feature_edges)
+    for (Index v : e) {
+      const Vec3 p = r.base.positions[v];
+      CHECK(curve_points.count({p.x, p.y, p.z}) == 1);
+    }
+}
