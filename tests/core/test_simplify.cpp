@@ -25,7 +25,7 @@ PolyMesh load_split(const std::string& name) {
   return catmull_clark_split(m);
 }
 
-// The guarantees of PIPELINE.md's "simplify" stage, checked on a result.
+// The guarantees of the simplification stage (simplify.h), checked on a result.
 void check_guarantees(const PolyMesh& input, const PolyMesh& base) {
   const TopologyReport a = analyze_topology(input), b = analyze_topology(base);
   CHECK(base.is_quad_only());

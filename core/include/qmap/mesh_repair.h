@@ -1,5 +1,5 @@
 #pragma once
-// Validation and repair between reading and the quad split (PIPELINE.md, stage
+// Validation and repair between reading and the quad split (the pipeline's stage
 // "read + validate"). Every change is counted in the report; what cannot be
 // repaired into a manifold, orientable surface is an error with a message
 // naming the problem.

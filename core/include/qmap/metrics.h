@@ -1,6 +1,6 @@
 #pragma once
 // The quality figures of the paper's Table 1 (section 4) for a remesh against
-// its original, as defined in PIPELINE.md: element quality of the remesh,
+// its original, as defined in the README (section "Metrics"): element quality of the remesh,
 // topology of both meshes, and the two-sided Hausdorff and mean distances
 // relative to the original's bounding-box diagonal d_B, from dense
 // area-uniform samples on both surfaces with exact point-to-triangle

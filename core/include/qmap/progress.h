@@ -1,5 +1,5 @@
 #pragma once
-// Progress reporting and cancellation for long stages (ARCHITECTURE habit 7).
+// Progress reporting and cancellation for long stages (every long algorithm takes both).
 
 #include <atomic>
 #include <functional>

@@ -1,6 +1,6 @@
 #pragma once
 // Element quality of a quad mesh, as Table 1 of the paper reports it and as
-// PIPELINE.md defines it: scaled Jacobians, corner angles, valences and
+// the README defines it (section "Metrics"): scaled Jacobians, corner angles, valences and
 // extraordinary vertices.
 
 #include <array>

@@ -6,14 +6,15 @@
 // global polychord collapse when no local operation applies (it is also what
 // shortens boundary loops: diagonal collapses never remove a boundary vertex).
 //
-// Guarantees after every operation (PIPELINE.md, stage "simplify"): quad-only,
-// manifold, no degenerate quad, consistent orientation; genus, boundary loops
-// and components unchanged (every operation keeps V - E + F, never joins two
-// boundary vertices and keeps every vertex fan a single disk or half-disk);
-// boundary vertices stay on the boundary; every vertex lies on the input
-// surface (closest-point projection on M). An operation that would break one
-// of these, or produce a quad folded with respect to the surface, is not
-// applied.
+// Guarantees after every operation: quad-only, manifold, no degenerate quad
+// (every scaled Jacobian positive), consistent orientation; genus, boundary
+// loops and components unchanged (every operation keeps V - E + F and every
+// vertex fan a single disk or half-disk, and joins two boundary vertices only
+// by collapsing the boundary edge between them at the end of a polychord);
+// boundary vertices stay on the boundary and feature vertices in place; every
+// vertex lies on the input surface (closest-point projection on M). An
+// operation that would break one of these, or produce a quad folded with
+// respect to the surface, is not applied.
 
 #include <array>
 #include <atomic>

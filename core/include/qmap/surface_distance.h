@@ -2,7 +2,7 @@
 // Distances between two surfaces from dense samples: the two-sided Hausdorff
 // distance and the mean distance, as the paper's error measure (Table 1: the
 // Hausdorff distance between R^M and the input, reported over the input's
-// bounding-box diagonal d_B, which the caller divides by). See PIPELINE.md,
+// bounding-box diagonal d_B, which the caller divides by). See the README,
 // "Quality measures".
 //
 // Every sample's distance is the exact point-to-triangle distance to the other

@@ -2,7 +2,7 @@
 // The topology of a mesh as the pipeline sees it: counts, components, boundary
 // loops, Euler characteristic and genus, per component and in total. The
 // pipeline must keep genus, boundary loops and components through every stage
-// (PIPELINE.md), so these are the numbers its tests compare.
+// (README, "qmap simplify"), so these are the numbers its tests compare.
 
 #include <cstddef>
 #include <map>

@@ -1,7 +1,7 @@
 #pragma once
 // Closest-point and ray queries on a triangulated surface, backed by an Embree
 // BVH. This header and raycast/embree_scene.cpp are the only places that see
-// Embree (ARCHITECTURE habit 6): the BVH lives behind a pimpl.
+// Embree (heavy dependencies stay behind one header each): the BVH lives behind a pimpl.
 //
 // Embree stores and traverses in float; every answer here is recomputed in
 // double from the double positions the object keeps, so distances are exact
