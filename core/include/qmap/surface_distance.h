@@ -3,7 +3,7 @@
 // distance and the mean distance, as the paper's error measure (Table 1: the
 // Hausdorff distance between R^M and the input, reported over the input's
 // bounding-box diagonal d_B, which the caller divides by). See the README,
-// "Quality measures".
+// section "Metrics".
 //
 // Every sample's distance is the exact point-to-triangle distance to the other
 // surface (TriangleBvh point queries, double precision), not a distance to the
