@@ -113,24 +113,16 @@ double quad_quality(const Vec3 (&p)[4], const Vec3& n, bool corners_against_surf
     const double l = norm(in) * norm(out);
     if (!(l > 0)) return -1.0;
     const Vec3 c = cross(in, out);
-    worst = std::min({worst, corners_against_surface ? dot(c, n) / l : 1.0, dot(c, own) / l});
+    const double knupp = dot(c, own);
+    // Knupp's sign test: every corner turns the same way as the quad's own
+    // normal. Whatever the surface normals say, no operation may leave a quad
+    // that fails it (the metrics would call it inverted).
+    if (knupp <= 1e-6 * l) return -1.0;
+    worst = std::min({worst, corners_against_surface ? dot(c, n) / l : 1.0, knupp / l});
   }
   return worst;
 }
 
-// Knupp's scaled Jacobian sign test: every corner turns the same way as the
-// quad's own normal. Whatever the surface normals say, no operation may leave
-// a quad that fails it (the metrics would call it inverted).
-bool knupp_positive(const Vec3 (&p)[4]) {
-  const Vec3 own = cross((p[1] - p[0]) + (p[2] - p[3]), (p[2] - p[1]) + (p[3] - p[0]));
-  for (int i = 0; i < 4; ++i) {
-    const Vec3 in = p[i] - p[(i + 3) % 4];
-    const Vec3 out = p[(i + 1) % 4] - p[i];
-    const double l = norm(in) * norm(out) * norm(own);
-    if (!(l > 0) || dot(cross(in, out), own) <= 1e-6 * l) return false;
-  }
-  return true;
-}
 
 struct HeapEntry {
   double cost;
@@ -340,7 +332,6 @@ class Simplifier {
   double proposed_quality(const Proposal& p, const Quad& q) const {
     Vec3 x[4], n[4];
     for (int i = 0; i < 4; ++i) proposed(p, q[i], x[i], n[i]);
-    if (!knupp_positive(x)) return -1.0;
     const Vec3 ref = normalized(n[0] + n[1] + n[2] + n[3]);
     return quad_quality(x, ref, corners_against_surface_);
   }
@@ -352,7 +343,6 @@ class Simplifier {
       x[i] = pos_[quads_[q][i]];
       ref += nrm_[quads_[q][i]];
     }
-    if (!knupp_positive(x)) return -1.0;
     return quad_quality(x, normalized(ref), corners_against_surface_);
   }
 
@@ -1146,7 +1136,8 @@ class Simplifier {
         p.added.push_back({y, u, z, t});
         p.added.push_back({t, w, x, y});
       }
-      if (!valid(p)) continue;
+      // The two new quads' shapes are cheaper to check than six fans.
+      if (!valid_geometry(p, false) || !valid_topology(p, false)) continue;
       apply(p, &rotate_log_);
       rehost(rotate_log_.removed_ids, rotate_log_.added_ids);
       ++stats_.rotations;
@@ -1220,16 +1211,27 @@ class Simplifier {
         edge /= double(vq_[v].size());
         if (sqr_norm(delta) < 0.01 * edge * edge) continue;
       }
-      before_.clear();
-      for (Index q : vq_[v]) before_.push_back(current_quality(q));
       const Vec3 old_p = pos_[v], old_n = nrm_[v];
-      project(old_p + delta * 0.5, pos_[v], nrm_[v], 0.5 * norm(delta));
+      Vec3 new_p, new_n;
+      project(old_p + delta * 0.5, new_p, new_n, 0.5 * norm(delta));
+      pos_[v] = new_p;
+      nrm_[v] = new_n;
       // Kept only if no quad around v ends folded or below min(its own
-      // quality before, the floor).
+      // quality before, the floor); the quality before is needed only for
+      // quads that end below the floor.
       bool keep = true;
       for (std::size_t i = 0; i < vq_[v].size() && keep; ++i) {
         const double after = current_quality(vq_[v][i]);
-        keep = after > -1.0 && after >= std::min(before_[i], min_quality_);
+        if (after <= -1.0) {
+          keep = false;
+        } else if (after < min_quality_) {
+          pos_[v] = old_p;
+          nrm_[v] = old_n;
+          const double before = current_quality(vq_[v][i]);
+          pos_[v] = new_p;
+          nrm_[v] = new_n;
+          keep = after >= before;
+        }
       }
       if (!keep) {
         pos_[v] = old_p;
@@ -1271,7 +1273,6 @@ class Simplifier {
   std::vector<std::vector<Index>> host_;
   bool keyframe_due_ = false, due_to_distance_ = false;
   std::vector<Index> touched_, new_quads_, ring_;
-  std::vector<double> before_;
   std::vector<const Quad*> fan_buffer_;
   std::vector<std::pair<Index, Index>> feature_moves_;
 };
