@@ -1,5 +1,7 @@
 #include <catch2/catch.hpp>
+#include <algorithm>
 #include <array>
+#include <atomic>
 #include <cmath>
 #include <map>
 #include <set>
@@ -249,4 +251,20 @@ TEST_CASE("simplify: fandisk keeps its sharp edges at 40 degrees", "[simplify][s
       const Vec3 p = r.base.positions[v];
       CHECK(curve_points.count({p.x, p.y, p.z}) == 1);
     }
+}
+
+TEST_CASE("simplify: progress is reported and a run can be cancelled midway", "[simplify]") {
+  const PolyMesh m = load_split("spot.obj");
+  std::vector<double> seen;
+  std::atomic<bool> cancel{false};
+  const ProgressFn progress = [&](std::string_view stage, double fraction) {
+    CHECK(stage == "simplify");
+    seen.push_back(fraction);
+    if (fraction > 0.3) cancel = true;
+  };
+  CHECK_THROWS_AS(simplify_to_base_domain(m, {}, progress, &cancel), CancelledError);
+  REQUIRE(seen.size() >= 2);
+  CHECK(std::is_sorted(seen.begin(), seen.end()));
+  CHECK(seen.back() > 0.3);
+  CHECK(seen.back() < 1.0);  // it stopped before the end
 }
