@@ -16,6 +16,7 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <unistd.h>
 #include <string>
 #include <vector>
 
@@ -45,6 +46,7 @@ const char* kUsage =
     "  simplify IN -o BASE                 quad split, then quad simplification to a base\n"
     "          [--base-quads N | --max-extraordinary N]   domain (paper 3.1, 3.2); JSON summary\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--keyframes-dir DIR]\n"
+    "          [--progress | --no-progress]   (a bar on stderr; default: when a terminal)\n"
     "\n"
     "formats read: OBJ, OFF, PLY (ascii/binary), STL (ascii/binary), Draco (.drc);\n"
     "detected from the content. Written: by the extension of OUT (.obj .off .ply .stl .drc).\n"
@@ -240,7 +242,21 @@ int cmd_simplify(const Args& a) {
   print_repairs(l.repairs);
   const auto t0 = std::chrono::steady_clock::now();
   const qmap::PolyMesh m = qmap::catmull_clark_split(l.read.mesh);
-  const qmap::SimplifyResult r = qmap::simplify_to_base_domain(m, opt);
+  // A progress bar on stderr with --progress, or by default when stderr is a
+  // terminal (so pipelines and logs stay clean).
+  const bool show = a.has("--progress") || (!a.has("--no-progress") && isatty(2));
+  int last = -1;
+  const qmap::ProgressFn progress = [&](std::string_view stage, double fraction) {
+    const int pct = int(fraction * 100.0 + 0.5);
+    if (!show || pct == last) return;
+    last = pct;
+    const int filled = pct * 30 / 100;
+    std::fprintf(stderr, "\r%.*s [%-30s] %3d%%", int(stage.size()), stage.data(),
+                 std::string(std::size_t(filled), '#').c_str(), pct);
+    if (pct >= 100) std::fputc('\n', stderr);
+    std::fflush(stderr);
+  };
+  const qmap::SimplifyResult r = qmap::simplify_to_base_domain(m, opt, progress);
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   qmap::write_mesh_file(r.base, out);
@@ -284,7 +300,7 @@ int main(int argc, char** argv) {
           argc, argv,
           {"-o", "--base-quads", "--max-extraordinary", "--keyframe-distance", "--keyframes-dir",
            "--feature-angle"},
-          {}));
+          {"--progress", "--no-progress"}));
     throw UsageError("unknown command '" + cmd + "'");
   } catch (const UsageError& e) {
     std::cerr << "qmap: " << e.what() << "\n(run 'qmap --help' for usage)\n";

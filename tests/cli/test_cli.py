@@ -134,6 +134,16 @@ class CliTest(unittest.TestCase):
         self.assertTrue(summary["target_reached"])
         self.assertLessEqual(summary["base_quads"], 2000)
 
+    def test_simplify_progress(self):
+        model = os.path.join(DATA, "decimated-knight.off")
+        r = run("simplify", model, "-o", self.path("b.obj"), "--progress")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        self.assertIn("simplify [", r.stderr)
+        self.assertIn("100%", r.stderr)
+        json.loads(r.stdout)  # the summary stays clean JSON on stdout
+        r = run("simplify", model, "-o", self.path("b.obj"))
+        self.assertNotIn("simplify [", r.stderr)  # not a terminal: no bar
+
     def test_simplify_bad_options(self):
         model = os.path.join(DATA, "decimated-knight.off")
         base = self.path("base.obj")
