@@ -263,13 +263,16 @@ class Simplifier {
         ++stats_.rejected;
       }
     }
-    target_reached = reached();
-    if (target_reached) {
+    // With no target, the coarsest domain is what was asked for.
+    target_reached = !has_target || reached();
+    if (!has_target) {
+      stop_reason = "coarsest domain the operators allow";
+    } else if (target_reached) {
       stop_reason = "target reached";
     } else {
-      stop_reason = has_target ? "no operation can simplify further without breaking a guarantee; "
-                                 "stopped before the target"
-                               : "coarsest domain the operators allow";
+      stop_reason =
+          "no operation can simplify further without breaking a guarantee; stopped before the "
+          "target";
     }
     if (progress) progress("simplify", 1.0);
   }

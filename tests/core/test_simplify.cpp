@@ -268,3 +268,10 @@ TEST_CASE("simplify: progress is reported and a run can be cancelled midway", "[
   CHECK(seen.back() > 0.3);
   CHECK(seen.back() < 1.0);  // it stopped before the end
 }
+
+TEST_CASE("simplify: without a target the coarsest domain counts as reached", "[simplify]") {
+  const SimplifyResult r =
+      simplify_to_base_domain(catmull_clark_split(catmull_clark_split(test::cube())));
+  CHECK(r.target_reached);
+  CHECK(r.stop_reason == "coarsest domain the operators allow");
+}

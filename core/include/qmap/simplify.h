@@ -70,7 +70,10 @@ struct SimplifyResult {
   std::size_t extraordinary = 0;  // of the base domain
   std::size_t feature_edges = 0;  // of M, with feature_angle > 0
   std::vector<std::array<Index, 2>> base_feature_edges;  // base-domain vertex pairs
-  bool target_reached = false;    // false when the topology stopped short of the target
+  // False when the topology stopped short of the requested target; true
+  // without a target (the coarsest domain was asked for).
+  bool target_reached = false;
+                                  // (true without a target: the coarsest was asked for)
   std::string stop_reason;
   SimplifyStats stats;
 };
