@@ -3,8 +3,8 @@
 //   qmap split IN -o OUT
 //   qmap convert IN -o OUT
 //   qmap metrics ORIGINAL REMESH [-o METRICS.json] [--samples N] [--seed N]
-// Exit codes: 0 success, 1 internal error, 2 bad usage, 3 invalid input
-// (unreadable file, unknown format, invalid or unrepairable mesh).
+// Exit codes: 0 success, 1 internal error or unwritable output, 2 bad usage,
+// 3 invalid input (unreadable file, unknown format, invalid or unrepairable mesh).
 
 #include <algorithm>
 #include <chrono>
@@ -50,7 +50,7 @@ const char* kUsage =
     "\n"
     "formats read: OBJ, OFF, PLY (ascii/binary), STL (ascii/binary), Draco (.drc);\n"
     "detected from the content. Written: by the extension of OUT (.obj .off .ply .stl .drc).\n"
-    "exit codes: 0 ok, 1 internal error, 2 bad usage, 3 invalid input.\n";
+    "exit codes: 0 ok, 1 internal error or output not writable, 2 bad usage, 3 invalid input.\n";
 
 struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
@@ -206,7 +206,7 @@ int cmd_metrics(const Args& a) {
   const std::string text = j.dump(2) + "\n";
   if (auto out = a.get("-o")) {
     std::ofstream f(*out);
-    if (!(f << text)) throw qmap::IoError("io_error", "cannot write " + *out);
+    if (!(f << text)) throw qmap::IoError("write_error", "cannot write " + *out);
   } else {
     std::cout << text;
   }
@@ -310,7 +310,8 @@ int main(int argc, char** argv) {
     return kExitUsage;
   } catch (const qmap::Error& e) {
     std::cerr << "qmap: error: " << e.code() << ": " << e.what() << "\n";
-    return kExitInput;
+    // An output that cannot be written is not the input's fault.
+    return e.code() == "write_error" ? kExitInternal : kExitInput;
   } catch (const std::exception& e) {
     std::cerr << "qmap: internal error: " << e.what() << "\n";
     return kExitInternal;

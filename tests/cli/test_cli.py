@@ -61,6 +61,12 @@ class CliTest(unittest.TestCase):
         r = run("info", bad_index)
         self.assertIn("line 4", r.stderr)
 
+    def test_unwritable_output_exit_1(self):
+        r = run("split", os.path.join(DATA, "decimated-knight.off"), "-o",
+                os.path.join(self.tmp.name, "no", "such", "dir", "x.obj"))
+        self.assertEqual(r.returncode, 1, r.stderr)
+        self.assertIn("write_error", r.stderr)
+
     def test_non_manifold_edge_is_refused(self):
         p = self.path("fin.obj")
         with open(p, "w") as f:

@@ -623,7 +623,7 @@ TEST_CASE("io: write_mesh_file: by extension, atomic, errors", "[io]") {
     write_mesh_file(m, (temp_dir() / "no" / "such" / "dir.obj").string());
     FAIL("no exception");
   } catch (const IoError& e) {
-    CHECK(e.code() == "io_error");
+    CHECK(e.code() == "write_error");
   }
 }
 

@@ -69,19 +69,19 @@ void write_mesh_file(const PolyMesh& mesh, const std::string& path, const WriteO
   const std::string bytes = write_mesh_bytes(mesh, format, options);
   const std::string tmp = path + ".tmp";
   std::FILE* file = std::fopen(tmp.c_str(), "wb");
-  if (!file) throw IoError("io_error", "cannot create '" + tmp + "': " + std::strerror(errno));
+  if (!file) throw IoError("write_error", "cannot create '" + tmp + "': " + std::strerror(errno));
   const bool written = std::fwrite(bytes.data(), 1, bytes.size(), file) == bytes.size();
   int err = errno;
   const bool closed = std::fclose(file) == 0;
   if (written && !closed) err = errno;
   if (!written || !closed) {
     std::remove(tmp.c_str());
-    throw IoError("io_error", "cannot write '" + tmp + "': " + std::strerror(err));
+    throw IoError("write_error", "cannot write '" + tmp + "': " + std::strerror(err));
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     err = errno;
     std::remove(tmp.c_str());
-    throw IoError("io_error", "cannot rename '" + tmp + "' to '" + path + "': " + std::strerror(err));
+    throw IoError("write_error", "cannot rename '" + tmp + "' to '" + path + "': " + std::strerror(err));
   }
 }
 
