@@ -14,8 +14,8 @@ struct EdgeIndex {
   // Corner c of face f runs from corner_vertex[c] to the next corner of f;
   // edge_of_corner[c] is its undirected edge.
   std::vector<Index> edge_of_corner;
-  std::vector<Index> corner_face;  // face of each corner
-  std::vector<Index> next_corner;  // next corner in the same face
+  std::vector<Index> corner_face;                   // face of each corner
+  std::vector<Index> next_corner;                   // next corner in the same face
   std::vector<std::array<Index, 2>> edge_vertices;  // (low, high)
   // CSR: corners of edge e are edge_corners[edge_start[e] .. edge_start[e+1]).
   std::vector<Index> edge_start;

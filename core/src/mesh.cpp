@@ -15,7 +15,9 @@ void PolyMesh::add_face(const std::vector<Index>& vertices, const std::vector<In
   face_start.push_back(static_cast<Index>(corner_vertex.size()));
 }
 
-void PolyMesh::clear() { *this = PolyMesh{}; }
+void PolyMesh::clear() {
+  *this = PolyMesh{};
+}
 
 bool PolyMesh::is_quad_only() const {
   for (std::size_t f = 0; f < num_faces(); ++f)

@@ -56,11 +56,10 @@ void check_input(const PolyMesh& mesh) {
                                                    " vertices; a face needs at least 3");
     for (Index c = mesh.face_start[f]; c < mesh.face_start[f + 1]; ++c) {
       if (mesh.corner_vertex[c] >= mesh.num_vertices())
-        throw InvalidMeshError(
-            "index_out_of_range",
-            "face " + std::to_string(f) + " references vertex " +
-                std::to_string(mesh.corner_vertex[c]) + " but the mesh has " +
-                std::to_string(mesh.num_vertices()) + " vertices (0-based)");
+        throw InvalidMeshError("index_out_of_range",
+                               "face " + std::to_string(f) + " references vertex " +
+                                   std::to_string(mesh.corner_vertex[c]) + " but the mesh has " +
+                                   std::to_string(mesh.num_vertices()) + " vertices (0-based)");
       if (mesh.has_uvs() && mesh.corner_uv[c] >= mesh.uvs.size())
         throw InvalidMeshError("index_out_of_range",
                                "face " + std::to_string(f) + " references texture coordinate " +
@@ -111,7 +110,7 @@ std::vector<Index> weld_map(const std::vector<Vec3>& pts, double tol, std::size_
   const double h = 64 * tol, inv = 1.0 / h, tol2 = tol * tol;
   std::unordered_map<Key, Index, KeyHash> head;  // cell -> first representative
   head.reserve(n);
-  std::vector<Index> next(n, kInvalidIndex);     // representatives in the same cell
+  std::vector<Index> next(n, kInvalidIndex);  // representatives in the same cell
   for (std::size_t i = 0; i < n; ++i) {
     const Vec3& p = pts[i];
     const double f[3] = {p.x * inv, p.y * inv, p.z * inv};
@@ -284,16 +283,16 @@ RepairReport repair_mesh(PolyMesh& mesh, const RepairOptions& options) {
           "non_manifold_edge",
           std::to_string(bad) + " non-manifold edge" + (bad > 1 ? "s" : "") +
               " (shared by 3 or more faces); for example the edge between vertices " +
-              std::to_string(a) + " " + fmt_point(mesh.positions[a]) + " and " +
-              std::to_string(b) + " " + fmt_point(mesh.positions[b]) + " has " +
+              std::to_string(a) + " " + fmt_point(mesh.positions[a]) + " and " + std::to_string(b) +
+              " " + fmt_point(mesh.positions[b]) + " has " +
               std::to_string(ix.face_count(example)) +
               " faces. Separate or delete the extra sheets and upload again.");
     }
   }
 
   // 4. Split non-manifold vertices: corners at one vertex that are not joined
-  //    through shared edges form separate fans; each extra fan gets its own copy. Splitting never separates the two
-  //    corners of an edge, so the edge index stays valid for step 5.
+  //    through shared edges form separate fans; each extra fan gets its own copy. Splitting never
+  //    separates the two corners of an edge, so the edge index stays valid for step 5.
   {
     const std::size_t nc = mesh.num_corners();
     DisjointSets fans(nc);

@@ -20,11 +20,11 @@ using Quad = std::array<Index, 4>;
 // A local change to the mesh, proposed before it is applied so that every
 // check runs on the result without an undo log.
 struct Proposal {
-  std::vector<Index> removed;   // quads removed
-  std::vector<Quad> added;      // quads added
-  std::vector<Index> dead;      // vertices that disappear
+  std::vector<Index> removed;                   // quads removed
+  std::vector<Quad> added;                      // quads added
+  std::vector<Index> dead;                      // vertices that disappear
   std::vector<std::pair<Index, Index>> merged;  // (dead vertex, survivor)
-  std::vector<Index> moved;     // vertices given a new position
+  std::vector<Index> moved;                     // vertices given a new position
   std::vector<Vec3> moved_pos, moved_normal;
   void clear() {
     removed.clear();
@@ -39,7 +39,7 @@ struct Proposal {
 
 // The shape of the quads around one vertex.
 struct FanShape {
-  bool ok = false;        // a single disk (interior) or half-disk (boundary) fan
+  bool ok = false;  // a single disk (interior) or half-disk (boundary) fan
   bool boundary = false;
   std::size_t quads = 0;
   Index valence() const { return Index(quads + (boundary ? 1 : 0)); }
@@ -122,7 +122,6 @@ double quad_quality(const Vec3 (&p)[4], const Vec3& n, bool corners_against_surf
   }
   return worst;
 }
-
 
 struct HeapEntry {
   double cost;
@@ -256,7 +255,7 @@ class Simplifier {
         // has lost another 5% of its quads, let the boundary catch up.
         if (alive_quads_ < next_boundary_check_) {
           next_boundary_check_ = alive_quads_ - alive_quads_ / 20;
-    min_quality_ = opt_.min_quality;
+          min_quality_ = opt_.min_quality;
           balance_boundary();
         }
       } else {
@@ -400,8 +399,7 @@ class Simplifier {
     for (Index q : p.removed) old_min = std::min(old_min, current_quality(q));
     // Doublet removals and polychord collapses (tried only when nothing else
     // applies) need only leave unfolded quads; smoothing then improves them.
-    const double floor =
-        relaxed ? 1e-3 : std::min(min_quality_, std::max(old_min, 1e-3));
+    const double floor = relaxed ? 1e-3 : std::min(min_quality_, std::max(old_min, 1e-3));
     for (const Quad& q : p.added)
       if (proposed_quality(p, q) < floor) return false;
     // Quads that stay but have a moved corner.
@@ -736,8 +734,10 @@ class Simplifier {
         const Index w = Index(k >> 32) == y ? Index(k & 0xffffffffu) : Index(k >> 32);
         features_.erase(k);
         --fdeg_[y];
-        if (features_.insert(edge_key(x, w)).second) ++fdeg_[x];
-        else --fdeg_[w];
+        if (features_.insert(edge_key(x, w)).second)
+          ++fdeg_[x];
+        else
+          --fdeg_[w];
       }
     }
     ++stats_.polychords;
@@ -760,11 +760,11 @@ class Simplifier {
       for (int i = 0; i < 4; ++i) {
         const double len = norm(pos_[Q[i]] - pos_[Q[(i + 1) % 4]]);
         int j = 0;
-        const bool on_boundary = boundary_[Q[i]] && boundary_[Q[(i + 1) % 4]] &&
-                                 across(Index(q), i, j) == kInvalidIndex;
+        const bool on_boundary =
+            boundary_[Q[i]] && boundary_[Q[(i + 1) % 4]] && across(Index(q), i, j) == kInvalidIndex;
         // Feature edges are seen from both quads; count them once.
-        const bool feature = !on_boundary && is_feature(Q[i], Q[(i + 1) % 4]) &&
-                             Q[i] < Q[(i + 1) % 4];
+        const bool feature =
+            !on_boundary && is_feature(Q[i], Q[(i + 1) % 4]) && Q[i] < Q[(i + 1) % 4];
         if (on_boundary || feature) {
           boundary += len;
           starts.push_back({len, {Index(q), i}});
@@ -983,8 +983,8 @@ class Simplifier {
     const Vec3 c = (pos_[Q[0]] + pos_[Q[1]] + pos_[Q[2]] + pos_[Q[3]]) * 0.25;
     double best = HUGE_VAL;
     for (int i = 0; i < 4; ++i)
-      best = std::min(best,
-                      closest_point_on_triangle(x, pos_[Q[i]], pos_[Q[(i + 1) % 4]], c).sq_distance);
+      best = std::min(
+          best, closest_point_on_triangle(x, pos_[Q[i]], pos_[Q[(i + 1) % 4]], c).sq_distance);
     normal = cross((pos_[Q[1]] - pos_[Q[0]]) + (pos_[Q[2]] - pos_[Q[3]]),
                    (pos_[Q[2]] - pos_[Q[1]]) + (pos_[Q[3]] - pos_[Q[0]]));
     return best;
@@ -1119,12 +1119,12 @@ class Simplifier {
     const int base = valence_cost(u, vu) + valence_cost(w, vw);
     const int after_uw = valence_cost(u, vu - 1) + valence_cost(w, vw - 1);
     // Option a: diagonal x-z; option b: diagonal y-t.
-    const int gain_a = base + valence_cost(x, valence_of(x)) + valence_cost(z, valence_of(z)) -
-                       (after_uw + valence_cost(x, valence_of(x) + 1) +
-                        valence_cost(z, valence_of(z) + 1));
-    const int gain_b = base + valence_cost(y, valence_of(y)) + valence_cost(t, valence_of(t)) -
-                       (after_uw + valence_cost(y, valence_of(y) + 1) +
-                        valence_cost(t, valence_of(t) + 1));
+    const int gain_a =
+        base + valence_cost(x, valence_of(x)) + valence_cost(z, valence_of(z)) -
+        (after_uw + valence_cost(x, valence_of(x) + 1) + valence_cost(z, valence_of(z) + 1));
+    const int gain_b =
+        base + valence_cost(y, valence_of(y)) + valence_cost(t, valence_of(t)) -
+        (after_uw + valence_cost(y, valence_of(y) + 1) + valence_cost(t, valence_of(t) + 1));
     for (int option = 0; option < 2; ++option) {
       const bool use_a = (gain_a >= gain_b) == (option == 0);
       if ((use_a ? gain_a : gain_b) <= 0) continue;

@@ -6,17 +6,18 @@
 // Exit codes: 0 success, 1 internal error or unwritable output, 2 bad usage,
 // 3 invalid input (unreadable file, unknown format, invalid or unrepairable mesh).
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <filesystem>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <optional>
-#include <unistd.h>
 #include <string>
 #include <vector>
 
@@ -81,7 +82,8 @@ Args parse_args(int argc, char** argv, const std::vector<std::string>& with_valu
         value = s.substr(eq + 1);
         s = s.substr(0, eq);
       }
-      const bool takes_value = std::find(with_value.begin(), with_value.end(), s) != with_value.end();
+      const bool takes_value =
+          std::find(with_value.begin(), with_value.end(), s) != with_value.end();
       const bool is_flag = std::find(flags.begin(), flags.end(), s) != flags.end();
       if (!takes_value && !is_flag) throw UsageError("unknown option " + s);
       if (takes_value && eq == std::string::npos) {
@@ -139,9 +141,12 @@ int cmd_info(const Args& a) {
   bool first = true;
   for (const auto& [size, count] : t.faces_by_size) {
     std::cout << (first ? "" : ", ") << count;
-    if (size == 3) std::cout << " triangles";
-    else if (size == 4) std::cout << " quads";
-    else std::cout << " " << size << "-gons";
+    if (size == 3)
+      std::cout << " triangles";
+    else if (size == 4)
+      std::cout << " quads";
+    else
+      std::cout << " " << size << "-gons";
     first = false;
   }
   std::cout << ")\n"
@@ -296,11 +301,10 @@ int main(int argc, char** argv) {
     if (cmd == "metrics")
       return cmd_metrics(parse_args(argc, argv, {"-o", "--samples", "--seed"}, {}));
     if (cmd == "simplify")
-      return cmd_simplify(parse_args(
-          argc, argv,
-          {"-o", "--base-quads", "--max-extraordinary", "--keyframe-distance", "--keyframes-dir",
-           "--feature-angle"},
-          {"--progress", "--no-progress"}));
+      return cmd_simplify(parse_args(argc, argv,
+                                     {"-o", "--base-quads", "--max-extraordinary",
+                                      "--keyframe-distance", "--keyframes-dir", "--feature-angle"},
+                                     {"--progress", "--no-progress"}));
     throw UsageError("unknown command '" + cmd + "'");
   } catch (const UsageError& e) {
     std::cerr << "qmap: " << e.what() << "\n(run 'qmap --help' for usage)\n";

@@ -21,11 +21,16 @@ namespace fs = std::filesystem;
 
 const char* status_name(JobStatus s) {
   switch (s) {
-    case JobStatus::Queued: return "queued";
-    case JobStatus::Running: return "running";
-    case JobStatus::Succeeded: return "succeeded";
-    case JobStatus::Failed: return "failed";
-    case JobStatus::Cancelled: return "cancelled";
+    case JobStatus::Queued:
+      return "queued";
+    case JobStatus::Running:
+      return "running";
+    case JobStatus::Succeeded:
+      return "succeeded";
+    case JobStatus::Failed:
+      return "failed";
+    case JobStatus::Cancelled:
+      return "cancelled";
   }
   return "unknown";
 }
@@ -71,7 +76,8 @@ std::optional<std::string> parse_job_id(std::string_view text) {
 void write_file_atomically(const fs::path& path, std::string_view bytes) {
   const fs::path tmp = path.string() + ".tmp";
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw IoError("io_error", "cannot write " + tmp.string() + ": " + std::strerror(errno));
+  if (fd < 0)
+    throw IoError("io_error", "cannot write " + tmp.string() + ": " + std::strerror(errno));
   std::size_t done = 0;
   while (done < bytes.size()) {
     const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
@@ -181,7 +187,9 @@ struct JobStore::Impl {
 std::unique_ptr<JobStore> JobStore::open(const fs::path& data_dir) {
   std::error_code ec;
   fs::create_directories(data_dir / "jobs", ec);
-  if (ec) throw IoError("io_error", "cannot create " + (data_dir / "jobs").string() + ": " + ec.message());
+  if (ec)
+    throw IoError("io_error",
+                  "cannot create " + (data_dir / "jobs").string() + ": " + ec.message());
   std::unique_ptr<JobStore> store(new JobStore());
   store->impl_ = std::make_unique<Impl>();
   Impl& im = *store->impl_;
@@ -212,7 +220,9 @@ std::unique_ptr<JobStore> JobStore::open(const fs::path& data_dir) {
 
 JobStore::~JobStore() = default;
 
-fs::path JobStore::job_dir(const std::string& id) const { return impl_->dir / "jobs" / id; }
+fs::path JobStore::job_dir(const std::string& id) const {
+  return impl_->dir / "jobs" / id;
+}
 
 JobRecord JobStore::create(const std::string& owner, const std::string& options_json,
                            const std::string& input_format, std::int64_t vertices,

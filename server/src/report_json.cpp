@@ -91,10 +91,9 @@ json metrics_json(const RemeshMetrics& m) {
        {{"original", m.original_topology.boundary_loops},
         {"remesh", m.remesh_topology.boundary_loops}}},
       {"components",
-       {{"original", m.original_topology.components},
-        {"remesh", m.remesh_topology.components}}},
-      {"original", {{"vertices", m.original_topology.vertices},
-                    {"faces", m.original_topology.faces}}}};
+       {{"original", m.original_topology.components}, {"remesh", m.remesh_topology.components}}},
+      {"original",
+       {{"vertices", m.original_topology.vertices}, {"faces", m.original_topology.faces}}}};
 }
 
 json simplify_json(const SimplifyResult& r) {
@@ -106,9 +105,11 @@ json simplify_json(const SimplifyResult& r) {
           {"target_reached", r.target_reached},
           {"feature_edges", {{"input", r.feature_edges}, {"base", r.base_feature_edges.size()}}},
           {"stop_reason", r.stop_reason},
-          {"keyframes", {{"count", r.keyframes.size()}, {"quads", sizes},
-                         {"by_distance", r.stats.keyframes_by_distance},
-                         {"by_flip", r.stats.keyframes_by_flip}}},
+          {"keyframes",
+           {{"count", r.keyframes.size()},
+            {"quads", sizes},
+            {"by_distance", r.stats.keyframes_by_distance},
+            {"by_flip", r.stats.keyframes_by_flip}}},
           {"operations",
            {{"diagonal_collapses", r.stats.collapses},
             {"doublet_removals", r.stats.doublets},

@@ -5,6 +5,10 @@
 // counts after repair and the split. Machines are shared and noisy: read the
 // medians, and compare ratios within one run.
 
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -13,16 +17,12 @@
 #include <string>
 #include <vector>
 
-#include <sys/resource.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include "qmap/io/read_mesh.h"
 #include "qmap/io/write_mesh.h"
 #include "qmap/mesh_repair.h"
 #include "qmap/metrics.h"
-#include "qmap/quad_split.h"
 #include "qmap/quad_quality.h"
+#include "qmap/quad_split.h"
 #include "qmap/simplify.h"
 #include "qmap/topology.h"
 
@@ -45,8 +45,10 @@ int main(int argc, char** argv) {
   int repeats = 7;
   std::string data = QMAP_TEST_DATA_DIR;
   for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--repeats") && i + 1 < argc) repeats = std::max(1, std::atoi(argv[++i]));
-    else if (!std::strcmp(argv[i], "--data") && i + 1 < argc) data = argv[++i];
+    if (!std::strcmp(argv[i], "--repeats") && i + 1 < argc)
+      repeats = std::max(1, std::atoi(argv[++i]));
+    else if (!std::strcmp(argv[i], "--data") && i + 1 < argc)
+      data = argv[++i];
     else {
       std::fprintf(stderr, "usage: qmap_bench [--repeats N] [--data DIR]\n");
       return 2;
@@ -55,14 +57,16 @@ int main(int argc, char** argv) {
   try {
     const std::string bunny_path = data + "/stanford-bunny.obj";
     qmap::ReadResult bunny;
-    const double t_read = median_seconds(repeats, [&] { bunny = qmap::read_mesh_file(bunny_path); });
+    const double t_read =
+        median_seconds(repeats, [&] { bunny = qmap::read_mesh_file(bunny_path); });
     qmap::PolyMesh repaired;
     const double t_repair = median_seconds(repeats, [&] {
       repaired = bunny.mesh;
       qmap::repair_mesh(repaired);
     });
     qmap::PolyMesh split;
-    const double t_split = median_seconds(repeats, [&] { split = qmap::catmull_clark_split(repaired); });
+    const double t_split =
+        median_seconds(repeats, [&] { split = qmap::catmull_clark_split(repaired); });
     qmap::RemeshMetrics m;
     const double t_metrics = median_seconds(std::max(1, repeats / 2),
                                             [&] { m = qmap::compute_metrics(repaired, split); });
@@ -70,28 +74,33 @@ int main(int argc, char** argv) {
     const std::string split_path = "/tmp/qmap_bench_bunny_split.obj";
     qmap::write_mesh_file(split, split_path);
     const double t_metrics_cmd = median_seconds(std::max(1, repeats / 2), [&] {
-      qmap::PolyMesh a = qmap::read_mesh_file(bunny_path).mesh, b = qmap::read_mesh_file(split_path).mesh;
+      qmap::PolyMesh a = qmap::read_mesh_file(bunny_path).mesh,
+                     b = qmap::read_mesh_file(split_path).mesh;
       qmap::repair_mesh(a);
       qmap::repair_mesh(b);
       m = qmap::compute_metrics(a, b);
     });
     std::remove(split_path.c_str());
-    std::printf("stanford-bunny.obj: %zu vertices, %zu faces; split %zu quads (median of %d runs)\n",
-                repaired.num_vertices(), repaired.num_faces(), split.num_faces(), repeats);
+    std::printf(
+        "stanford-bunny.obj: %zu vertices, %zu faces; split %zu quads (median of %d runs)\n",
+        repaired.num_vertices(), repaired.num_faces(), split.num_faces(), repeats);
     std::printf("  read         %8.4f s   (target: well under 0.2 s)\n", t_read);
     std::printf("  repair       %8.4f s\n", t_repair);
     std::printf("  quad split   %8.4f s\n", t_split);
-    std::printf("  metrics      %8.4f s   (target: under 2 s; %zu samples per surface, "
-                "hausdorff/d_B %.2e)\n",
-                t_metrics, m.samples_per_surface, m.hausdorff_over_diag);
-    std::printf("  metrics cmd  %8.4f s   (read + repair both meshes + metrics, as `qmap metrics`;"
-                " target: under 2 s)\n",
-                t_metrics_cmd);
+    std::printf(
+        "  metrics      %8.4f s   (target: under 2 s; %zu samples per surface, "
+        "hausdorff/d_B %.2e)\n",
+        t_metrics, m.samples_per_surface, m.hausdorff_over_diag);
+    std::printf(
+        "  metrics cmd  %8.4f s   (read + repair both meshes + metrics, as `qmap metrics`;"
+        " target: under 2 s)\n",
+        t_metrics_cmd);
 
-    const char* models[] = {"stanford-bunny.obj", "fertility.off", "3holes.off",
-                            "fandisk.obj",        "camelhead.off", "cow.obj",
-                            "spot.obj",           "horse_quad.obj", "suzanne.obj",
-                            "decimated-knight.off"};
+    const char* models[] = {"stanford-bunny.obj", "fertility.off",
+                            "3holes.off",         "fandisk.obj",
+                            "camelhead.off",      "cow.obj",
+                            "spot.obj",           "horse_quad.obj",
+                            "suzanne.obj",        "decimated-knight.off"};
     std::printf("\n%-22s %8s %8s %6s %6s %6s %7s %8s %8s\n", "model", "verts", "faces", "comps",
                 "loops", "genus", "repairs", "quads", "load_s");
     for (const char* name : models) {
@@ -108,10 +117,11 @@ int main(int argc, char** argv) {
     }
     // Simplification to the coarsest domain (issue 3): each model in a child
     // process, so that its peak memory (max RSS, from wait4) is its own.
-    std::printf("\nsimplify to the coarsest domain (keyframes kept; peak = max RSS of a process "
-                "that reads, splits and simplifies)\n");
-    std::printf("%-22s %8s %6s %6s %6s %9s %8s %8s\n", "model", "quads", "base", "extra",
-                "keyfr", "seconds", "peak_MB", "inverted");
+    std::printf(
+        "\nsimplify to the coarsest domain (keyframes kept; peak = max RSS of a process "
+        "that reads, splits and simplifies)\n");
+    std::printf("%-22s %8s %6s %6s %6s %9s %8s %8s\n", "model", "quads", "base", "extra", "keyfr",
+                "seconds", "peak_MB", "inverted");
     std::fflush(stdout);
     for (const char* name : models) {
       int fds[2];
@@ -128,8 +138,8 @@ int main(int argc, char** argv) {
           const qmap::SimplifyResult r = qmap::simplify_to_base_domain(quads);
           const double t =
               std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-          std::snprintf(line, sizeof line, "%8zu %6zu %6zu %6zu %9.3f", r.input_quads,
-                        r.base_quads, r.extraordinary, r.keyframes.size(), t);
+          std::snprintf(line, sizeof line, "%8zu %6zu %6zu %6zu %9.3f", r.input_quads, r.base_quads,
+                        r.extraordinary, r.keyframes.size(), t);
           std::string out = line;
           std::snprintf(line, sizeof line, " %zu", qmap::mesh_quality(r.base).inverted);
           out += line;

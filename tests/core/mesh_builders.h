@@ -39,7 +39,8 @@ inline PolyMesh grid(int n) {
     for (int i = 0; i <= n; ++i) m.positions.push_back({double(i), double(j), 0});
   auto id = [n](int i, int j) { return Index(j * (n + 1) + i); };
   for (int j = 0; j < n; ++j)
-    for (int i = 0; i < n; ++i) m.add_face({id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)});
+    for (int i = 0; i < n; ++i)
+      m.add_face({id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)});
   return m;
 }
 
@@ -66,8 +67,8 @@ inline PolyMesh grid_with_hole() {
 //   0-------1
 inline PolyMesh quad_with_t_junction() {
   PolyMesh m;
-  m.positions = {{0, 0, 0}, {2, 0, 0}, {0, 1, 0}, {1, 1, 0}, {2, 1, 0},
-                 {0, 2, 0}, {1, 2, 0}, {2, 2, 0}};
+  m.positions = {{0, 0, 0}, {2, 0, 0}, {0, 1, 0}, {1, 1, 0},
+                 {2, 1, 0}, {0, 2, 0}, {1, 2, 0}, {2, 2, 0}};
   m.add_face({0, 1, 4, 3, 2});
   m.add_face({2, 3, 6, 5});
   m.add_face({3, 4, 7, 6});

@@ -11,8 +11,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
-#include <numbers>
 #include <fstream>
+#include <numbers>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -51,9 +51,9 @@ fs::path temp_dir() {
 // not exact in decimal; per-corner uvs with a seam around the pentagon.
 PolyMesh mixed_mesh() {
   PolyMesh m;
-  m.positions = {{0, 0, 0},         {1, 0, 0.1},         {2, 0, 0},      {0, 1, 1.0 / 3.0},
-                 {1, 1, 0},         {2, 1, -123.456e-7}, {0.5, 2, 0},    {1.5, 2.2, 0.1},
-                 {3, 0.5, 1e-300},  {3, 2, 0},           {2.5, 2.8, 0.3}};
+  m.positions = {{0, 0, 0},        {1, 0, 0.1},         {2, 0, 0},      {0, 1, 1.0 / 3.0},
+                 {1, 1, 0},        {2, 1, -123.456e-7}, {0.5, 2, 0},    {1.5, 2.2, 0.1},
+                 {3, 0.5, 1e-300}, {3, 2, 0},           {2.5, 2.8, 0.3}};
   std::vector<std::vector<Index>> faces = {{0, 1, 4, 3}, {1, 2, 5, 4}, {3, 4, 7, 6},
                                            {4, 5, 7},    {2, 8, 5},    {5, 8, 9, 10, 7}};
   for (std::size_t f = 0; f < faces.size(); ++f) {
@@ -77,7 +77,8 @@ PolyMesh cube_mesh(bool with_uvs = true) {
   if (with_uvs) m.uvs = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};
   const std::vector<std::vector<Index>> faces = {{0, 3, 2, 1}, {4, 5, 6, 7}, {0, 1, 5, 4},
                                                  {1, 2, 6, 5}, {2, 3, 7, 6}, {3, 0, 4, 7}};
-  for (const auto& f : faces) m.add_face(f, with_uvs ? std::vector<Index>{0, 1, 2, 3} : std::vector<Index>{});
+  for (const auto& f : faces)
+    m.add_face(f, with_uvs ? std::vector<Index>{0, 1, 2, 3} : std::vector<Index>{});
   return m;
 }
 
@@ -97,9 +98,13 @@ PolyMesh grid_mesh() {
   return m;
 }
 
-double as_float(double d) { return static_cast<double>(static_cast<float>(d)); }
+double as_float(double d) {
+  return static_cast<double>(static_cast<float>(d));
+}
 
-Vec2 corner_uv(const PolyMesh& m, std::size_t c) { return m.uvs[m.corner_uv[c]]; }
+Vec2 corner_uv(const PolyMesh& m, std::size_t c) {
+  return m.uvs[m.corner_uv[c]];
+}
 
 enum class Precision { Exact, Float };
 
@@ -225,14 +230,14 @@ TEST_CASE("io: OBJ reader: polygons, corner forms, negative indices, ignored lin
       "s 1\r\n"
       "usemtl red\r\n"
       "v 0 0 0\r\n"
-      "v 1 0 0 1.0\r\n"            // w ignored
-      "v 1 1 0 0.5 0.5 0.5\r\n"    // vertex colors ignored
+      "v 1 0 0 1.0\r\n"          // w ignored
+      "v 1 1 0 0.5 0.5 0.5\r\n"  // vertex colors ignored
       "v 0 1 0\r\n"
       "v +2 -1e-3 .5\r\n"
       "vt 0 0\r\nvt 1 0\r\nvt 1 1\r\nvt 0 1\r\nvt 0.5\r\n"
       "vn 0 0 1\r\n"
-      "f 1/1/1 2/2/1 3/3/1 4/4/1\r\n"     // quad, v/vt/vn
-      "f -4/-4 -3/-3 \\\r\n -1/-1\r\n"    // relative, continued line: (2,3,5)
+      "f 1/1/1 2/2/1 3/3/1 4/4/1\r\n"   // quad, v/vt/vn
+      "f -4/-4 -3/-3 \\\r\n -1/-1\r\n"  // relative, continued line: (2,3,5)
       "l 1 2\r\n"
       "f 1/1 3/3 4/4 # trailing comment\r\n";
   const ReadResult r = read_mesh_bytes(obj);
@@ -242,7 +247,8 @@ TEST_CASE("io: OBJ reader: polygons, corner forms, negative indices, ignored lin
   REQUIRE(m.num_faces() == 3);
   CHECK(m.face_size(0) == 4);
   CHECK(m.positions[4] == Vec3{2, -1e-3, 0.5});
-  CHECK(std::vector<Index>(m.face_vertices(1), m.face_vertices(1) + 3) == std::vector<Index>{1, 2, 4});
+  CHECK(std::vector<Index>(m.face_vertices(1), m.face_vertices(1) + 3) ==
+        std::vector<Index>{1, 2, 4});
   REQUIRE(m.has_uvs());
   CHECK(m.uvs.size() == 5);
   CHECK(m.uvs[4] == Vec2{0.5, 0});
@@ -291,7 +297,8 @@ TEST_CASE("io: OFF reader: header variants, comments, face colors", "[io]") {
     CHECK(r.mesh.face_size(1) == 4);
   }
   SECTION("NOFF, counts on the header line, CRLF") {
-    const ReadResult r = read_mesh_bytes("NOFF 3 1 3\r\n0 0 0 0 0 1\r\n1 0 0 0 0 1\r\n0 1 0 0 0 1\r\n3 0 1 2\r\n");
+    const ReadResult r =
+        read_mesh_bytes("NOFF 3 1 3\r\n0 0 0 0 0 1\r\n1 0 0 0 0 1\r\n0 1 0 0 0 1\r\n3 0 1 2\r\n");
     CHECK(r.mesh.num_faces() == 1);
     CHECK(r.mesh.positions[1] == Vec3{1, 0, 0});
   }
@@ -337,13 +344,14 @@ void put(std::string& s, T v, bool big) {
 }
 
 std::string binary_ply(bool big) {
-  std::string s = std::string("ply\nformat ") + (big ? "binary_big_endian" : "binary_little_endian") +
-                  " 1.0\n"
-                  "element vertex 4\nproperty double x\nproperty float y\nproperty short z\n"
-                  "property list uchar int extra\nproperty float texture_u\nproperty float texture_v\n"
-                  "element face 2\nproperty list ushort uint vertex_indices\nproperty int8 tag\n"
-                  "element other 2\nproperty list uint double stuff\n"
-                  "end_header\n";
+  std::string s =
+      std::string("ply\nformat ") + (big ? "binary_big_endian" : "binary_little_endian") +
+      " 1.0\n"
+      "element vertex 4\nproperty double x\nproperty float y\nproperty short z\n"
+      "property list uchar int extra\nproperty float texture_u\nproperty float texture_v\n"
+      "element face 2\nproperty list ushort uint vertex_indices\nproperty int8 tag\n"
+      "element other 2\nproperty list uint double stuff\n"
+      "end_header\n";
   const double xs[4] = {0, 1.5, 1, 0};
   const float ys[4] = {0, 0, 1, 1};
   for (int i = 0; i < 4; ++i) {
@@ -491,8 +499,10 @@ TEST_CASE("io: round trip STL binary and ascii", "[io]") {
     WriteOptions w;
     w.binary = binary;
     const std::string bytes = write_mesh_bytes(m, MeshFormat::Stl, w);
-    if (binary) CHECK(bytes.size() == 84 + 50 * 11);
-    else CHECK(bytes.rfind("solid", 0) == 0);
+    if (binary)
+      CHECK(bytes.size() == 84 + 50 * 11);
+    else
+      CHECK(bytes.rfind("solid", 0) == 0);
     const ReadResult r = round_trip(m, MeshFormat::Stl, w);
     CHECK(r.mesh.num_vertices() == m.num_vertices());  // welded back
     require_same_triangles(m, r.mesh);

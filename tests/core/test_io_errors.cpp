@@ -28,7 +28,8 @@ struct Outcome {
   bool format_error = false, invalid_mesh = false, io_error = false;
 };
 
-Outcome read_error(std::string_view bytes, std::string_view hint = {}, const ReadOptions& opt = {}) {
+Outcome read_error(std::string_view bytes, std::string_view hint = {},
+                   const ReadOptions& opt = {}) {
   Outcome o;
   try {
     read_mesh_bytes(bytes, hint, opt);
@@ -133,7 +134,8 @@ TEST_CASE("io: parse_error names the line and the text", "[io][errors]") {
         "0 0 0\n1 0 0\n0 1 oops\n3 0 1 2\n");
     REQUIRE(o.code == "parse_error");
     CHECK(contains(o.message, "line 12"));
-    const Outcome h = read_error("ply\nformat ascii 1.0\nelement vertex 3\nproperty quux x\nend_header\n");
+    const Outcome h =
+        read_error("ply\nformat ascii 1.0\nelement vertex 3\nproperty quux x\nend_header\n");
     REQUIRE(h.code == "parse_error");
     CHECK(contains(h.message, "line 4"));
   }
@@ -197,7 +199,8 @@ TEST_CASE("io: too_large", "[io][errors]") {
   SECTION("an OFF header claiming 10^12 vertices is refused at once") {
     const auto start = std::chrono::steady_clock::now();
     const Outcome o = read_error("OFF\n1000000000000 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
-    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     REQUIRE(o.code == "too_large");
     CHECK(contains(o.message, "1000000000000"));
     CHECK(s < 0.1);
@@ -324,8 +327,8 @@ void survive(std::string_view bytes, std::string_view hint, const char* what, st
 
 std::vector<std::pair<std::string, std::string>> valid_files() {
   std::vector<std::pair<std::string, std::string>> files;
-  for (const char* f : {"decimated-knight.off", "suzanne.obj", "spot.obj", "horse_quad.obj",
-                        "fertility.off"})
+  for (const char* f :
+       {"decimated-knight.off", "suzanne.obj", "spot.obj", "horse_quad.obj", "fertility.off"})
     files.push_back({f, slurp(kData + "/" + f)});
   const PolyMesh m = read_mesh_bytes(files[2].second).mesh;  // spot, with uvs
   const PolyMesh q = read_mesh_bytes(files[3].second).mesh;  // horse, quads
@@ -345,7 +348,13 @@ std::vector<std::pair<std::string, std::string>> valid_files() {
 TEST_CASE("io: garbage: random bytes", "[io][errors][fuzz]") {
   std::mt19937 rng(12345);
   const char* hints[] = {"", "x.obj", "x.off", "x.ply", "x.stl", "x.drc"};
-  const char* prefixes[] = {"", "DRACO", "ply\n", "OFF\n", "solid x\nfacet ", "v ", "ply\nformat binary_little_endian 1.0\nelement vertex 3\n"};
+  const char* prefixes[] = {"",
+                            "DRACO",
+                            "ply\n",
+                            "OFF\n",
+                            "solid x\nfacet ",
+                            "v ",
+                            "ply\nformat binary_little_endian 1.0\nelement vertex 3\n"};
   std::size_t i = 0;
   for (int round = 0; round < 300; ++round, ++i) {
     const std::size_t n = std::uniform_int_distribution<std::size_t>(0, 600)(rng);
@@ -394,7 +403,8 @@ TEST_CASE("io: garbage: bit-flipped Draco files", "[io][errors][fuzz]") {
       const int flips = 1 + static_cast<int>(rng() % 4);
       for (int k = 0; k < flips; ++k) {
         // Favor the header and connectivity at the start, where damage is nastiest.
-        const std::size_t limit = (round % 2) ? bytes.size() : std::min<std::size_t>(bytes.size(), 64);
+        const std::size_t limit =
+            (round % 2) ? bytes.size() : std::min<std::size_t>(bytes.size(), 64);
         const std::size_t pos = rng() % limit;
         bytes[pos] = static_cast<char>(bytes[pos] ^ (1u << (rng() % 8)));
       }

@@ -54,10 +54,10 @@ TEST_CASE("duplicate vertices are welded", "[repair]") {
 }
 
 TEST_CASE("welding within tolerance", "[repair]") {
-  PolyMesh m = test::grid(1);                       // vertices 0..3, vertex 3 = (1, 1, 0)
-  m.positions.push_back({1 + 1e-9, 1, 0});          // 4: a near-copy of vertex 3
-  m.positions.push_back({2, 1, 0});                 // 5
-  m.positions.push_back({2, 0, 0});                 // 6
+  PolyMesh m = test::grid(1);               // vertices 0..3, vertex 3 = (1, 1, 0)
+  m.positions.push_back({1 + 1e-9, 1, 0});  // 4: a near-copy of vertex 3
+  m.positions.push_back({2, 1, 0});         // 5
+  m.positions.push_back({2, 0, 0});         // 6
   m.add_face({1, 6, 5, 4});
   RepairOptions exact;
   exact.weld_tolerance = 0;
@@ -72,11 +72,11 @@ TEST_CASE("welding within tolerance", "[repair]") {
 
 TEST_CASE("degenerate and duplicate faces are dropped and counted", "[repair]") {
   PolyMesh m = test::cube();
-  m.add_face({0, 0, 1});         // fewer than 3 distinct vertices
-  m.add_face({0, 2, 2, 3, 1});   // a repeated corner: becomes the quad 0 2 3 1 = duplicate
+  m.add_face({0, 0, 1});        // fewer than 3 distinct vertices
+  m.add_face({0, 2, 2, 3, 1});  // a repeated corner: becomes the quad 0 2 3 1 = duplicate
   m.positions.push_back({0, -0.5, -0.5});  // on the edge 0-1
-  m.add_face({0, 8, 1});         // zero area (collinear)
-  m.add_face({1, 3, 7, 5});      // duplicate of face 5
+  m.add_face({0, 8, 1});                   // zero area (collinear)
+  m.add_face({1, 3, 7, 5});                // duplicate of face 5
   const RepairReport r = repair_mesh(m);
   CHECK(r.repeated_index_faces == 1);
   CHECK(r.repeated_corners == 1);
@@ -142,8 +142,8 @@ TEST_CASE("what cannot be repaired is refused with a message", "[repair]") {
     for (int i = 0; i < n; ++i) {
       const double t = 2 * 3.14159265358979 * i / n;
       const Vec3 c{std::cos(t), std::sin(t), 0};
-      const Vec3 w = Vec3{std::cos(t / 2) * std::cos(t), std::cos(t / 2) * std::sin(t),
-                          std::sin(t / 2)} * 0.3;
+      const Vec3 w =
+          Vec3{std::cos(t / 2) * std::cos(t), std::cos(t / 2) * std::sin(t), std::sin(t / 2)} * 0.3;
       m.positions.push_back(c - w);  // 2i
       m.positions.push_back(c + w);  // 2i + 1
     }

@@ -22,11 +22,16 @@ struct Expected {
 
 TEST_CASE("models: topology after repair matches the data README", "[models]") {
   const Expected models[] = {
-      {"stanford-bunny.obj", 69451, 0, 5, 1}, {"fertility.off", 9000, 4, 0, 1},
-      {"3holes.off", 7200, 3, 0, 1},          {"fandisk.obj", 12946, 0, 0, 1},
-      {"camelhead.off", 22704, 0, 1, 1},      {"cow.obj", 5804, 0, 0, 1},
-      {"spot.obj", 5856, 0, 0, 1},            {"horse_quad.obj", 2398, 0, 0, 1},
-      {"suzanne.obj", 500, 0, 4, 3},          {"decimated-knight.off", 1000, 0, 0, 1},
+      {"stanford-bunny.obj", 69451, 0, 5, 1},
+      {"fertility.off", 9000, 4, 0, 1},
+      {"3holes.off", 7200, 3, 0, 1},
+      {"fandisk.obj", 12946, 0, 0, 1},
+      {"camelhead.off", 22704, 0, 1, 1},
+      {"cow.obj", 5804, 0, 0, 1},
+      {"spot.obj", 5856, 0, 0, 1},
+      {"horse_quad.obj", 2398, 0, 0, 1},
+      {"suzanne.obj", 500, 0, 4, 3},
+      {"decimated-knight.off", 1000, 0, 0, 1},
   };
   for (const Expected& e : models) {
     INFO(e.file);

@@ -1,7 +1,7 @@
-#include <catch2/catch.hpp>
 #include <algorithm>
 #include <array>
 #include <atomic>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <map>
 #include <set>
@@ -135,9 +135,9 @@ TEST_CASE("simplify: results are deterministic", "[simplify]") {
 }
 
 TEST_CASE("simplify: every shipped model keeps every guarantee", "[simplify][slow]") {
-  for (const char* name : {"stanford-bunny.obj", "fertility.off", "3holes.off", "fandisk.obj",
-                           "camelhead.off", "cow.obj", "spot.obj", "horse_quad.obj",
-                           "suzanne.obj", "decimated-knight.off"}) {
+  for (const char* name :
+       {"stanford-bunny.obj", "fertility.off", "3holes.off", "fandisk.obj", "camelhead.off",
+        "cow.obj", "spot.obj", "horse_quad.obj", "suzanne.obj", "decimated-knight.off"}) {
     INFO(name);
     const PolyMesh m = load_split(name);
     SimplifyOptions o;
@@ -154,8 +154,8 @@ std::vector<std::array<Index, 2>> dihedral_features(const PolyMesh& m, double de
   std::map<std::pair<Index, Index>, std::vector<Vec3>> normals;
   for (std::size_t f = 0; f < m.num_faces(); ++f) {
     const Index* v = m.face_vertices(f);
-    const Vec3 n = normalized(cross(m.positions[v[2]] - m.positions[v[0]],
-                                    m.positions[v[3]] - m.positions[v[1]]));
+    const Vec3 n = normalized(
+        cross(m.positions[v[2]] - m.positions[v[0]], m.positions[v[3]] - m.positions[v[1]]));
     for (int i = 0; i < 4; ++i)
       normals[{std::min(v[i], v[(i + 1) % 4]), std::max(v[i], v[(i + 1) % 4])}].push_back(n);
   }
@@ -169,8 +169,7 @@ std::vector<std::array<Index, 2>> dihedral_features(const PolyMesh& m, double de
 
 TEST_CASE("simplify: feature curves stay base-domain edges", "[simplify]") {
   // A cube split three times: its 12 sharp edges are the feature curves.
-  const PolyMesh m =
-      catmull_clark_split(catmull_clark_split(catmull_clark_split(test::cube())));
+  const PolyMesh m = catmull_clark_split(catmull_clark_split(catmull_clark_split(test::cube())));
   SimplifyOptions o;
   o.feature_angle = 40;
   const SimplifyResult r = simplify_to_base_domain(m, o);
@@ -210,7 +209,7 @@ TEST_CASE("simplify: the keyframe stack runs from M to the base domain", "[simpl
   o.keyframe_distance = 0.05;
   const SimplifyResult r = simplify_to_base_domain(m, o);
   REQUIRE(r.keyframes.size() >= 3);
-  CHECK(r.keyframes.front().corner_vertex == m.corner_vertex);  // K^M = M
+  CHECK(r.keyframes.front().corner_vertex == m.corner_vertex);      // K^M = M
   CHECK(r.keyframes.back().corner_vertex == r.base.corner_vertex);  // K^0 = M^0
   CHECK(r.stats.keyframes_by_distance + r.stats.keyframes_by_flip + 2 >= r.keyframes.size());
   const TopologyReport t = analyze_topology(m);

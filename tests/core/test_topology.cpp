@@ -62,7 +62,8 @@ TEST_CASE("a torus has genus 1", "[topology]") {
     for (int i = 0; i < n; ++i) m.positions.push_back({double(i), double(j), double(i * j)});
   auto id = [](int i, int j) { return Index(((j + n) % n) * n + (i + n) % n); };
   for (int j = 0; j < n; ++j)
-    for (int i = 0; i < n; ++i) m.add_face({id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)});
+    for (int i = 0; i < n; ++i)
+      m.add_face({id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)});
   const TopologyReport t = analyze_topology(m);
   CHECK(t.euler_characteristic == 0);
   CHECK(t.genus == 1);

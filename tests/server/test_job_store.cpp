@@ -35,8 +35,8 @@ TEST_CASE("job ids are random 128-bit hex and validated", "[store]") {
 TEST_CASE("a job goes from queued to succeeded with its files", "[store]") {
   TempDir dir;
   auto store = JobStore::open(dir.path);
-  const JobRecord created = store->create("alice", R"({"target_vertices":5000})", "obj", 8, 6,
-                                          "v 0 0 0\n");
+  const JobRecord created =
+      store->create("alice", R"({"target_vertices":5000})", "obj", 8, 6, "v 0 0 0\n");
   CHECK(created.status == JobStatus::Queued);
   CHECK(store->read_file(created.id, "input.obj") == std::string("v 0 0 0\n"));
   CHECK(store->count(JobStatus::Queued) == 1);

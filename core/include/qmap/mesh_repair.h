@@ -24,17 +24,17 @@ struct RepairOptions {
 };
 
 struct RepairReport {
-  std::size_t welded_vertices = 0;          // vertices merged into another
-  std::size_t repeated_index_faces = 0;     // dropped: fewer than 3 distinct vertices
-  std::size_t repeated_corners = 0;         // consecutive repeats removed from kept faces
-  std::size_t non_simple_faces = 0;         // dropped: a vertex visited twice
-  std::size_t zero_area_faces = 0;          // dropped
-  std::size_t duplicate_faces = 0;          // dropped: same vertex set as an earlier face
-  std::size_t split_vertices = 0;           // vertices added by splitting non-manifold ones
-  std::size_t flipped_faces = 0;            // faces reversed for consistent orientation
-  std::size_t reoriented_components = 0;    // closed components turned outward
-  std::size_t unreferenced_vertices = 0;    // removed
-  std::size_t dropped_uvs_faces = 0;        // reserved: faces whose uvs were discarded
+  std::size_t welded_vertices = 0;        // vertices merged into another
+  std::size_t repeated_index_faces = 0;   // dropped: fewer than 3 distinct vertices
+  std::size_t repeated_corners = 0;       // consecutive repeats removed from kept faces
+  std::size_t non_simple_faces = 0;       // dropped: a vertex visited twice
+  std::size_t zero_area_faces = 0;        // dropped
+  std::size_t duplicate_faces = 0;        // dropped: same vertex set as an earlier face
+  std::size_t split_vertices = 0;         // vertices added by splitting non-manifold ones
+  std::size_t flipped_faces = 0;          // faces reversed for consistent orientation
+  std::size_t reoriented_components = 0;  // closed components turned outward
+  std::size_t unreferenced_vertices = 0;  // removed
+  std::size_t dropped_uvs_faces = 0;      // reserved: faces whose uvs were discarded
 
   std::size_t total() const {
     return welded_vertices + repeated_index_faces + repeated_corners + non_simple_faces +

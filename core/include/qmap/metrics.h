@@ -19,7 +19,7 @@ namespace qmap {
 struct MetricsOptions {
   std::size_t samples = 0;  // per surface; 0 = automatic (see surface_distance.h)
   std::uint64_t seed = 1;
-  unsigned threads = 0;     // 0 = all cores
+  unsigned threads = 0;  // 0 = all cores
 };
 
 struct RemeshMetrics {

@@ -39,9 +39,9 @@ struct MeshQuality {
   bool quad_only = false;
   ExtraordinaryCount extraordinary;
   std::size_t max_valence = 0;
-  Statistics scaled_jacobian;    // over quads only
-  std::size_t inverted = 0;      // quads with scaled Jacobian <= 0
-  Statistics angle_deg;          // every corner angle of every face, degrees
+  Statistics scaled_jacobian;  // over quads only
+  std::size_t inverted = 0;    // quads with scaled Jacobian <= 0
+  Statistics angle_deg;        // every corner angle of every face, degrees
 };
 
 MeshQuality mesh_quality(const PolyMesh& mesh);

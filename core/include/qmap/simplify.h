@@ -56,7 +56,7 @@ struct SimplifyStats {
   std::size_t doublets = 0;
   std::size_t rotations = 0;
   std::size_t polychords = 0;  // polychord collapses
-  std::size_t rejected = 0;  // operations refused by a topology or geometry check
+  std::size_t rejected = 0;    // operations refused by a topology or geometry check
   std::size_t smoothing_moves = 0;
   std::size_t keyframes_by_distance = 0;  // committed: farther than d from the last
   std::size_t keyframes_by_flip = 0;      // committed: the last would flip on projection
@@ -67,13 +67,13 @@ struct SimplifyResult {
   std::vector<PolyMesh> keyframes;  // K^M = M first, K^0 = base last
   std::size_t input_quads = 0;
   std::size_t base_quads = 0;
-  std::size_t extraordinary = 0;  // of the base domain
-  std::size_t feature_edges = 0;  // of M, with feature_angle > 0
+  std::size_t extraordinary = 0;                         // of the base domain
+  std::size_t feature_edges = 0;                         // of M, with feature_angle > 0
   std::vector<std::array<Index, 2>> base_feature_edges;  // base-domain vertex pairs
   // False when the topology stopped short of the requested target; true
   // without a target (the coarsest domain was asked for).
   bool target_reached = false;
-                                  // (true without a target: the coarsest was asked for)
+  // (true without a target: the coarsest was asked for)
   std::string stop_reason;
   SimplifyStats stats;
 };

@@ -30,12 +30,12 @@ struct TopologyReport {
   std::size_t components = 0;                  // connected through shared edges
   std::size_t boundary_loops = 0;
   std::size_t boundary_edges = 0;
-  long euler_characteristic = 0;  // over referenced vertices
-  long genus = 0;                 // sum over components
+  long euler_characteristic = 0;                 // over referenced vertices
+  long genus = 0;                                // sum over components
   std::vector<ComponentTopology> per_component;  // ordered by first face
-  std::size_t non_manifold_edges = 0;     // edges with 3 or more faces
-  std::size_t non_manifold_vertices = 0;  // vertices whose faces form 2+ fans
-  std::size_t inconsistent_edges = 0;     // edges used twice in the same direction
+  std::size_t non_manifold_edges = 0;            // edges with 3 or more faces
+  std::size_t non_manifold_vertices = 0;         // vertices whose faces form 2+ fans
+  std::size_t inconsistent_edges = 0;            // edges used twice in the same direction
   bool manifold() const { return non_manifold_edges == 0 && non_manifold_vertices == 0; }
   bool consistently_oriented() const { return inconsistent_edges == 0; }
   bool closed() const { return boundary_edges == 0; }

@@ -32,7 +32,9 @@ namespace {
 
 constexpr const char* kQuadsEntry = "qmap_quads";
 
-[[noreturn]] void corrupt(const std::string& what) { fail("corrupt_draco", what); }
+[[noreturn]] void corrupt(const std::string& what) {
+  fail("corrupt_draco", what);
+}
 
 template <class T>
 struct BitsHash {
@@ -43,7 +45,9 @@ struct BitsHash {
   }
 };
 
-std::uint64_t bits(double d) { return std::bit_cast<std::uint64_t>(d == 0.0 ? 0.0 : d); }
+std::uint64_t bits(double d) {
+  return std::bit_cast<std::uint64_t>(d == 0.0 ? 0.0 : d);
+}
 
 std::unique_ptr<draco::Mesh> decode(std::string_view bytes, const ReadOptions& options) {
   draco::DecoderBuffer buffer;
@@ -61,12 +65,14 @@ std::unique_ptr<draco::Mesh> decode(std::string_view bytes, const ReadOptions& o
     corrupt("the Draco file holds neither a triangle mesh nor a point cloud");
   draco::Decoder decoder;
   auto decoded = decoder.DecodeMeshFromBuffer(&buffer);
-  if (!decoded.ok()) corrupt("cannot decode the Draco mesh: " + decoded.status().error_msg_string());
+  if (!decoded.ok())
+    corrupt("cannot decode the Draco mesh: " + decoded.status().error_msg_string());
   std::unique_ptr<draco::Mesh> mesh = std::move(decoded).value();
   if (!mesh) corrupt("the Draco decoder returned no mesh");
   if (mesh->num_points() > options.max_elements || mesh->num_faces() > options.max_elements)
     fail("too_large", "the Draco mesh has " + std::to_string(mesh->num_points()) + " points and " +
-                          std::to_string(mesh->num_faces()) + " triangles, more than the limit of " +
+                          std::to_string(mesh->num_faces()) +
+                          " triangles, more than the limit of " +
                           std::to_string(options.max_elements));
   return mesh;
 }
@@ -89,7 +95,8 @@ ReadResult read_draco(std::string_view bytes, const ReadOptions& options) {
   PolyMesh& mesh = result.mesh;
   const draco::PointAttribute* pos = dm->GetNamedAttribute(draco::GeometryAttribute::POSITION);
   if (!pos) corrupt("the Draco mesh has no POSITION attribute");
-  if (pos->num_components() < 3) corrupt("the Draco POSITION attribute has fewer than 3 components");
+  if (pos->num_components() < 3)
+    corrupt("the Draco POSITION attribute has fewer than 3 components");
   const draco::PointAttribute* tex = dm->GetNamedAttribute(draco::GeometryAttribute::TEX_COORD);
   if (tex && tex->num_components() < 2) tex = nullptr;
 
@@ -97,7 +104,8 @@ ReadResult read_draco(std::string_view bytes, const ReadOptions& options) {
   const std::uint32_t nf = dm->num_faces();
   const auto value_index = [&](const draco::PointAttribute* att, std::uint32_t p) {
     const draco::AttributeValueIndex avi = att->mapped_index(draco::PointIndex(p));
-    if (avi.value() >= att->size()) corrupt("point " + std::to_string(p) + " has no attribute value");
+    if (avi.value() >= att->size())
+      corrupt("point " + std::to_string(p) + " has no attribute value");
     return avi;
   };
 
@@ -125,7 +133,8 @@ ReadResult read_draco(std::string_view bytes, const ReadOptions& options) {
       if (!tex->ConvertValue<double>(value_index(tex, p), 2, uv))
         corrupt("cannot read the texture coordinate of point " + std::to_string(p));
       if (!std::isfinite(uv[0]) || !std::isfinite(uv[1]))
-        fail("non_finite", "Draco point " + std::to_string(p) + " has a non-finite texture coordinate");
+        fail("non_finite",
+             "Draco point " + std::to_string(p) + " has a non-finite texture coordinate");
       const auto [jt, added] =
           by_uv.try_emplace({bits(uv[0]), bits(uv[1])}, static_cast<Index>(mesh.uvs.size()));
       if (added) mesh.uvs.push_back({uv[0], uv[1]});
@@ -168,7 +177,8 @@ ReadResult read_draco(std::string_view bytes, const ReadOptions& options) {
       result.warnings.push_back(
           nf % 2 != 0 || nf == 0
               ? "the Draco file is marked as quads (qmap_quads = 1) but has an odd number of "
-                "triangles (" + std::to_string(nf) + "); kept the triangles"
+                "triangles (" +
+                    std::to_string(nf) + "); kept the triangles"
               : "the Draco file is marked as quads (qmap_quads = 1) but triangles " +
                     std::to_string(2 * bad) + " and " + std::to_string(2 * bad + 1) +
                     " do not form a quad (a,b,c)+(a,c,d); kept the triangles");
@@ -248,11 +258,11 @@ std::string write_draco_marked(const PolyMesh& mesh, const WriteOptions& options
       if (i == 0 || k.vertex != keys[i - 1].vertex || k.u != keys[i - 1].u ||
           k.v != keys[i - 1].v) {
         point_vertex.push_back(k.vertex);
-        point_uv.push_back(
-            {std::bit_cast<double>(k.u), std::bit_cast<double>(k.v)});
+        point_uv.push_back({std::bit_cast<double>(k.u), std::bit_cast<double>(k.v)});
       }
-      if (k.corner >= 0) corner_point[static_cast<std::size_t>(k.corner)] =
-          static_cast<std::uint32_t>(point_vertex.size() - 1);
+      if (k.corner >= 0)
+        corner_point[static_cast<std::size_t>(k.corner)] =
+            static_cast<std::uint32_t>(point_vertex.size() - 1);
     }
   }
   const std::size_t np = point_vertex.size();
@@ -296,7 +306,8 @@ std::string write_draco_marked(const PolyMesh& mesh, const WriteOptions& options
   draco::Encoder encoder;
   encoder.SetEncodingMethod(draco::MESH_SEQUENTIAL_ENCODING);
   if (options.draco_position_bits > 0)
-    encoder.SetAttributeQuantization(draco::GeometryAttribute::POSITION, options.draco_position_bits);
+    encoder.SetAttributeQuantization(draco::GeometryAttribute::POSITION,
+                                     options.draco_position_bits);
   if (uv && options.draco_uv_bits > 0)
     encoder.SetAttributeQuantization(draco::GeometryAttribute::TEX_COORD, options.draco_uv_bits);
   draco::EncoderBuffer buffer;

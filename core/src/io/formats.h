@@ -68,7 +68,9 @@ inline bool is_space(char c) {
   return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f';
 }
 
-inline char ascii_lower(char c) { return (c >= 'A' && c <= 'Z') ? static_cast<char>(c - 'A' + 'a') : c; }
+inline char ascii_lower(char c) {
+  return (c >= 'A' && c <= 'Z') ? static_cast<char>(c - 'A' + 'a') : c;
+}
 
 // Case-insensitive comparison of ASCII strings.
 inline bool iequals(std::string_view a, std::string_view b) {
@@ -86,8 +88,10 @@ class TextTokens {
   bool next(std::string_view& tok) {
     while (pos_ < data_.size()) {
       const char c = data_[pos_];
-      if (c == '\n') ++line_;
-      else if (!is_space(c)) break;
+      if (c == '\n')
+        ++line_;
+      else if (!is_space(c))
+        break;
       ++pos_;
     }
     if (pos_ >= data_.size()) return false;

@@ -9,7 +9,9 @@ namespace qmap::io {
 
 namespace {
 
-std::string at_line(std::size_t line) { return "line " + std::to_string(line); }
+std::string at_line(std::size_t line) {
+  return "line " + std::to_string(line);
+}
 
 // Keywords we read past without a word: grouping, materials, smoothing,
 // polylines, points, parameter-space vertices.
@@ -20,8 +22,8 @@ bool silently_ignored(std::string_view kw) {
 
 bool is_word(std::string_view kw) {
   for (char c : kw) {
-    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
-                    c == '_';
+    const bool ok =
+        (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_';
     if (!ok) return false;
   }
   return true;
@@ -84,16 +86,16 @@ ReadResult read_obj(std::string_view bytes, const ReadOptions& options) {
       for (int i = 0; i < 3; ++i) {
         std::string_view tok;
         if (!next_token(rest, tok) || tok.front() == '#')
-          fail("parse_error", at_line(line_no) + ": a vertex needs 3 coordinates, found " +
-                                  excerpt(trim(line)));
+          fail("parse_error",
+               at_line(line_no) + ": a vertex needs 3 coordinates, found " + excerpt(trim(line)));
         if (!parse_double(tok, c[i]))
           fail("parse_error", at_line(line_no) + ": cannot read " + excerpt(tok) + " as a number");
       }
       const Vec3 p{c[0], c[1], c[2]};
       if (!is_finite(p))
         fail("non_finite", "vertex " + std::to_string(mesh.positions.size()) + " at " +
-                               at_line(line_no) + " has a non-finite coordinate: " +
-                               excerpt(trim(line)));
+                               at_line(line_no) +
+                               " has a non-finite coordinate: " + excerpt(trim(line)));
       mesh.positions.push_back(p);
       if (mesh.positions.size() > options.max_elements)
         fail("too_large", "the file has more than " + std::to_string(options.max_elements) +
@@ -153,16 +155,16 @@ ReadResult read_obj(std::string_view bytes, const ReadOptions& options) {
             return static_cast<Index>(index - 1);
           }
           if (index == 0)
-            fail("index_out_of_range", "face " + std::to_string(face) + " at " +
-                                           at_line(line_no) + " references " + what +
+            fail("index_out_of_range", "face " + std::to_string(face) + " at " + at_line(line_no) +
+                                           " references " + what +
                                            " 0; OBJ indices start at 1 (negative ones count "
                                            "back from the last one read)");
           const long long resolved = static_cast<long long>(count) + index;
           if (resolved < 0)
-            fail("index_out_of_range", "face " + std::to_string(face) + " at " +
-                                           at_line(line_no) + " references " + what + " " +
-                                           std::to_string(index) + " (relative), but only " +
-                                           std::to_string(count) + " precede it");
+            fail("index_out_of_range", "face " + std::to_string(face) + " at " + at_line(line_no) +
+                                           " references " + what + " " + std::to_string(index) +
+                                           " (relative), but only " + std::to_string(count) +
+                                           " precede it");
           return static_cast<Index>(resolved);
         };
         fv.push_back(resolve(ia, mesh.positions.size(), max_v, "vertex"));
@@ -198,10 +200,9 @@ ReadResult read_obj(std::string_view bytes, const ReadOptions& options) {
 
   const std::size_t nv = mesh.positions.size();
   if (max_v.index > static_cast<long long>(nv))
-    fail("index_out_of_range", "face " + std::to_string(max_v.face) + " at " +
-                                   at_line(max_v.line) + " references vertex " +
-                                   std::to_string(max_v.index) + ", the file has " +
-                                   std::to_string(nv) + " vertices");
+    fail("index_out_of_range", "face " + std::to_string(max_v.face) + " at " + at_line(max_v.line) +
+                                   " references vertex " + std::to_string(max_v.index) +
+                                   ", the file has " + std::to_string(nv) + " vertices");
   // Texture indices only matter if we keep the uvs.
   const std::size_t nf = mesh.num_faces();
   if (nf > 0 && faces_with_uv == nf) {
@@ -221,8 +222,8 @@ ReadResult read_obj(std::string_view bytes, const ReadOptions& options) {
   }
   if (unknown_lines > 0)
     result.warnings.push_back("ignored " + std::to_string(unknown_lines) +
-                              " line(s) with unsupported OBJ statements (first: " +
-                              first_unknown + ")");
+                              " line(s) with unsupported OBJ statements (first: " + first_unknown +
+                              ")");
   return result;
 }
 

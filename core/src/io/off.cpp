@@ -12,7 +12,9 @@ namespace qmap::io {
 
 namespace {
 
-std::string at_line(std::size_t line) { return "line " + std::to_string(line); }
+std::string at_line(std::size_t line) {
+  return "line " + std::to_string(line);
+}
 
 std::string_view strip_comment(std::string_view line) {
   const std::size_t hash = line.find('#');
@@ -44,8 +46,8 @@ ReadResult read_off(std::string_view bytes, const ReadOptions& options) {
   std::string_view rest = line;
   next_token(rest, tok);
   if (tok.size() < 3 || tok.substr(tok.size() - 3) != "OFF")
-    fail("parse_error", at_line(lines.line_number()) + ": expected the OFF header, found " +
-                            excerpt(line));
+    fail("parse_error",
+         at_line(lines.line_number()) + ": expected the OFF header, found " + excerpt(line));
   if (tok.find('4') != std::string_view::npos || tok.find('n') != std::string_view::npos)
     fail("parse_error", at_line(lines.line_number()) + ": " + excerpt(tok) +
                             " (a vertex dimension other than 3) is not supported");
@@ -76,8 +78,8 @@ ReadResult read_off(std::string_view bytes, const ReadOptions& options) {
         fail("too_large", at_line(count_line) + ": the OFF header declares " + excerpt(tok) +
                               " elements, more than the limit of " +
                               std::to_string(options.max_elements));
-      fail("parse_error", at_line(count_line) + ": cannot read " + excerpt(tok) +
-                              " as a vertex or face count");
+      fail("parse_error",
+           at_line(count_line) + ": cannot read " + excerpt(tok) + " as a vertex or face count");
     }
     ++have;
   }
@@ -85,8 +87,8 @@ ReadResult read_off(std::string_view bytes, const ReadOptions& options) {
   const std::uint64_t nv = counts[0], nf = counts[1];
   if (nv > options.max_elements || nf > options.max_elements)
     fail("too_large", at_line(count_line) + ": the OFF header declares " + std::to_string(nv) +
-                          " vertices and " + std::to_string(nf) + " faces, more than the limit of " +
-                          std::to_string(options.max_elements));
+                          " vertices and " + std::to_string(nf) +
+                          " faces, more than the limit of " + std::to_string(options.max_elements));
   // Plausibility before allocating: a vertex takes at least 6 bytes ("0 0 0\n"),
   // a face at least 2 (its count and a newline; a count below 3 is reported
   // as face_too_small when read).
@@ -95,8 +97,8 @@ ReadResult read_off(std::string_view bytes, const ReadOptions& options) {
   if (needed > static_cast<double>(remaining))
     fail("too_large", at_line(count_line) + ": the OFF header declares " + std::to_string(nv) +
                           " vertices and " + std::to_string(nf) + " faces, which need at least " +
-                          std::to_string(static_cast<std::uint64_t>(needed)) +
-                          " bytes, but only " + std::to_string(remaining) +
+                          std::to_string(static_cast<std::uint64_t>(needed)) + " bytes, but only " +
+                          std::to_string(remaining) +
                           " bytes follow (wrong header or truncated file)");
   mesh.positions.reserve(nv);
   mesh.face_start.reserve(nf + 1);
@@ -118,9 +120,8 @@ ReadResult read_off(std::string_view bytes, const ReadOptions& options) {
     }
     const Vec3 p{c[0], c[1], c[2]};
     if (!is_finite(p))
-      fail("non_finite", "vertex " + std::to_string(i) + " at " +
-                             at_line(lines.line_number()) + " has a non-finite coordinate: " +
-                             excerpt(line));
+      fail("non_finite", "vertex " + std::to_string(i) + " at " + at_line(lines.line_number()) +
+                             " has a non-finite coordinate: " + excerpt(line));
     mesh.positions.push_back(p);
   }
 

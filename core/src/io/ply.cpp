@@ -12,8 +12,8 @@
 #include <bit>
 #include <cmath>
 #include <cstring>
-#include <utility>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "io/formats.h"
@@ -27,13 +27,17 @@ enum class Type : unsigned char { Int8, UInt8, Int16, UInt16, Int32, UInt32, Flo
 std::size_t type_size(Type t) {
   switch (t) {
     case Type::Int8:
-    case Type::UInt8: return 1;
+    case Type::UInt8:
+      return 1;
     case Type::Int16:
-    case Type::UInt16: return 2;
+    case Type::UInt16:
+      return 2;
     case Type::Int32:
     case Type::UInt32:
-    case Type::Float32: return 4;
-    case Type::Float64: return 8;
+    case Type::Float32:
+      return 4;
+    case Type::Float64:
+      return 8;
   }
   return 1;
 }
@@ -44,11 +48,11 @@ bool parse_type(std::string_view s, Type& t) {
     Type type;
   };
   static constexpr Name kNames[] = {
-      {"char", Type::Int8},     {"int8", Type::Int8},      {"uchar", Type::UInt8},
-      {"uint8", Type::UInt8},   {"short", Type::Int16},    {"int16", Type::Int16},
-      {"ushort", Type::UInt16}, {"uint16", Type::UInt16},  {"int", Type::Int32},
-      {"int32", Type::Int32},   {"uint", Type::UInt32},    {"uint32", Type::UInt32},
-      {"float", Type::Float32}, {"float32", Type::Float32}, {"double", Type::Float64},
+      {"char", Type::Int8},      {"int8", Type::Int8},       {"uchar", Type::UInt8},
+      {"uint8", Type::UInt8},    {"short", Type::Int16},     {"int16", Type::Int16},
+      {"ushort", Type::UInt16},  {"uint16", Type::UInt16},   {"int", Type::Int32},
+      {"int32", Type::Int32},    {"uint", Type::UInt32},     {"uint32", Type::UInt32},
+      {"float", Type::Float32},  {"float32", Type::Float32}, {"double", Type::Float64},
       {"float64", Type::Float64}};
   for (const Name& n : kNames)
     if (s == n.name) {
@@ -64,8 +68,8 @@ enum class Role : unsigned char { Skip, X, Y, Z, U, V, FaceIndices, FaceTexcoord
 struct Property {
   std::string name;
   bool is_list = false;
-  Type type = Type::Float32;        // scalar type, or list item type
-  Type count_type = Type::UInt8;    // lists only
+  Type type = Type::Float32;      // scalar type, or list item type
+  Type count_type = Type::UInt8;  // lists only
   Role role = Role::Skip;
 };
 
@@ -78,7 +82,9 @@ struct Element {
 
 enum class Encoding { Ascii, BinaryLE, BinaryBE };
 
-std::string at_line(std::size_t line) { return "line " + std::to_string(line); }
+std::string at_line(std::size_t line) {
+  return "line " + std::to_string(line);
+}
 
 // ---- value sources: the same element loop reads ascii and binary -----------
 
@@ -98,14 +104,48 @@ class BinarySource {
       for (std::size_t i = 0; i < n / 2; ++i) std::swap(b[i], b[n - 1 - i]);
     out = 0;
     switch (t) {
-      case Type::Int8: out = static_cast<std::int8_t>(b[0]); break;
-      case Type::UInt8: out = b[0]; break;
-      case Type::Int16: { std::int16_t v; std::memcpy(&v, b, 2); out = v; break; }
-      case Type::UInt16: { std::uint16_t v; std::memcpy(&v, b, 2); out = v; break; }
-      case Type::Int32: { std::int32_t v; std::memcpy(&v, b, 4); out = v; break; }
-      case Type::UInt32: { std::uint32_t v; std::memcpy(&v, b, 4); out = v; break; }
-      case Type::Float32: { float v; std::memcpy(&v, b, 4); out = v; break; }
-      case Type::Float64: { double v; std::memcpy(&v, b, 8); out = v; break; }
+      case Type::Int8:
+        out = static_cast<std::int8_t>(b[0]);
+        break;
+      case Type::UInt8:
+        out = b[0];
+        break;
+      case Type::Int16: {
+        std::int16_t v;
+        std::memcpy(&v, b, 2);
+        out = v;
+        break;
+      }
+      case Type::UInt16: {
+        std::uint16_t v;
+        std::memcpy(&v, b, 2);
+        out = v;
+        break;
+      }
+      case Type::Int32: {
+        std::int32_t v;
+        std::memcpy(&v, b, 4);
+        out = v;
+        break;
+      }
+      case Type::UInt32: {
+        std::uint32_t v;
+        std::memcpy(&v, b, 4);
+        out = v;
+        break;
+      }
+      case Type::Float32: {
+        float v;
+        std::memcpy(&v, b, 4);
+        out = v;
+        break;
+      }
+      case Type::Float64: {
+        double v;
+        std::memcpy(&v, b, 8);
+        out = v;
+        break;
+      }
     }
     return true;
   }
@@ -120,7 +160,9 @@ class BinarySource {
 
   // Whether n values of type t could still follow (lets a huge list count
   // fail before its items are read one by one).
-  bool could_hold(Type t, std::uint64_t n) const { return n <= (data_.size() - pos_) / type_size(t); }
+  bool could_hold(Type t, std::uint64_t n) const {
+    return n <= (data_.size() - pos_) / type_size(t);
+  }
   std::string where() const { return "byte offset " + std::to_string(pos_); }
   std::size_t trailing() const { return data_.size() - pos_; }
 
@@ -139,7 +181,8 @@ class AsciiSource {
     std::string_view tok;
     if (!token(tok)) return false;
     if (!parse_double(tok, out))
-      fail("parse_error", at_line(tokens_.line()) + ": cannot read " + excerpt(tok) + " as a number");
+      fail("parse_error",
+           at_line(tokens_.line()) + ": cannot read " + excerpt(tok) + " as a number");
     return true;
   }
 
@@ -198,30 +241,34 @@ Header parse_header(std::string_view bytes) {
     if (tok == "format") {
       std::string_view f;
       next_token(rest, f);
-      if (f == "ascii") h.encoding = Encoding::Ascii;
-      else if (f == "binary_little_endian") h.encoding = Encoding::BinaryLE;
-      else if (f == "binary_big_endian") h.encoding = Encoding::BinaryBE;
-      else fail("parse_error", at_line(ln) + ": unknown PLY format " + excerpt(f));
+      if (f == "ascii")
+        h.encoding = Encoding::Ascii;
+      else if (f == "binary_little_endian")
+        h.encoding = Encoding::BinaryLE;
+      else if (f == "binary_big_endian")
+        h.encoding = Encoding::BinaryBE;
+      else
+        fail("parse_error", at_line(ln) + ": unknown PLY format " + excerpt(f));
       have_format = true;
     } else if (tok == "element") {
       Element e;
       std::string_view name, count;
       if (!next_token(rest, name) || !next_token(rest, count))
-        fail("parse_error", at_line(ln) + ": expected 'element <name> <count>', found " +
-                                excerpt(line));
+        fail("parse_error",
+             at_line(ln) + ": expected 'element <name> <count>', found " + excerpt(line));
       bool overflow = false;
       if (!parse_count(count, e.count, overflow)) {
         if (overflow)
           fail("too_large", at_line(ln) + ": the PLY header declares " + excerpt(count) + " " +
                                 excerpt(name) + " elements");
-        fail("parse_error", at_line(ln) + ": cannot read " + excerpt(count) + " as an element count");
+        fail("parse_error",
+             at_line(ln) + ": cannot read " + excerpt(count) + " as an element count");
       }
       e.name = std::string(name);
       e.line = ln;
       h.elements.push_back(std::move(e));
     } else if (tok == "property") {
-      if (h.elements.empty())
-        fail("parse_error", at_line(ln) + ": a property before any element");
+      if (h.elements.empty()) fail("parse_error", at_line(ln) + ": a property before any element");
       Property p;
       std::string_view t1, name;
       next_token(rest, t1);
@@ -287,8 +334,8 @@ void assign_roles(Header& h, int& vertex_el, int& face_el, bool& vertex_uv) {
         bool found = false;
         for (const Property& p : e.props) found = found || (!p.is_list && p.name == axis);
         if (!found)
-          fail("parse_error", at_line(e.line) + ": the PLY vertex element has no scalar property '" +
-                                  axis + "'");
+          fail("parse_error",
+               at_line(e.line) + ": the PLY vertex element has no scalar property '" + axis + "'");
       }
     } else if (e.name == "face" && face_el < 0) {
       face_el = static_cast<int>(i);
@@ -348,12 +395,23 @@ void read_body(Source& src, const Header& h, int vertex_el, bool vertex_uv, Read
           double value = 0;
           if (!src.scalar(p.type, value)) truncated(k);
           switch (p.role) {
-            case Role::X: xyz[0] = value; break;
-            case Role::Y: xyz[1] = value; break;
-            case Role::Z: xyz[2] = value; break;
-            case Role::U: uv[0] = value; break;
-            case Role::V: uv[1] = value; break;
-            default: break;
+            case Role::X:
+              xyz[0] = value;
+              break;
+            case Role::Y:
+              xyz[1] = value;
+              break;
+            case Role::Z:
+              xyz[2] = value;
+              break;
+            case Role::U:
+              uv[0] = value;
+              break;
+            case Role::V:
+              uv[1] = value;
+              break;
+            default:
+              break;
           }
           continue;
         }
@@ -410,7 +468,8 @@ void read_body(Source& src, const Header& h, int vertex_el, bool vertex_uv, Read
           bool finite = true;
           for (double d : tc) finite = finite && std::isfinite(d);
           if (finite) {
-            for (std::size_t j = 0; j < corners; ++j) corner_uvs.push_back({tc[2 * j], tc[2 * j + 1]});
+            for (std::size_t j = 0; j < corners; ++j)
+              corner_uvs.push_back({tc[2 * j], tc[2 * j + 1]});
             ++faces_with_texcoord;
           }
         }
@@ -425,7 +484,8 @@ void read_body(Source& src, const Header& h, int vertex_el, bool vertex_uv, Read
     if (faces_with_texcoord == mesh.num_faces() && mesh.num_faces() > 0) {
       mesh.uvs = std::move(corner_uvs);
       mesh.corner_uv.resize(mesh.uvs.size());
-      for (std::size_t c = 0; c < mesh.corner_uv.size(); ++c) mesh.corner_uv[c] = static_cast<Index>(c);
+      for (std::size_t c = 0; c < mesh.corner_uv.size(); ++c)
+        mesh.corner_uv[c] = static_cast<Index>(c);
     } else if (mesh.num_faces() > 0) {
       result.warnings.push_back("only " + std::to_string(faces_with_texcoord) + " of " +
                                 std::to_string(mesh.num_faces()) +
@@ -466,10 +526,9 @@ ReadResult read_ply(std::string_view bytes, const ReadOptions& options) {
     if (e.count > remaining / min_size) {
       const std::string msg = at_line(e.line) + ": the PLY header declares " +
                               std::to_string(e.count) + " '" + e.name +
-                              "' elements, which need at least " +
-                              std::to_string(e.count) + " x " + std::to_string(min_size) +
-                              " bytes, but only " + std::to_string(bytes.size() - h.data_start) +
-                              " bytes of data remain";
+                              "' elements, which need at least " + std::to_string(e.count) + " x " +
+                              std::to_string(min_size) + " bytes, but only " +
+                              std::to_string(bytes.size() - h.data_start) + " bytes of data remain";
       fail(binary ? "truncated" : "too_large", msg);
     }
     remaining -= e.count * min_size;
@@ -533,7 +592,8 @@ std::string write_ply(const PolyMesh& mesh, const WriteOptions& options) {
     corner_uv = !vertex_uv;
   }
   std::size_t max_face = 0;
-  for (std::size_t f = 0; f < nf; ++f) max_face = std::max<std::size_t>(max_face, mesh.face_size(f));
+  for (std::size_t f = 0; f < nf; ++f)
+    max_face = std::max<std::size_t>(max_face, mesh.face_size(f));
   const bool uchar_count = max_face <= 255;
 
   std::string out;
@@ -566,14 +626,18 @@ std::string write_ply(const PolyMesh& mesh, const WriteOptions& options) {
     }
     for (std::size_t f = 0; f < nf; ++f) {
       const Index n = mesh.face_size(f);
-      if (uchar_count) put(out, static_cast<std::uint8_t>(n));
-      else put(out, static_cast<std::int32_t>(n));
+      if (uchar_count)
+        put(out, static_cast<std::uint8_t>(n));
+      else
+        put(out, static_cast<std::int32_t>(n));
       // int and uint have the same bytes for indices below 2^31.
       for (Index c = mesh.face_start[f]; c < mesh.face_start[f + 1]; ++c)
         put(out, static_cast<std::uint32_t>(mesh.corner_vertex[c]));
       if (corner_uv) {
-        if (uchar_count) put(out, static_cast<std::uint8_t>(2 * n));
-        else put(out, static_cast<std::int32_t>(2 * n));
+        if (uchar_count)
+          put(out, static_cast<std::uint8_t>(2 * n));
+        else
+          put(out, static_cast<std::int32_t>(2 * n));
         for (Index c = mesh.face_start[f]; c < mesh.face_start[f + 1]; ++c) {
           const Vec2 t = mesh.uvs[mesh.corner_uv[c]];
           put(out, t.u);

@@ -21,7 +21,6 @@ bool starts_with(std::string_view s, std::string_view prefix) {
   return s.size() >= prefix.size() && s.compare(0, prefix.size(), prefix) == 0;
 }
 
-
 // Skips whitespace (newlines included) and '#' comments from `pos`.
 std::size_t skip_blank_and_comments(std::string_view s, std::size_t pos) {
   while (pos < s.size()) {
@@ -101,12 +100,18 @@ bool blank_or_comments(std::string_view bytes) {
 
 const char* format_name(MeshFormat format) {
   switch (format) {
-    case MeshFormat::Obj: return "obj";
-    case MeshFormat::Off: return "off";
-    case MeshFormat::Ply: return "ply";
-    case MeshFormat::Stl: return "stl";
-    case MeshFormat::Draco: return "drc";
-    case MeshFormat::Unknown: break;
+    case MeshFormat::Obj:
+      return "obj";
+    case MeshFormat::Off:
+      return "off";
+    case MeshFormat::Ply:
+      return "ply";
+    case MeshFormat::Stl:
+      return "stl";
+    case MeshFormat::Draco:
+      return "drc";
+    case MeshFormat::Unknown:
+      break;
   }
   return "unknown";
 }
@@ -138,8 +143,8 @@ MeshFormat detect_mesh_format(std::string_view bytes, std::string_view name_hint
 ReadResult read_mesh_bytes(std::string_view bytes, std::string_view name_hint,
                            const ReadOptions& options) {
   if (bytes.empty()) throw InvalidMeshError("empty_file", "the file is empty (0 bytes)");
-  const bool binary = starts_with(bytes, "DRACO") || starts_with(bytes, "ply") ||
-                      io::is_binary_stl_size(bytes);
+  const bool binary =
+      starts_with(bytes, "DRACO") || starts_with(bytes, "ply") || io::is_binary_stl_size(bytes);
   // A UTF-8 byte order mark in front of a text format.
   if (!binary && starts_with(bytes, "\xEF\xBB\xBF")) bytes.remove_prefix(3);
   const MeshFormat format = detect_mesh_format(bytes, name_hint);
@@ -149,11 +154,21 @@ ReadResult read_mesh_bytes(std::string_view bytes, std::string_view name_hint,
 
   ReadResult result;
   switch (format) {
-    case MeshFormat::Obj: result = io::read_obj(bytes, options); break;
-    case MeshFormat::Off: result = io::read_off(bytes, options); break;
-    case MeshFormat::Ply: result = io::read_ply(bytes, options); break;
-    case MeshFormat::Stl: result = io::read_stl(bytes, options); break;
-    case MeshFormat::Draco: result = io::read_draco(bytes, options); break;
+    case MeshFormat::Obj:
+      result = io::read_obj(bytes, options);
+      break;
+    case MeshFormat::Off:
+      result = io::read_off(bytes, options);
+      break;
+    case MeshFormat::Ply:
+      result = io::read_ply(bytes, options);
+      break;
+    case MeshFormat::Stl:
+      result = io::read_stl(bytes, options);
+      break;
+    case MeshFormat::Draco:
+      result = io::read_draco(bytes, options);
+      break;
     case MeshFormat::Unknown:
       throw FormatError("unknown_format",
                         "not a mesh format qmap reads (OBJ, OFF, PLY ascii/binary, STL "
@@ -170,8 +185,7 @@ ReadResult read_mesh_bytes(std::string_view bytes, std::string_view name_hint,
 
 ReadResult read_mesh_file(const std::string& path, const ReadOptions& options) {
   std::FILE* file = std::fopen(path.c_str(), "rb");
-  if (!file)
-    throw IoError("io_error", "cannot open '" + path + "': " + std::strerror(errno));
+  if (!file) throw IoError("io_error", "cannot open '" + path + "': " + std::strerror(errno));
   std::string bytes;
   struct stat st {};
   if (::fstat(::fileno(file), &st) == 0) {

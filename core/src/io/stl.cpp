@@ -16,8 +16,9 @@ namespace qmap::io {
 
 namespace {
 
-std::string at_line(std::size_t line) { return "line " + std::to_string(line); }
-
+std::string at_line(std::size_t line) {
+  return "line " + std::to_string(line);
+}
 
 std::uint32_t read_u32_le(const char* p) {
   const auto* b = reinterpret_cast<const unsigned char*>(p);
@@ -25,7 +26,9 @@ std::uint32_t read_u32_le(const char* p) {
          (static_cast<std::uint32_t>(b[2]) << 16) | (static_cast<std::uint32_t>(b[3]) << 24);
 }
 
-float read_f32_le(const char* p) { return std::bit_cast<float>(read_u32_le(p)); }
+float read_f32_le(const char* p) {
+  return std::bit_cast<float>(read_u32_le(p));
+}
 
 // Welds corners by exact position (-0 and +0 are the same position).
 class Welder {
@@ -57,7 +60,6 @@ class Welder {
   PolyMesh& mesh_;
   std::unordered_map<Key, Index, KeyHash> map_;
 };
-
 
 ReadResult read_stl_binary(std::string_view bytes, const ReadOptions& options) {
   ReadResult result;
@@ -124,8 +126,8 @@ ReadResult read_stl_ascii(std::string_view bytes, const ReadOptions& options) {
                             " (" + at_line(tokens.line()) + ")");
     double d;
     if (!parse_double(tok, d))
-      fail("parse_error", at_line(tokens.line()) + ": cannot read " + excerpt(tok) +
-                              " as a number");
+      fail("parse_error",
+           at_line(tokens.line()) + ": cannot read " + excerpt(tok) + " as a number");
     return d;
   };
 
@@ -135,8 +137,8 @@ ReadResult read_stl_ascii(std::string_view bytes, const ReadOptions& options) {
       continue;
     }
     if (!iequals(tok, "facet"))
-      fail("parse_error", at_line(tokens.line()) + ": expected 'facet' or 'endsolid', found " +
-                              excerpt(tok));
+      fail("parse_error",
+           at_line(tokens.line()) + ": expected 'facet' or 'endsolid', found " + excerpt(tok));
     expect("normal");
     for (int i = 0; i < 3; ++i) number();  // the normal is recomputed downstream
     expect("outer");
@@ -148,13 +150,14 @@ ReadResult read_stl_ascii(std::string_view bytes, const ReadOptions& options) {
                               " (" + at_line(tokens.line()) + ")");
       if (iequals(tok, "endloop")) break;
       if (!iequals(tok, "vertex"))
-        fail("parse_error", at_line(tokens.line()) + ": expected 'vertex' or 'endloop', found " +
-                                excerpt(tok));
+        fail("parse_error",
+             at_line(tokens.line()) + ": expected 'vertex' or 'endloop', found " + excerpt(tok));
       const double x = number(), y = number(), z = number();
       const Vec3 p{x, y, z};
       if (!is_finite(p))
         fail("non_finite", "facet " + std::to_string(mesh.num_faces()) + " at " +
-                               at_line(tokens.line()) + " has a vertex with a non-finite coordinate");
+                               at_line(tokens.line()) +
+                               " has a vertex with a non-finite coordinate");
       face.push_back(welder.add(p));
       if (mesh.positions.size() > options.max_elements)
         fail("too_large", "the file has more than " + std::to_string(options.max_elements) +
@@ -221,8 +224,10 @@ std::string write_stl(const PolyMesh& mesh, const WriteOptions& options) {
 
   if (options.binary) {
     if (triangles > 0xffffffffull)
-      throw InvalidMeshError("too_large", "a binary STL holds at most 2^32-1 triangles, the mesh "
-                                          "has " + std::to_string(triangles));
+      throw InvalidMeshError("too_large",
+                             "a binary STL holds at most 2^32-1 triangles, the mesh "
+                             "has " +
+                                 std::to_string(triangles));
     out.reserve(84 + 50 * triangles);
     std::string header = "qmap binary STL";
     header.resize(80, ' ');

@@ -20,7 +20,8 @@ void check_mesh_for_writing(const PolyMesh& mesh) {
     throw InvalidMeshError("invalid_mesh", "the mesh's face_start does not match its corners");
   for (std::size_t f = 0; f < mesh.num_faces(); ++f) {
     if (mesh.face_start[f + 1] < mesh.face_start[f] + 3)
-      throw InvalidMeshError("face_too_small", "face " + std::to_string(f) + " has fewer than 3 vertices");
+      throw InvalidMeshError("face_too_small",
+                             "face " + std::to_string(f) + " has fewer than 3 vertices");
   }
   for (std::size_t c = 0; c < mesh.corner_vertex.size(); ++c)
     if (mesh.corner_vertex[c] >= nv)
@@ -30,17 +31,16 @@ void check_mesh_for_writing(const PolyMesh& mesh) {
                                                        ", the mesh has " + std::to_string(nv));
   if (!mesh.corner_uv.empty()) {
     if (mesh.corner_uv.size() != mesh.corner_vertex.size())
-      throw InvalidMeshError("invalid_mesh", "the mesh has " + std::to_string(mesh.corner_uv.size()) +
-                                                 " corner uvs for " +
-                                                 std::to_string(mesh.corner_vertex.size()) +
-                                                 " corners");
+      throw InvalidMeshError("invalid_mesh",
+                             "the mesh has " + std::to_string(mesh.corner_uv.size()) +
+                                 " corner uvs for " + std::to_string(mesh.corner_vertex.size()) +
+                                 " corners");
     for (std::size_t c = 0; c < mesh.corner_uv.size(); ++c)
       if (mesh.corner_uv[c] >= mesh.uvs.size())
-        throw InvalidMeshError("index_out_of_range", "corner " + std::to_string(c) +
-                                                         " references uv " +
-                                                         std::to_string(mesh.corner_uv[c]) +
-                                                         ", the mesh has " +
-                                                         std::to_string(mesh.uvs.size()));
+        throw InvalidMeshError("index_out_of_range",
+                               "corner " + std::to_string(c) + " references uv " +
+                                   std::to_string(mesh.corner_uv[c]) + ", the mesh has " +
+                                   std::to_string(mesh.uvs.size()));
   }
 }
 
@@ -49,12 +49,18 @@ void check_mesh_for_writing(const PolyMesh& mesh) {
 std::string write_mesh_bytes(const PolyMesh& mesh, MeshFormat format, const WriteOptions& options) {
   io::check_mesh_for_writing(mesh);
   switch (format) {
-    case MeshFormat::Obj: return io::write_obj(mesh, options);
-    case MeshFormat::Off: return io::write_off(mesh, options);
-    case MeshFormat::Ply: return io::write_ply(mesh, options);
-    case MeshFormat::Stl: return io::write_stl(mesh, options);
-    case MeshFormat::Draco: return io::write_draco(mesh, options);
-    case MeshFormat::Unknown: break;
+    case MeshFormat::Obj:
+      return io::write_obj(mesh, options);
+    case MeshFormat::Off:
+      return io::write_off(mesh, options);
+    case MeshFormat::Ply:
+      return io::write_ply(mesh, options);
+    case MeshFormat::Stl:
+      return io::write_stl(mesh, options);
+    case MeshFormat::Draco:
+      return io::write_draco(mesh, options);
+    case MeshFormat::Unknown:
+      break;
   }
   throw FormatError("unknown_format",
                     "cannot write an unknown format; qmap writes .obj, .off, .ply, .stl and .drc");
@@ -81,7 +87,8 @@ void write_mesh_file(const PolyMesh& mesh, const std::string& path, const WriteO
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     err = errno;
     std::remove(tmp.c_str());
-    throw IoError("write_error", "cannot rename '" + tmp + "' to '" + path + "': " + std::strerror(err));
+    throw IoError("write_error",
+                  "cannot rename '" + tmp + "' to '" + path + "': " + std::strerror(err));
   }
 }
 

@@ -20,25 +20,25 @@
 namespace qmap::app {
 
 enum class JobStatus { Queued, Running, Succeeded, Failed, Cancelled };
-const char* status_name(JobStatus s);                     // "queued", ...
+const char* status_name(JobStatus s);  // "queued", ...
 std::optional<JobStatus> parse_status(std::string_view s);
 
 struct JobRecord {
   std::string id;
-  std::string owner;         // API key name, or "" when auth is off
+  std::string owner;  // API key name, or "" when auth is off
   JobStatus status = JobStatus::Queued;
-  std::string stage;         // pipeline stage while running
-  double progress = 0;       // 0..1
+  std::string stage;             // pipeline stage while running
+  double progress = 0;           // 0..1
   std::int64_t created_at = 0;   // Unix milliseconds
   std::int64_t started_at = 0;   // 0 = not yet
   std::int64_t finished_at = 0;  // 0 = not yet
-  std::string options_json;  // the options as the client gave them (validated)
-  std::string input_format;  // "obj", "drc", ...
+  std::string options_json;      // the options as the client gave them (validated)
+  std::string input_format;      // "obj", "drc", ...
   std::int64_t input_vertices = 0;
   std::int64_t input_faces = 0;
-  std::string error_code;    // failed jobs
+  std::string error_code;  // failed jobs
   std::string error_message;
-  int attempts = 0;          // times a worker started it
+  int attempts = 0;  // times a worker started it
 };
 
 // A random 128-bit id, 32 hex digits.

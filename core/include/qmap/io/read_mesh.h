@@ -21,7 +21,7 @@ namespace qmap {
 
 enum class MeshFormat { Unknown, Obj, Off, Ply, Stl, Draco };
 
-const char* format_name(MeshFormat format);          // "obj", "off", "ply", "stl", "drc"
+const char* format_name(MeshFormat format);               // "obj", "off", "ply", "stl", "drc"
 MeshFormat format_from_extension(std::string_view path);  // by the name only; Unknown if none
 
 struct ReadOptions {
