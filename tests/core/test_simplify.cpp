@@ -274,3 +274,24 @@ TEST_CASE("simplify: without a target the coarsest domain counts as reached", "[
   CHECK(r.target_reached);
   CHECK(r.stop_reason == "coarsest domain the operators allow");
 }
+
+TEST_CASE("simplify: a torus keeps genus 1", "[simplify]") {
+  // A 24 x 12 quad torus, radii 1 and 0.35.
+  PolyMesh m;
+  const int nu = 24, nv = 12;
+  for (int j = 0; j < nv; ++j)
+    for (int i = 0; i < nu; ++i) {
+      const double u = 2 * 3.14159265358979 * i / nu, v = 2 * 3.14159265358979 * j / nv;
+      const double r = 1 + 0.35 * std::cos(v);
+      m.positions.push_back({r * std::cos(u), r * std::sin(u), 0.35 * std::sin(v)});
+    }
+  auto id = [&](int i, int j) { return Index(((j + nv) % nv) * nu + (i + nu) % nu); };
+  for (int j = 0; j < nv; ++j)
+    for (int i = 0; i < nu; ++i)
+      m.add_face({id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)});
+  REQUIRE(analyze_topology(m).genus == 1);
+  const PolyMesh split = catmull_clark_split(m);
+  const SimplifyResult r = simplify_to_base_domain(split);
+  check_guarantees(split, r.base);
+  CHECK(r.base_quads < split.num_faces() / 10);
+}
