@@ -1,6 +1,10 @@
 #include "qmap_app/report_json.h"
 
+#include <cmath>
+#include <functional>
 #include <nlohmann/json.hpp>
+
+#include "qmap/errors.h"
 
 namespace qmap::app {
 
@@ -116,6 +120,140 @@ json simplify_json(const SimplifyResult& r) {
             {"edge_rotations", r.stats.rotations},
             {"rejected", r.stats.rejected},
             {"smoothing_moves", r.stats.smoothing_moves}}}};
+}
+
+}  // namespace qmap::app
+
+namespace qmap::app {
+
+namespace {
+
+// Integer option from JSON: a number with no fractional part.
+long long json_integer(const json& v, const std::string& name) {
+  if (v.is_number_integer()) return v.get<long long>();
+  if (v.is_number_float()) {
+    const double d = v.get<double>();
+    if (std::isfinite(d) && d == std::floor(d) && std::fabs(d) < 9e15)
+      return static_cast<long long>(d);
+  }
+  throw OptionError("bad_option", "option '" + name + "' must be an integer");
+}
+
+double json_number(const json& v, const std::string& name) {
+  if (v.is_number()) return v.get<double>();
+  throw OptionError("bad_option", "option '" + name + "' must be a number");
+}
+
+long long text_integer(const std::string& text, const std::string& name) {
+  std::size_t used = 0;
+  long long value = 0;
+  try {
+    value = std::stoll(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used == 0 || used != text.size())
+    throw OptionError("bad_option", "option '" + name + "' must be an integer, got '" + text + "'");
+  return value;
+}
+
+double text_number(const std::string& text, const std::string& name) {
+  std::size_t used = 0;
+  double value = 0;
+  try {
+    value = std::stod(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used == 0 || used != text.size())
+    throw OptionError("bad_option", "option '" + name + "' must be a number, got '" + text + "'");
+  return value;
+}
+
+std::size_t non_negative(long long v, const std::string& name) {
+  if (v < 0) throw OptionError("bad_option", "option '" + name + "' must not be negative");
+  return static_cast<std::size_t>(v);
+}
+
+// One setter per option; the JSON and the text paths both end here.
+template <class Get>
+void set_option(RemeshOptions& o, const std::string& name, Get&& integer_of, Get&& number_of) {
+  if (name == "base_quads") {
+    o.base_quads = non_negative(integer_of(), name);
+  } else if (name == "max_extraordinary") {
+    o.max_extraordinary = static_cast<long>(non_negative(integer_of(), name));
+  } else if (name == "base_tolerance") {
+    o.base_tolerance = number_of();
+  } else if (name == "target_vertices") {
+    o.target_vertices = non_negative(integer_of(), name);
+  } else if (name == "level") {
+    const long long l = integer_of();
+    if (l < 0 || l > 16) throw OptionError("bad_option", "option 'level' must be in 0..16");
+    o.level = static_cast<int>(l);
+  } else if (name == "feature_angle") {
+    o.feature_angle = number_of();
+  } else if (name == "keyframe_distance") {
+    o.keyframe_distance = number_of();
+  } else {
+    throw OptionError("unknown_option",
+                      "unknown option '" + name +
+                          "' (known: base_quads, max_extraordinary, base_tolerance, "
+                          "target_vertices, level, feature_angle, keyframe_distance)");
+  }
+}
+
+}  // namespace
+
+void set_remesh_option(RemeshOptions& options, const std::string& name, const std::string& value) {
+  std::function<double()> integer_of = [&] { return double(text_integer(value, name)); };
+  std::function<double()> number_of = [&] { return text_number(value, name); };
+  set_option(options, name, integer_of, number_of);
+}
+
+RemeshOptions remesh_options_from_json(const json& j) {
+  if (!j.is_object())
+    throw OptionError("bad_option", "options must be a JSON object of option names to values");
+  RemeshOptions o;
+  for (const auto& [name, value] : j.items()) {
+    std::function<double()> integer_of = [&] { return double(json_integer(value, name)); };
+    std::function<double()> number_of = [&] { return json_number(value, name); };
+    set_option(o, name, integer_of, number_of);
+  }
+  validate(o);
+  return o;
+}
+
+json remesh_options_json(const RemeshOptions& o) {
+  json j = {{"base_tolerance", o.base_tolerance},
+            {"target_vertices", o.target_vertices},
+            {"level", o.level},
+            {"feature_angle", o.feature_angle},
+            {"keyframe_distance", o.keyframe_distance}};
+  j["base_quads"] = o.base_quads ? json(o.base_quads) : json(nullptr);
+  j["max_extraordinary"] = o.max_extraordinary >= 0 ? json(o.max_extraordinary) : json(nullptr);
+  return j;
+}
+
+json remesh_metrics_json(const RemeshResult& r, const RemeshOptions& options) {
+  json j = metrics_json(r.metrics);
+  j["base_domain"] = {{"quads", r.base_quads},
+                      {"extraordinary_vertices", r.base_extraordinary},
+                      {"keyframes", r.keyframes},
+                      {"stop_reason", r.simplify_stop_reason}};
+  j["uv"] = {{"charts", r.uv.charts},
+             {"flipped_faces", r.uv.flipped_faces},
+             {"overlapping_faces", r.uv.overlapping_faces}};
+  j["options"] = remesh_options_json(options);
+  j["input"] = topology_json(r.input_topology);
+  j["repairs"] = repairs_json(r.repairs);
+  const StageTimes& t = r.seconds;
+  j["stage_seconds"] = {{"repair", t.repair},     {"split", t.split},
+                        {"simplify", t.simplify}, {"map", t.map},
+                        {"resample", t.resample}, {"metrics", t.metrics},
+                        {"total", t.total}};
+  j["seconds"] = t.total;
+  j["warnings"] = r.warnings;
+  return j;
 }
 
 }  // namespace qmap::app

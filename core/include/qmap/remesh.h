@@ -1,0 +1,85 @@
+#pragma once
+// The whole pipeline in one call (the entry point of the CLI's `qmap remesh`
+// and of the server's workers): repair, Catmull-Clark split, simplification to
+// the base domain with its keyframes, keyframe mapping, resampling and
+// backward projection onto the input, UV atlas, metrics.
+//
+// The option names below are the public ones: the CLI flags (with dashes),
+// the server's query parameters and the Python client's keywords use them.
+
+#include <atomic>
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "qmap/mesh.h"
+#include "qmap/mesh_repair.h"
+#include "qmap/metrics.h"
+#include "qmap/progress.h"
+#include "qmap/simplify.h"
+#include "qmap/topology.h"
+
+namespace qmap {
+
+struct RemeshOptions {
+  // Base domain size. At most one of base_quads / max_extraordinary is set;
+  // with neither, simplification stops when the base domain deviates from the
+  // input by more than base_tolerance (relative to d_B) or cannot go further.
+  std::size_t base_quads = 0;
+  long max_extraordinary = -1;
+  double base_tolerance = 0.05;
+  // Output density: about target_vertices vertices, or, when level > 0, every
+  // base quad split into a 2^level x 2^level grid.
+  std::size_t target_vertices = 10000;
+  int level = 0;
+  // Feature curves: edges with a dihedral angle above this (degrees); 0 = off.
+  double feature_angle = 0;
+  // Keyframe spacing, relative to d_B (section 3.2).
+  double keyframe_distance = 0.01;
+  // Metrics sampling (0 = automatic) and seed.
+  std::size_t metric_samples = 0;
+  unsigned threads = 0;  // 0 = all cores
+};
+
+// Validates option ranges; throws OptionError naming the option.
+void validate(const RemeshOptions& options);
+
+struct StageTimes {
+  double repair = 0;    // read-side validation and repair
+  double split = 0;     // Catmull-Clark split
+  double simplify = 0;  // Table 1 column I
+  double map = 0;       // column II
+  double resample = 0;  // column III
+  double metrics = 0;
+  double total = 0;  // column T
+};
+
+struct UvReport {
+  std::size_t charts = 0;
+  std::size_t flipped_faces = 0;
+  std::size_t overlapping_faces = 0;
+};
+
+struct RemeshResult {
+  PolyMesh remesh;  // quads with per-corner UVs
+  PolyMesh base;    // the base domain M^0
+  std::size_t base_quads = 0;
+  std::size_t base_extraordinary = 0;
+  std::size_t keyframes = 0;
+  RepairReport repairs;
+  TopologyReport input_topology;
+  RemeshMetrics metrics;
+  UvReport uv;
+  StageTimes seconds;
+  std::string simplify_stop_reason;
+  std::vector<std::string> warnings;
+};
+
+// `input` is any polygon mesh as read (it is repaired first). Progress stages:
+// "repair", "split", "simplify", "map", "resample", "metrics". Throws the
+// core's errors (InvalidMeshError, TopologyError, OptionError, CancelledError,
+// Error with code "mapping_failed" ...) with messages meant for users.
+RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options = {},
+                    const ProgressFn& progress = {}, const std::atomic<bool>* cancel = nullptr);
+
+}  // namespace qmap
