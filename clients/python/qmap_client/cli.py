@@ -34,7 +34,7 @@ EXIT_UNAVAILABLE = 5
 EXIT_TIMEOUT = 6
 EXIT_INTERRUPTED = 130
 
-MESH_EXTENSIONS = (".obj", ".drc")
+MESH_EXTENSIONS = (".obj", ".drc", ".off", ".ply", ".stl")
 
 # (flag, option name, type, help)
 REMESH_OPTIONS = (
@@ -418,8 +418,10 @@ def cmd_wait(args):
 def cmd_cancel(args):
     job = _client(args).job(args.id)
     answer = job.cancel()
-    state = answer.get("status") if isinstance(answer, dict) else None
-    print("job %s %s" % (args.id, state or "cancelled or deleted"))
+    if isinstance(answer, dict) and answer.get("status"):
+        print("job %s %s" % (args.id, answer["status"]))
+    else:
+        print("job %s deleted" % args.id)
     return EXIT_OK
 
 
@@ -511,7 +513,7 @@ def build_parser():
     sub.required = True
 
     p = sub.add_parser("remesh", help="remesh one file and download the result")
-    p.add_argument("input", help="an OBJ or Draco (.drc) mesh")
+    p.add_argument("input", help="a mesh: OBJ or Draco (.drc); the server also reads OFF, PLY, STL")
     p.add_argument("-o", "--output", required=True, help="where to write the remesh (.obj or .drc)")
     p.add_argument("--format", choices=("obj", "drc"), help="result format (default: from -o's extension)")
     p.add_argument("--metrics", metavar="M.json", help="also write the metrics JSON here")
@@ -523,12 +525,12 @@ def build_parser():
     p.set_defaults(func=cmd_remesh)
 
     p = sub.add_parser("batch", help="remesh every mesh of a folder, concurrently")
-    p.add_argument("in_dir", help="folder of .obj / .drc meshes")
+    p.add_argument("in_dir", help="folder of meshes (.obj, .drc, .off, .ply, .stl)")
     p.add_argument("out_dir", help="folder for NAME.obj (or .drc) and NAME.metrics.json")
     p.add_argument("-j", "--jobs", type=int, default=4, help="jobs in flight at once (default 4)")
     p.add_argument("--format", choices=("obj", "drc"), help="result format (default obj)")
     p.add_argument("--base", action="store_true", help="also write NAME.base.obj")
-    p.add_argument("--ext", metavar="EXT[,EXT]", help="file extensions to take (default obj,drc)")
+    p.add_argument("--ext", metavar="EXT[,EXT]", help="file extensions to take (default obj,drc,off,ply,stl)")
     p.add_argument("--force", action="store_true", help="redo meshes whose outputs exist")
     p.add_argument("--wait-timeout", type=float, metavar="S", help="give up on a job after S seconds")
     _remesh_options(p)
