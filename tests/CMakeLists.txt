@@ -23,3 +23,5 @@ target_compile_definitions(qmap_bench PRIVATE QMAP_TEST_DATA_DIR="${CMAKE_CURREN
 add_test(NAME cli COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.py)
 set_tests_properties(cli PROPERTIES LABELS fast ENVIRONMENT
   "QMAP_CLI=$<TARGET_FILE:qmap>;QMAP_TEST_DATA_DIR=${CMAKE_CURRENT_SOURCE_DIR}/data;QMAP_PROTO_DIR=${PROJECT_SOURCE_DIR}/proto")
+
+include(${CMAKE_CURRENT_SOURCE_DIR}/../clients/tests.cmake OPTIONAL)
