@@ -10,7 +10,8 @@ packages=(
   libdraco-dev draco
   libembree-dev libtbb-dev
   catch2
-  python3 python3-jsonschema
+  libcpp-httplib-dev
+  python3 python3-jsonschema python3-yaml
 )
 
 missing=()
