@@ -29,3 +29,14 @@ endforeach()
 add_test(NAME docker_check_dockerfile
          COMMAND /bin/sh ${_qmap_clients_dir}/../docker/check_dockerfile.sh ${_qmap_server_file})
 set_tests_properties(docker_check_dockerfile PROPERTIES LABELS fast TIMEOUT 60)
+
+# The check must catch a fault: the Dockerfile without its USER line.
+file(READ ${_qmap_clients_dir}/../docker/Dockerfile _qmap_dockerfile)
+string(REGEX REPLACE "\nUSER [^\n]*" "" _qmap_dockerfile "${_qmap_dockerfile}")
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/Dockerfile.no-user "${_qmap_dockerfile}")
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${_qmap_clients_dir}/../docker/Dockerfile)
+add_test(NAME docker_check_dockerfile_catches_root
+         COMMAND /bin/sh ${_qmap_clients_dir}/../docker/check_dockerfile.sh)
+set_tests_properties(docker_check_dockerfile_catches_root PROPERTIES LABELS fast TIMEOUT 60
+  ENVIRONMENT "QMAP_DOCKERFILE=${CMAKE_CURRENT_BINARY_DIR}/Dockerfile.no-user"
+  PASS_REGULAR_EXPRESSION "FAIL: runtime stage has no USER")

@@ -130,17 +130,23 @@ if [ -n "$binary" ] && [ -x "$binary" ] && command -v ldd >/dev/null && command 
     --no-replaces --no-enhances $(cat "$tmp/runtime-packages") 2>/dev/null |
     grep -v '^ ' | sed 's/:.*//' >> "$tmp/available"
   sort -u -o "$tmp/available" "$tmp/available"
+  # "libname dir" for each library, e.g. "libm.so.6 x86_64-linux-gnu".
+  ldd "$binary" | awk '$3 ~ /^\// {n = split($3, p, "/"); print p[n], p[n - 1]}' | sort -u > "$tmp/libs"
+  # One dpkg query for all of them: "package:arch: /path/libname".
+  # shellcheck disable=SC2046
+  dpkg -S $(cut -d' ' -f1 "$tmp/libs") 2>/dev/null > "$tmp/owners" || true
   missing=""
-  for lib in $(ldd "$binary" | awk '$3 ~ /^\// {print $3}'); do
-    real=$(readlink -f "$lib")
-    pkg=$(dpkg -S "$lib" 2>/dev/null || dpkg -S "$real" 2>/dev/null || dpkg -S "/usr$lib" 2>/dev/null || true)
-    pkg=$(echo "$pkg" | head -n 1 | cut -d: -f1)
+  while read -r lib dir; do
+    pkg=$(awk -v want="/$dir/$lib" '{
+        i = index($0, ": "); path = substr($0, i + 2)
+        if (substr(path, length(path) - length(want) + 1) == want) { print substr($0, 1, i - 1); exit }
+      }' "$tmp/owners" | cut -d: -f1 | cut -d, -f1)
     if [ -z "$pkg" ]; then
       missing="$missing $lib(no-package)"
     elif ! grep -qx "$pkg" "$tmp/available"; then
       missing="$missing $lib($pkg)"
     fi
-  done
+  done < "$tmp/libs"
   if [ -z "$missing" ]; then
     ok "every library $(basename "$binary") loads comes from the runtime packages"
   else
