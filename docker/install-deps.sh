@@ -12,6 +12,7 @@ packages=(
   catch2
   libcpp-httplib-dev
   python3 python3-jsonschema python3-yaml
+  curl
 )
 
 missing=()
