@@ -6,6 +6,7 @@ reason printed. Each server gets an ephemeral port and a temporary data dir.
 """
 
 import os
+import re
 import shutil
 import signal
 import socket
@@ -70,29 +71,33 @@ class Server:
     def url(self):
         return "http://127.0.0.1:%d" % self.port
 
-    def start(self, timeout=20):
-        for _ in range(5):  # another process may take the port between free_port() and bind
-            self.port = free_port()
-            log = open(self.log_path, "ab")
-            self.proc = subprocess.Popen(
-                [self.binary, "--host", "127.0.0.1", "--port", str(self.port),
-                 "--data-dir", self.data_dir, "--workers", str(self.workers)] + self.args,
-                stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-            log.close()
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline:
-                if self.proc.poll() is not None:
-                    break
-                try:
-                    with urllib.request.urlopen(self.url + "/healthz", timeout=1) as r:
-                        if r.status == 200:
-                            return self
-                except OSError:
-                    time.sleep(0.05)
-            if self.proc.poll() is None:
-                self.stop()
-                raise RuntimeError("qmap-server did not answer /healthz in %d s:\n%s" % (timeout, self.log()))
-        raise RuntimeError("qmap-server exited at start:\n%s" % self.log())
+    def start(self, timeout=30):
+        """Starts the server with --port 0 and reads the port it picked from
+        its log line 'listening on http://HOST:PORT'."""
+        log = open(self.log_path, "ab")
+        self.proc = subprocess.Popen(
+            [self.binary, "--host", "127.0.0.1", "--port", "0", "--data-dir", self.data_dir,
+             "--workers", str(self.workers)] + self.args,
+            stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        log.close()
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            match = re.search(r"listening on http://[^\s:]+:(\d+)", self.log())
+            if match:
+                self.port = int(match.group(1))
+                break
+            if self.proc.poll() is not None:
+                raise RuntimeError("qmap-server exited at start:\n%s" % self.log())
+            time.sleep(0.05)
+        while self.port and time.monotonic() < deadline:
+            try:
+                with urllib.request.urlopen(self.url + "/healthz", timeout=1) as r:
+                    if r.status == 200:
+                        return self
+            except OSError:
+                time.sleep(0.05)
+        self.stop()
+        raise RuntimeError("qmap-server did not answer /healthz in %d s:\n%s" % (timeout, self.log()))
 
     def log(self):
         try:
