@@ -1,0 +1,158 @@
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include "mesh_builders.h"
+#include "qmap/base_charts.h"
+#include "qmap/base_grid.h"
+#include "qmap/errors.h"
+#include "qmap/keyframe_map.h"
+#include "qmap/topology.h"
+#include "qmap/uv_atlas.h"
+
+using namespace qmap;
+
+TEST_CASE("sub-triangle coordinates invert each other", "[base_grid]") {
+  for (double u = 0; u <= 1.0001; u += 0.125)
+    for (double v = 0; v <= 1.0001; v += 0.125) {
+      const SubTriangle s = base_subtriangle(u, v);
+      CHECK(s.w0 >= -1e-12);
+      CHECK(s.w1 >= -1e-12);
+      CHECK(s.wc >= -1e-12);
+      const Vec2 back = subtriangle_uv(s.k, s.w0, s.w1, s.wc);
+      CHECK(back.u == Approx(u).margin(1e-12));
+      CHECK(back.v == Approx(v).margin(1e-12));
+    }
+}
+
+TEST_CASE("R^0 of a cube is conforming, quad-only and keeps the topology", "[base_grid]") {
+  const PolyMesh base = test::cube(2.0);
+  for (std::size_t n : {1u, 2u, 5u}) {
+    const BaseGrid g = refine_base_domain(base, n);
+    // V + E (n-1) + F (n-1)^2 vertices, F n^2 quads.
+    CHECK(g.mesh.num_vertices() == 8 + 12 * (n - 1) + 6 * (n - 1) * (n - 1));
+    CHECK(g.mesh.num_faces() == 6 * n * n);
+    const TopologyReport t = analyze_topology(g.mesh);
+    CHECK(t.manifold());
+    CHECK(t.consistently_oriented());
+    CHECK(t.closed());
+    CHECK(t.genus == 0);
+    CHECK(t.components == 1);
+    // Every grid vertex lies on the cube's surface (|max coordinate| = 1).
+    for (const Vec3& p : g.mesh.positions)
+      CHECK(std::max({std::fabs(p.x), std::fabs(p.y), std::fabs(p.z)}) == Approx(1.0));
+    // Irregular vertices are exactly the 8 base corners (valence 3).
+    const VertexValences val = vertex_valences(g.mesh);
+    std::size_t irregular = 0;
+    for (std::size_t v = 0; v < val.valence.size(); ++v) irregular += val.valence[v] != 4;
+    CHECK(irregular == (n == 1 ? 8u : 8u));
+  }
+}
+
+TEST_CASE("R^0 of an open grid keeps its boundary", "[base_grid]") {
+  const BaseGrid g = refine_base_domain(test::grid(2), 3);
+  const TopologyReport t = analyze_topology(g.mesh);
+  CHECK(t.boundary_loops == 1);
+  CHECK(t.boundary_edges == 4 * 2 * 3);
+  CHECK(g.mesh.num_faces() == 4 * 9);
+}
+
+TEST_CASE("grid size follows the target vertex count", "[base_grid]") {
+  CHECK(grid_size_for_vertices(6, 10000) == 41);
+  CHECK(grid_size_for_vertices(10000, 10) == 1);
+  CHECK(grid_size_for_vertices(0, 10) == 1);
+}
+
+TEST_CASE("refining a non-quad base is an error", "[base_grid]") {
+  CHECK_THROWS_AS(refine_base_domain(test::tetrahedron(), 2), InvalidMeshError);
+}
+
+TEST_CASE("base charts unfold neighbours consistently with the surface", "[base_charts]") {
+  // On a cube every unfolding across an edge is an isometry of the surface:
+  // a point of a neighbouring square, unfolded, is as far from the chart's
+  // square as it is, on the surface, from the shared edge.
+  const PolyMesh base = test::cube(1.0);
+  const BaseCharts charts(base);
+  std::size_t checked = 0;
+  for (Index b = 0; b < 6; ++b)
+    for (double u : {0.05, 0.5, 0.95})
+      for (double v : {0.05, 0.5, 0.95}) {
+        const BasePoint p{b, u, v};
+        const Vec3 x = base_position(base, p);
+        for (Index a = 0; a < 6; ++a) {
+          if (a == b) continue;
+          const auto uv = charts.to_chart(a, p);
+          if (!uv) continue;
+          ++checked;
+          const double outside = std::sqrt(square_distance2(*uv));
+          const BasePoint clamped{a, std::clamp(uv->u, 0.0, 1.0), std::clamp(uv->v, 0.0, 1.0)};
+          if (outside < 0.3) CHECK(norm(base_position(base, clamped) - x) == Approx(outside));
+          // Back to the point itself.
+          const BasePoint back = charts.from_chart(a, *uv);
+          CHECK(norm(base_position(base, back) - x) < 1e-9);
+        }
+      }
+  // Opposite faces do not touch: each face sees 4 of the 5 others.
+  CHECK(checked == 6 * 9 * 4);
+  // A quad that does not touch the chart has no coordinates there.
+  CHECK_FALSE(charts.to_chart(0, BasePoint{1, 0.5, 0.5}).has_value());
+}
+
+TEST_CASE("keyframe map of an unchanged stack is the identity", "[keyframe_map]") {
+  const PolyMesh base = test::cube(1.0);
+  const BaseCharts charts(base);
+  const KeyframeMap m = map_keyframes({base, base}, charts);
+  REQUIRE(m.vertex.size() == 8);
+  REQUIRE(m.centroid.size() == 6);
+  for (std::size_t v = 0; v < 8; ++v)
+    CHECK(norm(base_position(base, m.vertex[v]) - base.positions[v]) < 1e-9);
+  for (std::size_t f = 0; f < 6; ++f) {
+    CHECK(m.centroid[f].quad == f);
+    CHECK(m.centroid[f].u == Approx(0.5));
+    CHECK(m.centroid[f].v == Approx(0.5));
+  }
+  REQUIRE(m.levels.size() == 1);
+  CHECK(m.levels[0].flips_before == 0);
+  // 6 unit squares covered once.
+  CHECK(m.image_area == Approx(6.0));
+}
+
+TEST_CASE("charts pack without overlap inside the unit square", "[uv_atlas]") {
+  const std::vector<double> areas = {4, 1, 1, 0.25, 9, 0.01, 2, 2, 2};
+  const std::vector<ChartRect> r = pack_square_charts(areas);
+  REQUIRE(r.size() == areas.size());
+  for (std::size_t i = 0; i < r.size(); ++i) {
+    CHECK(r[i].u0 >= 0);
+    CHECK(r[i].v0 >= 0);
+    CHECK(r[i].u0 + r[i].size <= 1 + 1e-12);
+    CHECK(r[i].v0 + r[i].size <= 1 + 1e-12);
+    for (std::size_t j = i + 1; j < r.size(); ++j) {
+      const bool apart = r[i].u0 + r[i].size < r[j].u0 || r[j].u0 + r[j].size < r[i].u0 ||
+                         r[i].v0 + r[i].size < r[j].v0 || r[j].v0 + r[j].size < r[i].v0;
+      CHECK(apart);
+    }
+  }
+  // Sides follow sqrt(area) (above the 1/8 floor).
+  CHECK(r[4].size / r[0].size == Approx(1.5));
+}
+
+TEST_CASE("UV checks find flipped and misplaced faces", "[uv_atlas]") {
+  PolyMesh m = test::grid(2);
+  const std::vector<ChartRect> charts = {{0, 0, 0.5}, {0.5, 0.5, 0.5}};
+  const std::vector<Index> face_chart = {0, 0, 0, 0};
+  m.uvs.clear();
+  m.corner_uv.clear();
+  for (std::size_t c = 0; c < m.num_corners(); ++c) {
+    const Vec3& p = m.positions[m.corner_vertex[c]];
+    m.uvs.push_back({p.x / 4, p.y / 4});
+    m.corner_uv.push_back(Index(c));
+  }
+  UvCheck ok = check_uvs(m, face_chart, charts);
+  CHECK(ok.flipped_faces == 0);
+  CHECK(ok.overlapping_faces == 0);
+  // Mirror one face's UVs: it flips; move another out of its chart.
+  for (Index c = m.face_start[1]; c < m.face_start[2]; ++c) m.uvs[c].u = 0.5 - m.uvs[c].u;
+  for (Index c = m.face_start[3]; c < m.face_start[4]; ++c) m.uvs[c].u += 0.6;
+  const UvCheck bad = check_uvs(m, face_chart, charts);
+  CHECK(bad.flipped_faces == 1);
+  CHECK(bad.overlapping_faces >= 1);
+}
