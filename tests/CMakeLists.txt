@@ -24,4 +24,13 @@ add_test(NAME cli COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_
 set_tests_properties(cli PROPERTIES LABELS fast ENVIRONMENT
   "QMAP_CLI=$<TARGET_FILE:qmap>;QMAP_TEST_DATA_DIR=${CMAKE_CURRENT_SOURCE_DIR}/data;QMAP_PROTO_DIR=${PROJECT_SOURCE_DIR}/proto")
 
+# qmap-server end to end (real binary, ephemeral port): fast suite on small models; every
+# model as OBJ, multipart and Draco under the slow label.
+foreach(suite fast slow)
+  add_test(NAME server_http_${suite}
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/test_http.py ${suite})
+  set_tests_properties(server_http_${suite} PROPERTIES LABELS ${suite} ENVIRONMENT
+    "QMAP_SERVER=$<TARGET_FILE:qmap-server>;QMAP_CLI=$<TARGET_FILE:qmap>;QMAP_TEST_DATA_DIR=${CMAKE_CURRENT_SOURCE_DIR}/data;QMAP_PROTO_DIR=${PROJECT_SOURCE_DIR}/proto")
+endforeach()
+
 include(${CMAKE_CURRENT_SOURCE_DIR}/../clients/tests.cmake OPTIONAL)

@@ -482,8 +482,16 @@ void HttpApi::Impl::post_job(const httplib::Request& req, httplib::Response& res
                     "the body is not a mesh format qmap reads (OBJ, Draco; also OFF, PLY, STL)"};
   ReadOptions read_options;
   // Refuse absurd element counts before allocating for them.
-  read_options.max_elements = std::max<std::size_t>(config.max_faces * 4, 1024);
-  ReadResult input = read_mesh_bytes(bytes, name_hint, read_options);
+  read_options.max_elements = std::max<std::size_t>(config.max_faces * 2, 1024);
+  ReadResult input;
+  try {
+    input = read_mesh_bytes(bytes, name_hint, read_options);
+  } catch (const InvalidMeshError& e) {
+    if (e.code() != "too_large") throw;
+    throw HttpError{422, "too_many_faces",
+                    std::string(e.what()) + "; the server takes at most " +
+                        std::to_string(config.max_faces) + " faces (--max-faces)"};
+  }
   const std::size_t faces = input.mesh.num_faces();
   const std::size_t vertices = input.mesh.num_vertices();
   if (faces > config.max_faces)
