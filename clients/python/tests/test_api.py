@@ -195,5 +195,41 @@ class AuthTest(unittest.TestCase):
         job.wait(timeout=60)
 
 
+class LimitsTest(unittest.TestCase):
+    """A server with one worker, a queue of one and a 1 MB upload limit."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.server = Server(args=["--max-queued", "1", "--max-upload-mb", "1"], workers=1).start()
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.server.close()
+
+    def test_upload_over_the_limit_is_413(self):
+        client = qmap_client.Client(self.server.url, retries=0)
+        with self.assertRaises(qmap_client.BadRequestError) as ctx:
+            client.submit(b"v 0 0 0\n" * (2 * 1024 * 1024 // 8))
+        self.assertEqual(ctx.exception.status, 413)
+
+    def test_queue_full_is_429_with_retry_after(self):
+        client = qmap_client.Client(self.server.url, retries=0)
+        spot = os.path.join(DATA_DIR, "spot.obj")  # under the 1 MB limit, ~2 s of work
+        jobs = [client.submit(spot)]
+        try:
+            deadline = time.monotonic() + 20
+            while jobs[0].status()["status"] == "queued" and time.monotonic() < deadline:
+                time.sleep(0.05)
+            jobs.append(client.submit(spot))      # fills the queue of one
+            with self.assertRaises(qmap_client.UnavailableError) as ctx:
+                client.submit(spot)
+            self.assertEqual(ctx.exception.status, 429)
+            self.assertEqual(ctx.exception.code, "queue_full")
+            self.assertGreater(ctx.exception.retry_after, 0)
+        finally:
+            for j in jobs:
+                j.cancel()
+
+
 if __name__ == "__main__":
     unittest.main()
