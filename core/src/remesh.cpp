@@ -1,6 +1,8 @@
 #include "qmap/remesh.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cstdint>
 #include <cmath>
 #include <string>
 
@@ -24,6 +26,55 @@ double seconds_since(Clock::time_point t) {
 // Most vertices a remesh may have: 2^level grids on a large base domain grow
 // fast, and the result must fit in memory and in a response.
 constexpr std::size_t kMaxOutputVertices = 20'000'000;
+
+// Tangential Laplacian relaxation of a quad mesh on a surface: every interior
+// vertex moves to the mean of its edge neighbours and back onto the surface
+// by closest point; boundary vertices stay. Part of the quality phase of
+// section 3.5, used here on the interim R^0.
+void relax_on_surface(PolyMesh& mesh, const PolyMesh& surface, int iterations,
+                      const std::atomic<bool>* cancel) {
+  const std::size_t nv = mesh.num_vertices();
+  std::vector<std::vector<Index>> nb(nv);
+  std::vector<int> edge_use;
+  std::vector<std::pair<std::uint64_t, int>> edges;
+  for (std::size_t f = 0; f < mesh.num_faces(); ++f) {
+    const Index n = mesh.face_size(f);
+    const Index* q = mesh.face_vertices(f);
+    for (Index k = 0; k < n; ++k) {
+      const Index a = q[k], b = q[(k + 1) % n];
+      edges.push_back({(std::uint64_t(std::min(a, b)) << 32) | std::max(a, b), 1});
+    }
+  }
+  std::sort(edges.begin(), edges.end());
+  std::vector<bool> boundary(nv, false);
+  for (std::size_t i = 0; i < edges.size();) {
+    std::size_t j = i;
+    while (j < edges.size() && edges[j].first == edges[i].first) ++j;
+    const Index a = Index(edges[i].first >> 32), b = Index(edges[i].first & 0xffffffffu);
+    nb[a].push_back(b);
+    nb[b].push_back(a);
+    if (j - i == 1) boundary[a] = boundary[b] = true;
+    i = j;
+  }
+  const TriangleBvh bvh(surface);
+  ScopedFlushDenormals ftz;
+  std::vector<Vec3> next(nv);
+  for (int it = 0; it < iterations; ++it) {
+    check_cancel(cancel);
+    for (std::size_t v = 0; v < nv; ++v) {
+      if (boundary[v] || nb[v].empty()) {
+        next[v] = mesh.positions[v];
+        continue;
+      }
+      Vec3 sum;
+      for (Index w : nb[v]) sum += mesh.positions[w];
+      const Vec3 target = sum / double(nb[v].size());
+      const ClosestHit h = bvh.closest_point(target);
+      next[v] = h.found() ? h.point : target;
+    }
+    mesh.positions.swap(next);
+  }
+}
 
 }  // namespace
 
@@ -108,9 +159,13 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options,
       if (h.found()) grid.mesh.positions[v] = h.point;
     }
   }
+  relax_on_surface(grid.mesh, original, 20, cancel);
+  r.approximate = true;
   r.warnings.push_back(
-      "interim resampling: R^0 placed by closest-point projection of the base domain, not yet "
-      "through the keyframe map");
+      "approximate remesh: the keyframe mapping stage is not finished, so the grid R^0 is placed "
+      "by closest-point projection of the base domain onto the input and Laplacian relaxation; "
+      "expect folded quads and regions of the input that the remesh misses (see "
+      "hausdorff_over_diag and scaled_jacobian.inverted)");
   r.seconds.resample = seconds_since(t);
 
   // UV atlas: one chart per base quad.

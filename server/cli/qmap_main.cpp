@@ -27,6 +27,7 @@
 #include "qmap/mesh_repair.h"
 #include "qmap/metrics.h"
 #include "qmap/quad_split.h"
+#include "qmap/remesh.h"
 #include "qmap/simplify.h"
 #include "qmap/topology.h"
 #include "qmap_app/report_json.h"
@@ -48,6 +49,10 @@ const char* kUsage =
     "          [--base-quads N | --max-extraordinary N]   domain (paper 3.1, 3.2); JSON summary\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--keyframes-dir DIR]\n"
     "          [--progress | --no-progress]   (a bar on stderr; default: when a terminal)\n"
+    "  remesh IN -o OUT                   the whole pipeline: quad remesh with UVs + metrics\n"
+    "          [--base-quads N | --max-extraordinary N] [--target-vertices N | --level L]\n"
+    "          [--feature-angle DEG] [--keyframe-distance D] [--metrics FILE] [--base FILE]\n"
+    "          [--progress | --no-progress]\n"
     "\n"
     "formats read: OBJ, OFF, PLY (ascii/binary), STL (ascii/binary), Draco (.drc);\n"
     "detected from the content. Written: by the extension of OUT (.obj .off .ply .stl .drc).\n"
@@ -282,6 +287,56 @@ int cmd_simplify(const Args& a) {
   return kExitOk;
 }
 
+int cmd_remesh(const Args& a) {
+  if (a.positional.size() != 1) throw UsageError("remesh needs exactly one input file");
+  const std::string out = need_output(a, "remesh");
+  qmap::RemeshOptions opt;
+  // The flags are the core's option names with dashes (the server's query
+  // parameters and the Python client use the same names with underscores).
+  for (const char* name : {"base-quads", "max-extraordinary", "target-vertices", "level",
+                           "feature-angle", "keyframe-distance", "base-tolerance"}) {
+    if (auto v = a.get(std::string("--") + name)) {
+      std::string key = name;
+      std::replace(key.begin(), key.end(), '-', '_');
+      qmap::app::set_remesh_option(opt, key, *v);
+    }
+  }
+  if (a.has("--target-vertices") && a.has("--level"))
+    throw UsageError("give --target-vertices or --level, not both");
+  qmap::validate(opt);
+  const qmap::ReadResult in = qmap::read_mesh_file(a.positional[0]);
+  for (const std::string& w : in.warnings) std::cerr << "qmap: warning: " << w << "\n";
+  const bool show = a.has("--progress") || (!a.has("--no-progress") && isatty(2));
+  std::string last_stage;
+  int last = -1;
+  const qmap::ProgressFn progress = [&](std::string_view stage, double fraction) {
+    const int pct = int(fraction * 100.0 + 0.5);
+    if (!show || (pct == last && stage == last_stage)) return;
+    if (!last_stage.empty() && stage != last_stage) std::fputc('\n', stderr);
+    last = pct;
+    last_stage = std::string(stage);
+    const int filled = pct * 30 / 100;
+    std::fprintf(stderr, "\r%-9.*s [%-30s] %3d%%", int(stage.size()), stage.data(),
+                 std::string(std::size_t(filled), '#').c_str(), pct);
+    std::fflush(stderr);
+  };
+  const qmap::RemeshResult r = qmap::remesh(in.mesh, opt, progress);
+  if (show) std::fputc('\n', stderr);
+  for (const std::string& w : r.warnings) std::cerr << "qmap: warning: " << w << "\n";
+  qmap::write_mesh_file(r.remesh, out);
+  if (auto base = a.get("--base")) qmap::write_mesh_file(r.base, *base);
+  nlohmann::json j = qmap::app::remesh_metrics_json(r, opt);
+  j["output"] = out;
+  const std::string text = j.dump(2) + "\n";
+  if (auto m = a.get("--metrics")) {
+    std::ofstream f(*m);
+    if (!(f << text)) throw qmap::IoError("write_error", "cannot write " + *m);
+  } else {
+    std::cout << text;
+  }
+  return kExitOk;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -305,6 +360,12 @@ int main(int argc, char** argv) {
                                      {"-o", "--base-quads", "--max-extraordinary",
                                       "--keyframe-distance", "--keyframes-dir", "--feature-angle"},
                                      {"--progress", "--no-progress"}));
+    if (cmd == "remesh")
+      return cmd_remesh(parse_args(
+          argc, argv,
+          {"-o", "--base-quads", "--max-extraordinary", "--target-vertices", "--level",
+           "--feature-angle", "--keyframe-distance", "--base-tolerance", "--metrics", "--base"},
+          {"--progress", "--no-progress"}));
     throw UsageError("unknown command '" + cmd + "'");
   } catch (const UsageError& e) {
     std::cerr << "qmap: " << e.what() << "\n(run 'qmap --help' for usage)\n";

@@ -252,6 +252,7 @@ json remesh_metrics_json(const RemeshResult& r, const RemeshOptions& options) {
                         {"resample", t.resample}, {"metrics", t.metrics},
                         {"total", t.total}};
   j["seconds"] = t.total;
+  j["approximate"] = r.approximate;
   j["warnings"] = r.warnings;
   return j;
 }

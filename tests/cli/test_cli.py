@@ -161,6 +161,47 @@ class CliTest(unittest.TestCase):
             self.assertEqual(r.returncode, 2, (args, r.stderr))
             self.assertIn(needle, r.stderr)
 
+    def test_remesh(self):
+        model = os.path.join(DATA, "decimated-knight.off")
+        out, base, metrics = self.path("r.obj"), self.path("b.obj"), self.path("m.json")
+        r = run("remesh", model, "-o", out, "--base", base, "--metrics", metrics,
+                "--target-vertices", "2000")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        with open(metrics) as f:
+            m = json.load(f)
+        jsonschema.validate(m, schema("metrics.schema.json"))
+        self.assertTrue(m["quad_only"])
+        self.assertEqual(m["genus"], {"original": 0, "remesh": 0})
+        self.assertEqual(m["uv"]["flipped_faces"], 0)
+        self.assertEqual(m["uv"]["overlapping_faces"], 0)
+        self.assertEqual(m["uv"]["charts"], m["base_domain"]["quads"])
+        # Every extraordinary vertex of R^0 is a base-domain vertex.
+        self.assertEqual(m["extraordinary_vertices"]["total"],
+                         m["base_domain"]["extraordinary_vertices"])
+        self.assertEqual(m["options"]["target_vertices"], 2000)
+        self.assertGreater(m["stage_seconds"]["total"], 0)
+        # Until the keyframe map is wired in, the result says it is approximate.
+        self.assertTrue(m["approximate"])
+        self.assertTrue(any("approximate" in w for w in m["warnings"]))
+        with open(out) as f:
+            lines = f.read().splitlines()
+        faces = [l for l in lines if l.startswith("f ")]
+        self.assertEqual(len(faces), m["faces"])
+        self.assertTrue(all(len(l.split()) == 5 and "/" in l for l in faces))
+        self.assertTrue(any(l.startswith("vt ") for l in lines))
+        r = run("info", base, "--json")
+        self.assertEqual(json.loads(r.stdout)["faces_by_size"], {"4": m["base_domain"]["quads"]})
+
+    def test_remesh_bad_options(self):
+        model = os.path.join(DATA, "decimated-knight.off")
+        for args, needle in [(("--level", "x"), "level"),
+                             (("--target-vertices", "3"), "target_vertices"),
+                             (("--base-quads", "5", "--max-extraordinary", "5"), "exclude"),
+                             (("--target-vertices", "500", "--level", "2"), "not both")]:
+            r = run("remesh", model, "-o", self.path("r.obj"), *args)
+            self.assertEqual(r.returncode, 2, (args, r.stderr))
+            self.assertIn(needle, r.stderr)
+
 
 if __name__ == "__main__":
     unittest.main(verbosity=2)

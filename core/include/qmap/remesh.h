@@ -72,6 +72,11 @@ struct RemeshResult {
   UvReport uv;
   StageTimes seconds;
   std::string simplify_stop_reason;
+  // True while the remesh is placed by the interim closest-point projection
+  // instead of the keyframe map (see warnings): its distance to the input and
+  // its folded quads are then what the metrics say, not what the method
+  // guarantees.
+  bool approximate = false;
   std::vector<std::string> warnings;
 };
 
