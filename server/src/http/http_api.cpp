@@ -241,7 +241,8 @@ void HttpApi::Impl::setup() {
   s.set_payload_max_length(max_body);
   s.set_read_timeout(config.read_timeout_s, 0);
   s.set_write_timeout(config.write_timeout_s, 0);
-  s.set_keep_alive_timeout(5);
+  // Short: an idle keep-alive connection also delays shutdown by up to this.
+  s.set_keep_alive_timeout(2);
   s.set_keep_alive_max_count(100);
 
   // Before routing, so before the body is read: overload, auth, body size and
