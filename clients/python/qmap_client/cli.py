@@ -79,6 +79,8 @@ def _exit_code(exc):
 def _hint(exc, args):
     if isinstance(exc, errors.AuthError):
         return "pass --api-key KEY or set QMAP_API_KEY (the server runs with --api-keys)"
+    if isinstance(exc, errors.ConnectionFailedError) and "TLS with" in str(exc):
+        return None
     if isinstance(exc, errors.ConnectionFailedError):
         return "is qmap-server running at %s? Set QMAP_URL or pass --url" % _url(args)
     if isinstance(exc, errors.WaitTimeoutError):

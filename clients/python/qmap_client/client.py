@@ -164,6 +164,11 @@ class Client:
             try:
                 try:
                     conn.connect()
+                except ssl.SSLError as e:
+                    # A certificate or protocol problem does not go away by waiting.
+                    raise errors.ConnectionFailedError(
+                        "TLS with %s failed: %s (for a private CA, set SSL_CERT_FILE=ca.pem)"
+                        % (self.url, _describe(e)))
                 except (OSError, http.client.HTTPException) as e:
                     # Nothing was sent: safe to repeat whatever the method.
                     last_error = e

@@ -174,6 +174,15 @@ class FakeServerTest(unittest.TestCase):
             self.client(port).job("../x").status()
         self.assertTrue(Script.seen[0][1].startswith("/v1/jobs/..%2Fx"))
 
+    def test_tls_failures_are_not_retried(self):
+        port = self.start()  # plain HTTP: the TLS handshake fails
+        started = time.monotonic()
+        with self.assertRaises(qmap_client.ConnectionFailedError) as ctx:
+            qmap_client.Client("https://127.0.0.1:%d" % port, retries=5, backoff=1).job("x").status()
+        self.assertIn("TLS", str(ctx.exception))
+        self.assertIn("SSL_CERT_FILE", str(ctx.exception))
+        self.assertLess(time.monotonic() - started, 1)
+
 
 class HelpersTest(unittest.TestCase):
     def test_retry_after_seconds_and_dates(self):
