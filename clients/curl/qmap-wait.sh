@@ -14,7 +14,8 @@ while :; do
   stage=$(printf '%s' "$job" | json_field stage)
   progress=$(printf '%s' "$job" | json_field progress)
   if [ "$status $stage" != "$last" ]; then
-    echo "qmap: $id: $status${stage:+ ($stage)}${progress:+ $progress}" >&2
+    pct=$(echo "${progress:-0}" | awk '{ printf "%d%%", $1 * 100 }')
+    echo "qmap: $id: $status${stage:+ ($stage)} $pct" >&2
     last="$status $stage"
   fi
   case $status in
