@@ -436,6 +436,42 @@ class FastTest(ServerTestCase):
         self.assertEqual(s.request("GET", "/v1/jobs")[0], 200)
         self.assertEqual(s.stop(), 0)
 
+    def test_slow_clients_time_out_and_excess_connections_get_503(self):
+        s = self.start("--http-threads", "2", "--max-pending-connections", "1",
+                       "--read-timeout-s", "2")
+        # Two silent connections hold both handler threads, a third waits.
+        idle = [socket.create_connection(("127.0.0.1", s.port), timeout=10) for _ in range(3)]
+        for sock in idle:
+            sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n")  # never finishes its headers
+        time.sleep(0.3)
+        # One more is answered at once by the overflow thread, without waiting.
+        t0 = time.time()
+        status, headers, body = s.request("GET", "/healthz", timeout=5)
+        self.assertLess(time.time() - t0, 1.5)
+        self.assertEqual(status, 503, body)
+        self.assertEqual(json.loads(body)["error"]["code"], "overloaded")
+        self.assertIn("retry-after", headers)
+        # The slow clients are dropped after the read timeout ...
+        for sock in idle[:2]:
+            sock.settimeout(10)
+            t0 = time.time()
+            reply = b""
+            while True:  # at most a 400 for the incomplete request, then closed
+                chunk = sock.recv(4096)
+                if not chunk:
+                    break
+                reply += chunk
+            self.assertTrue(reply == b"" or reply.startswith(b"HTTP/1.1 400"), reply)
+            self.assertLess(time.time() - t0, 6)
+        for sock in idle:
+            sock.close()
+        # ... and the server serves again.
+        end = time.time() + 10
+        while s.request("GET", "/healthz")[0] != 200:
+            self.assertLess(time.time(), end)
+            time.sleep(0.1)
+        self.assertEqual(s.stop(), 0)
+
     def test_job_timeout_fails_the_job(self):
         s = self.start("--workers", "1", "--job-timeout-s", "1")
         job = s.submit(SPOT)

@@ -73,16 +73,21 @@ thread_local bool t_overflow_connection = false;
 
 class ServerTaskQueue : public httplib::TaskQueue {
  public:
-  ServerTaskQueue(std::size_t threads, std::size_t max_pending) : max_pending_(max_pending) {
+  ServerTaskQueue(std::size_t threads, std::size_t max_pending)
+      : limit_(threads + max_pending) {
     for (std::size_t i = 0; i < threads; ++i) threads_.emplace_back([this] { loop(false); });
-    threads_.emplace_back([this] { loop(true); });
+    // A few threads for the refusals: each only reads one request's headers
+    // (bounded by the read timeout) and answers 503.
+    for (int i = 0; i < 2; ++i) threads_.emplace_back([this] { loop(true); });
   }
   void enqueue(std::function<void()> fn) override {
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      if (jobs_.size() >= max_pending_) {
+      // Connections being served or waiting for a handler thread.
+      if (in_flight_ >= limit_) {
         overflow_.push_back(std::move(fn));
       } else {
+        ++in_flight_;
         jobs_.push_back(std::move(fn));
       }
     }
@@ -111,9 +116,14 @@ class ServerTaskQueue : public httplib::TaskQueue {
         queue.pop_front();
       }
       fn();
+      if (!overflow) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        --in_flight_;
+      }
     }
   }
-  std::size_t max_pending_;
+  std::size_t limit_;
+  std::size_t in_flight_ = 0;
   std::vector<std::thread> threads_;
   std::deque<std::function<void()>> jobs_, overflow_;
   bool shutdown_ = false;
