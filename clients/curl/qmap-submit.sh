@@ -17,7 +17,7 @@ for kv in "$@"; do
   esac
 done
 if [ "$(head -c 5 "$mesh")" = "DRACO" ]; then
-  type=application/x-draco
+  type=application/octet-stream
 else
   type=text/plain
 fi

@@ -338,7 +338,7 @@ def cmd_batch(args):
                 seconds = time.monotonic() - started
             report(name, "ok (%s, %.1f s)" % (out, seconds))
             return _summary_row(name, "ok", metrics, seconds), None
-        except (errors.QmapError, OSError) as e:
+        except Exception as e:  # one mesh's failure must not stop the batch
             report(name, "FAILED: %s" % e)
             return _summary_row(name, "FAILED", None), (name, e)
         finally:

@@ -264,7 +264,7 @@ class Client:
             name = os.fspath(mesh)
             with open(name, "rb") as f:
                 data = f.read()
-        content_type = "application/x-draco" if is_draco(data, name) else "text/plain"
+        content_type = "application/octet-stream" if is_draco(data, name) else "text/plain"
         response = self._checked(self.request("POST", "/v1/jobs", query=options, body=data,
                                               headers={"Content-Type": content_type}))
         info = response.json()
