@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <sqlite3.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <array>
@@ -169,6 +170,7 @@ JobRecord read_record(const Statement& s) {
 struct JobStore::Impl {
   fs::path dir;
   sqlite3* db = nullptr;
+  int lock_fd = -1;          // flock()ed for the store's lifetime
   mutable std::mutex mutex;  // one connection, used by one thread at a time
 
   void exec(const char* sql) {
@@ -181,6 +183,7 @@ struct JobStore::Impl {
   }
   ~Impl() {
     if (db) sqlite3_close(db);
+    if (lock_fd >= 0) ::close(lock_fd);  // releases the lock
   }
 };
 
@@ -194,6 +197,17 @@ std::unique_ptr<JobStore> JobStore::open(const fs::path& data_dir) {
   store->impl_ = std::make_unique<Impl>();
   Impl& im = *store->impl_;
   im.dir = data_dir;
+  // One process per data directory: a second one would re-queue the first
+  // one's running jobs as if they had been interrupted. The kernel drops the
+  // lock when the process dies, also by kill -9.
+  const fs::path lock_path = data_dir / "lock";
+  im.lock_fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (im.lock_fd < 0)
+    throw IoError("io_error", "cannot open " + lock_path.string() + ": " + std::strerror(errno));
+  if (::flock(im.lock_fd, LOCK_EX | LOCK_NB) != 0)
+    throw IoError("data_dir_in_use", "the data directory " + data_dir.string() +
+                                         " is in use by another process (" + lock_path.string() +
+                                         " is locked)");
   const fs::path db_path = data_dir / "jobs.sqlite3";
   if (sqlite3_open_v2(db_path.c_str(), &im.db,
                       SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
@@ -215,6 +229,14 @@ std::unique_ptr<JobStore> JobStore::open(const fs::path& data_dir) {
       "CREATE INDEX IF NOT EXISTS jobs_by_owner ON jobs(owner, seq);");
   // Jobs that were running when the last process stopped run again.
   im.exec("UPDATE jobs SET status='queued', stage='', progress=0 WHERE status='running';");
+  // A crash between writing a job's input and committing its record leaves a
+  // folder no record names (the client got no 202): remove it.
+  for (const fs::directory_entry& e : fs::directory_iterator(data_dir / "jobs", ec)) {
+    const std::string name = e.path().filename().string();
+    if (!parse_job_id(name) || store->get(name)) continue;
+    std::error_code ignored;
+    fs::remove_all(e.path(), ignored);
+  }
   return store;
 }
 

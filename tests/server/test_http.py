@@ -436,6 +436,34 @@ class FastTest(ServerTestCase):
         self.assertEqual(s.request("GET", "/v1/jobs")[0], 200)
         self.assertEqual(s.stop(), 0)
 
+    def test_command_line(self):
+        r = subprocess.run([SERVER, "--help"], capture_output=True, text=True, timeout=30)
+        self.assertEqual(r.returncode, 0)
+        for flag in ("--host", "--port", "--workers", "--data-dir", "--max-upload-mb",
+                     "--max-queued", "--job-timeout-s", "--retention-hours", "--api-keys",
+                     "--max-faces"):
+            self.assertIn(flag, r.stdout)
+        empty_keys = os.path.join(self.tmp.name, "empty-keys")
+        open(empty_keys, "w").close()
+        for args in (["--bogus"], ["--port", "http"], ["--workers", "0"], ["--port"],
+                     ["--api-keys", os.path.join(self.tmp.name, "missing")],
+                     ["--api-keys", empty_keys]):
+            r = subprocess.run([SERVER, *args], capture_output=True, text=True, timeout=30)
+            self.assertEqual(r.returncode, 2, (args, r.stderr))
+            self.assertIn("qmap-server: error:", r.stderr)
+        # A port in use is an error at startup (exit 1), not a hang.
+        s = self.start()
+        r = subprocess.run([SERVER, "--port", str(s.port), "--data-dir",
+                            os.path.join(self.tmp.name, "other")],
+                           capture_output=True, text=True, timeout=30)
+        self.assertEqual(r.returncode, 1, r.stderr)
+        self.assertIn("cannot bind", r.stderr)
+        # So is a data directory another server has open.
+        r = subprocess.run([SERVER, "--port", "0", "--data-dir", s.data_dir],
+                           capture_output=True, text=True, timeout=30)
+        self.assertEqual(r.returncode, 1, r.stderr)
+        self.assertIn("in use by another process", r.stderr)
+
     def test_slow_clients_time_out_and_excess_connections_get_503(self):
         s = self.start("--http-threads", "2", "--max-pending-connections", "1",
                        "--read-timeout-s", "2")

@@ -1,7 +1,9 @@
 #include <catch2/catch.hpp>
 #include <filesystem>
+#include <fstream>
 #include <set>
 
+#include "qmap/errors.h"
 #include "qmap_app/job_store.h"
 
 using namespace qmap::app;
@@ -111,4 +113,34 @@ TEST_CASE("failures, cancellation, listing and expiry", "[store]") {
   CHECK(store->get(ids[2]));
   CHECK(store->remove(other));
   CHECK_FALSE(fs::exists(store->job_dir(other)));
+}
+
+TEST_CASE("one store per data directory at a time", "[store]") {
+  TempDir dir;
+  {
+    auto store = JobStore::open(dir.path);
+    try {
+      JobStore::open(dir.path);
+      FAIL("a second open of the same directory succeeded");
+    } catch (const qmap::IoError& e) {
+      CHECK(e.code() == "data_dir_in_use");
+    }
+  }
+  CHECK(JobStore::open(dir.path));  // released with the first store
+}
+
+TEST_CASE("reopening removes job folders that no record names", "[store]") {
+  TempDir dir;
+  std::string kept;
+  {
+    auto store = JobStore::open(dir.path);
+    kept = store->create("", "{}", "obj", 3, 1, "v 0 0 0\n").id;
+  }
+  // As left by a crash between the input file and the record.
+  const fs::path orphan = dir.path / "jobs" / "0123456789abcdef0123456789abcdef";
+  fs::create_directories(orphan);
+  { std::ofstream(orphan / "input.obj") << "v 0 0 0\n"; }
+  auto store = JobStore::open(dir.path);
+  CHECK_FALSE(fs::exists(orphan));
+  CHECK(fs::exists(store->job_dir(kept) / "input.obj"));
 }

@@ -49,7 +49,9 @@ std::optional<std::string> parse_job_id(std::string_view text);
 class JobStore {
  public:
   // Opens or creates `data_dir`/jobs.sqlite3 and `data_dir`/jobs/. Jobs left
-  // running by a previous process are queued again. Throws qmap::IoError.
+  // running by a previous process are queued again. Holds an exclusive lock
+  // on `data_dir`/lock while open. Throws qmap::IoError (code
+  // "data_dir_in_use" when another store has the directory open).
   static std::unique_ptr<JobStore> open(const std::filesystem::path& data_dir);
   ~JobStore();
   JobStore(const JobStore&) = delete;

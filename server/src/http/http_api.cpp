@@ -249,6 +249,12 @@ void HttpApi::Impl::setup() {
   const std::size_t pending = config.max_pending_connections;
   s.new_task_queue = [threads, pending] { return new ServerTaskQueue(threads, pending); };
   s.set_payload_max_length(max_body);
+  // httplib's default also sets SO_REUSEPORT, which lets a second server bind
+  // the same port and take half the connections; only reuse TIME_WAIT ports.
+  s.set_socket_options([](socket_t sock) {
+    int yes = 1;
+    ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+  });
   s.set_read_timeout(config.read_timeout_s, 0);
   s.set_write_timeout(config.write_timeout_s, 0);
   // Short: an idle keep-alive connection also delays shutdown by up to this.
