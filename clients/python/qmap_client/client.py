@@ -370,6 +370,63 @@ class Job:
                 time.sleep(interval)
             interval = min(max_poll_interval, interval * 1.5)
 
+    def events(self):
+        """Follows GET /v1/jobs/{id}/events (server-sent events): yields the
+        job record each time it changes, the last one when the job has ended,
+        then stops (also when the server shuts down or the stream breaks;
+        fall back on wait() or status() then)."""
+        client = self.client
+        headers = {"Accept": "text/event-stream",
+                   "User-Agent": "qmap-client/%s" % _version}
+        if client.api_key:
+            headers["Authorization"] = "Bearer " + client.api_key
+        conn = client._connection()
+        try:
+            try:
+                conn.request("GET", client._prefix + self._path + "/events", headers=headers)
+                resp = conn.getresponse()
+            except (OSError, http.client.HTTPException) as e:
+                raise errors.ConnectionFailedError(
+                    "cannot follow the events of job %s at %s (%s)" % (self.id, client.url, _describe(e)))
+            if resp.status >= 400:
+                client._checked(Response(resp.status, {k.lower(): v for k, v in resp.getheaders()},
+                                         resp.read()))
+            event, data = "message", []
+            while True:
+                try:
+                    raw = resp.readline()
+                except (OSError, http.client.HTTPException):
+                    return
+                if not raw:
+                    return
+                line = raw.decode("utf-8", "replace").rstrip("\r\n")
+                if line.startswith(":"):
+                    continue  # keep-alive comment
+                if line:
+                    field, _, value = line.partition(":")
+                    value = value[1:] if value.startswith(" ") else value
+                    if field == "event":
+                        event = value
+                    elif field == "data":
+                        data.append(value)
+                    continue
+                # A blank line ends one event.
+                if event == "shutdown":
+                    return
+                if data:
+                    try:
+                        info = json.loads("\n".join(data))
+                    except ValueError:
+                        info = None
+                    if isinstance(info, dict) and info.get("id"):
+                        self.info = info
+                        yield info
+                        if event == "end" or info.get("status") in TERMINAL_STATES:
+                            return
+                event, data = "message", []
+        finally:
+            conn.close()
+
     def result(self, format="obj"):
         """The remesh with UVs, as bytes: OBJ (quads and vt) or Draco ("drc").
         ConflictError while the job has not succeeded."""

@@ -90,6 +90,16 @@ class ApiTest(unittest.TestCase):
         for j in jobs:
             self.assertEqual(j.wait(timeout=60)["status"], "succeeded")
 
+    def test_events_stream_until_the_end(self):
+        job = self.client.submit(models["knight.obj"], **FAST)
+        records = list(job.events())
+        self.assertTrue(records)
+        self.assertEqual(records[-1]["status"], "succeeded")
+        self.assertEqual(job.info["status"], "succeeded")
+        self.assertEqual(len({r["id"] for r in records}), 1)
+        with self.assertRaises(qmap_client.NotFoundError):
+            list(self.client.job("0" * 32).events())
+
     def test_remesh_writes_result_metrics_and_base(self):
         out = os.path.join(tmp, "knight-quads.drc")
         metrics_path = os.path.join(tmp, "knight-metrics.json")
