@@ -72,11 +72,11 @@ int main(int argc, char** argv) {
     runner.start();
 
     if (keys.empty()) {
-      log_line("auth is off (no --api-keys): every client sees and can delete every job" +
-               std::string(config.host == "127.0.0.1" || config.host == "localhost"
-                               ? "; listening on the loopback address only"
-                               : "; WARNING: listening on " + config.host +
-                                     " without authentication"));
+      log_line(
+          "auth is off (no --api-keys): every client sees and can delete every job" +
+          std::string(config.host == "127.0.0.1" || config.host == "localhost"
+                          ? "; listening on the loopback address only"
+                          : "; WARNING: listening on " + config.host + " without authentication"));
     } else {
       log_line("auth is on: " + std::to_string(keys.size()) + " API key(s) from " +
                config.api_keys_file);

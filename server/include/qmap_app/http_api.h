@@ -29,8 +29,7 @@ int http_status(const qmap::Error& e);
 class HttpApi {
  public:
   // `keys` empty = auth off. The store and runner outlive the HttpApi.
-  HttpApi(const ServerConfig& config, std::vector<ApiKey> keys, JobStore& store,
-          JobRunner& runner);
+  HttpApi(const ServerConfig& config, std::vector<ApiKey> keys, JobStore& store, JobRunner& runner);
   ~HttpApi();
   HttpApi(const HttpApi&) = delete;
   HttpApi& operator=(const HttpApi&) = delete;

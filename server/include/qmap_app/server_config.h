@@ -14,12 +14,12 @@ namespace qmap::app {
 
 struct ServerConfig {
   std::string host = "127.0.0.1";
-  int port = 8080;  // 0 = any free port (the log line says which)
+  int port = 8080;       // 0 = any free port (the log line says which)
   unsigned workers = 0;  // 0 = one per core
   std::filesystem::path data_dir = "./qmap-data";
   std::size_t max_upload_mb = 256;
   std::size_t max_queued = 1000;
-  double job_timeout_s = 600;  // 0 = no limit
+  double job_timeout_s = 600;   // 0 = no limit
   double retention_hours = 72;  // 0 = keep forever
   std::string api_keys_file;    // empty = auth off
   std::size_t max_faces = 5'000'000;

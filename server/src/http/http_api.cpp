@@ -73,8 +73,7 @@ thread_local bool t_overflow_connection = false;
 
 class ServerTaskQueue : public httplib::TaskQueue {
  public:
-  ServerTaskQueue(std::size_t threads, std::size_t max_pending)
-      : limit_(threads + max_pending) {
+  ServerTaskQueue(std::size_t threads, std::size_t max_pending) : limit_(threads + max_pending) {
     for (std::size_t i = 0; i < threads; ++i) threads_.emplace_back([this] { loop(false); });
     // A few threads for the refusals: each only reads one request's headers
     // (bounded by the read timeout) and answers 503.
@@ -163,7 +162,9 @@ struct HttpApi::Impl {
 
   std::string owner_or_throw(const httplib::Request& req) const {
     std::optional<std::string> o = owner(req);
-    if (!o) throw HttpError{401, "unauthorized", "missing or unknown API key (Authorization: Bearer KEY)"};
+    if (!o)
+      throw HttpError{401, "unauthorized",
+                      "missing or unknown API key (Authorization: Bearer KEY)"};
     return *o;
   }
 
@@ -200,20 +201,19 @@ struct HttpApi::Impl {
       links["base"] = self + "/base";
       links["metrics"] = self + "/metrics";
     }
-    json j = {{"id", r.id},
-              {"status", status_name(r.status)},
-              {"stage", stage},
-              {"progress", progress},
-              {"created_at", time_json(r.created_at)},
-              {"started_at", time_json(r.started_at)},
-              {"finished_at", time_json(r.finished_at)},
-              {"options", options},
-              {"input",
-               {{"format", r.input_format},
-                {"vertices", r.input_vertices},
-                {"faces", r.input_faces}}},
-              {"attempts", r.attempts},
-              {"links", links}};
+    json j = {
+        {"id", r.id},
+        {"status", status_name(r.status)},
+        {"stage", stage},
+        {"progress", progress},
+        {"created_at", time_json(r.created_at)},
+        {"started_at", time_json(r.started_at)},
+        {"finished_at", time_json(r.finished_at)},
+        {"options", options},
+        {"input",
+         {{"format", r.input_format}, {"vertices", r.input_vertices}, {"faces", r.input_faces}}},
+        {"attempts", r.attempts},
+        {"links", links}};
     j["error"] = r.status == JobStatus::Failed
                      ? json{{"code", r.error_code}, {"message", r.error_message}}
                      : json(nullptr);
@@ -315,7 +315,7 @@ void HttpApi::Impl::setup() {
   // httplib's own errors (404 no route, 413 over the payload limit, 400 bad
   // requests) get the JSON error body too.
   s.set_error_handler(httplib::Server::HandlerWithResponse([](const httplib::Request&,
-                                                               httplib::Response& res) {
+                                                              httplib::Response& res) {
     using R = httplib::Server::HandlerResponse;
     if (!res.body.empty()) return R::Unhandled;
     switch (res.status) {
@@ -337,23 +337,23 @@ void HttpApi::Impl::setup() {
   }));
 
   // The one place where exceptions become statuses.
-  s.set_exception_handler([](const httplib::Request&, httplib::Response& res,
-                             std::exception_ptr ep) {
-    try {
-      std::rethrow_exception(ep);
-    } catch (const HttpError& e) {
-      set_error(res, e.status, e.code, e.message);
-    } catch (const qmap::Error& e) {
-      set_error(res, http_status(e), e.code(), e.what());
-    } catch (const json::exception& e) {
-      set_error(res, 400, "bad_json", e.what());
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "qmap-server: internal error: %s\n", e.what());
-      set_error(res, 500, "internal_error", e.what());
-    } catch (...) {
-      set_error(res, 500, "internal_error", "unknown error");
-    }
-  });
+  s.set_exception_handler(
+      [](const httplib::Request&, httplib::Response& res, std::exception_ptr ep) {
+        try {
+          std::rethrow_exception(ep);
+        } catch (const HttpError& e) {
+          set_error(res, e.status, e.code, e.message);
+        } catch (const qmap::Error& e) {
+          set_error(res, http_status(e), e.code(), e.what());
+        } catch (const json::exception& e) {
+          set_error(res, 400, "bad_json", e.what());
+        } catch (const std::exception& e) {
+          std::fprintf(stderr, "qmap-server: internal error: %s\n", e.what());
+          set_error(res, 500, "internal_error", e.what());
+        } catch (...) {
+          set_error(res, 500, "internal_error", "unknown error");
+        }
+      });
 
   s.set_logger([this](const httplib::Request&, const httplib::Response& res) {
     std::lock_guard<std::mutex> lock(counts_mutex);
@@ -365,8 +365,10 @@ void HttpApi::Impl::setup() {
   });
   s.Get("/readyz", [this](const httplib::Request&, httplib::Response& res) {
     const std::size_t queued = store.count(JobStatus::Queued);
-    json body = {{"queued", queued}, {"max_queued", config.max_queued},
-                 {"workers", runner.workers()}, {"busy_workers", runner.busy()}};
+    json body = {{"queued", queued},
+                 {"max_queued", config.max_queued},
+                 {"workers", runner.workers()},
+                 {"busy_workers", runner.busy()}};
     if (stopping) {
       body["status"] = "shutting_down";
       set_json(res, 503, body);
@@ -388,16 +390,21 @@ void HttpApi::Impl::setup() {
       set_error(r, e.status, e.code, e.message);
     }
   });
-  s.Get("/v1/jobs", guarded([this](const httplib::Request& q, httplib::Response& r) { list_jobs(q, r); }));
+  s.Get("/v1/jobs",
+        guarded([this](const httplib::Request& q, httplib::Response& r) { list_jobs(q, r); }));
   s.Get(R"(/v1/jobs/([^/]+))", guarded([this](const httplib::Request& q, httplib::Response& r) {
           set_json(r, 200, job_json(visible_job(q, owner_or_throw(q))));
         }));
   s.Get(R"(/v1/jobs/([^/]+)/result)",
-        guarded([this](const httplib::Request& q, httplib::Response& r) { get_file(q, r, "result"); }));
-  s.Get(R"(/v1/jobs/([^/]+)/base)",
-        guarded([this](const httplib::Request& q, httplib::Response& r) { get_file(q, r, "base"); }));
+        guarded(
+            [this](const httplib::Request& q, httplib::Response& r) { get_file(q, r, "result"); }));
+  s.Get(
+      R"(/v1/jobs/([^/]+)/base)",
+      guarded([this](const httplib::Request& q, httplib::Response& r) { get_file(q, r, "base"); }));
   s.Get(R"(/v1/jobs/([^/]+)/metrics)",
-        guarded([this](const httplib::Request& q, httplib::Response& r) { get_file(q, r, "metrics"); }));
+        guarded([this](const httplib::Request& q, httplib::Response& r) {
+          get_file(q, r, "metrics");
+        }));
   s.Get(R"(/v1/jobs/([^/]+)/events)",
         guarded([this](const httplib::Request& q, httplib::Response& r) { events(q, r); }));
   s.Delete(R"(/v1/jobs/([^/]+))",
@@ -481,7 +488,8 @@ void HttpApi::Impl::post_job(const httplib::Request& req, httplib::Response& res
       try {
         j = json::parse(parts["options"].content);
       } catch (const json::exception& e) {
-        throw HttpError{400, "bad_options", std::string("the options part is not JSON: ") + e.what()};
+        throw HttpError{400, "bad_options",
+                        std::string("the options part is not JSON: ") + e.what()};
       }
       options = remesh_options_from_json(j);
     }
@@ -535,9 +543,8 @@ void HttpApi::Impl::post_job(const httplib::Request& req, httplib::Response& res
       ++it;
     }
   }
-  const JobRecord job = store.create(owner, stored.dump(),
-                                     format_name(format), std::int64_t(vertices),
-                                     std::int64_t(faces), bytes);
+  const JobRecord job = store.create(owner, stored.dump(), format_name(format),
+                                     std::int64_t(vertices), std::int64_t(faces), bytes);
   runner.notify();
   res.set_header("Location", "/v1/jobs/" + job.id);
   set_json(res, 202, job_json(job));
@@ -603,9 +610,10 @@ void HttpApi::Impl::get_file(const httplib::Request& req, httplib::Response& res
     ext = format;
   }
   if (job.status != JobStatus::Succeeded)
-    throw HttpError{409, "not_ready",
-                    std::string("the job is ") + status_name(job.status) +
-                        (ended(job.status) ? " and has no result" : "; retry when it has succeeded")};
+    throw HttpError{
+        409, "not_ready",
+        std::string("the job is ") + status_name(job.status) +
+            (ended(job.status) ? " and has no result" : "; retry when it has succeeded")};
   std::optional<std::string> bytes = store.read_file(job.id, file);
   if (!bytes) throw HttpError{500, "internal_error", "the job's " + file + " is missing"};
   if (!ext.empty())
@@ -658,8 +666,8 @@ void HttpApi::Impl::events(const httplib::Request& req, httplib::Response& res) 
           if (data != state->last) {
             state->last = data;
             const std::string event = std::string("event: ") +
-                                      (ended(now->status) ? "end" : "progress") + "\ndata: " + data +
-                                      "\n\n";
+                                      (ended(now->status) ? "end" : "progress") +
+                                      "\ndata: " + data + "\n\n";
             if (!sink.write(event.data(), event.size())) return false;
             state->last_sent = std::chrono::steady_clock::now();
             if (ended(now->status)) {

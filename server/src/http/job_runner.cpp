@@ -20,8 +20,8 @@ struct StageWeight {
   double weight;
 };
 // Shares of a typical run (the simplification dominates); they sum to 1.
-constexpr StageWeight kStages[] = {{"repair", 0.03},   {"split", 0.02},   {"simplify", 0.45},
-                                   {"map", 0.20},      {"resample", 0.20}, {"metrics", 0.10}};
+constexpr StageWeight kStages[] = {{"repair", 0.03}, {"split", 0.02},    {"simplify", 0.45},
+                                   {"map", 0.20},    {"resample", 0.20}, {"metrics", 0.10}};
 
 void log_line(const std::string& text) {
   std::fprintf(stderr, "qmap-server: %s\n", text.c_str());
@@ -33,20 +33,22 @@ void log_line(const std::string& text) {
 double overall_progress(const std::string& stage, double fraction) {
   double before = 0;
   for (const StageWeight& s : kStages) {
-    if (stage == s.name) return std::clamp(before + s.weight * std::clamp(fraction, 0.0, 1.0), 0.0, 1.0);
+    if (stage == s.name)
+      return std::clamp(before + s.weight * std::clamp(fraction, 0.0, 1.0), 0.0, 1.0);
     before += s.weight;
   }
   return -1;  // unknown stage: the caller keeps its last value
 }
 
-JobRunner::JobRunner(JobStore& store, RunnerOptions options)
-    : store_(store), options_(options) {
+JobRunner::JobRunner(JobStore& store, RunnerOptions options) : store_(store), options_(options) {
   if (options_.workers == 0) options_.workers = 1;
   histogram_.bounds = {0.5, 1, 2, 5, 10, 20, 30, 60, 120, 300, 600, 1800};
   histogram_.counts.assign(histogram_.bounds.size() + 1, 0);
 }
 
-JobRunner::~JobRunner() { stop(); }
+JobRunner::~JobRunner() {
+  stop();
+}
 
 void JobRunner::start() {
   for (unsigned i = 0; i < options_.workers; ++i) threads_.emplace_back([this] { worker_loop(); });
@@ -106,9 +108,7 @@ void JobRunner::stop() {
     ++wakeups_;
   }
   wake_.notify_all();
-  {
-    std::lock_guard<std::mutex> lock(watchdog_mutex_);
-  }
+  { std::lock_guard<std::mutex> lock(watchdog_mutex_); }
   watchdog_wake_.notify_all();
   for (auto& t : threads_)
     if (t.joinable()) t.join();
@@ -147,8 +147,8 @@ void JobRunner::watchdog_loop() {
   using clock = std::chrono::steady_clock;
   // Expiry runs at startup and then every tenth of the retention (1 s to 60 s).
   const double retention_ms = options_.retention_hours * 3600e3;
-  const auto expiry_period = std::chrono::milliseconds(
-      std::int64_t(std::clamp(retention_ms / 10, 1000.0, 60000.0)));
+  const auto expiry_period =
+      std::chrono::milliseconds(std::int64_t(std::clamp(retention_ms / 10, 1000.0, 60000.0)));
   auto next_expiry = clock::now();
   while (!stopping_) {
     if (options_.job_timeout_s > 0) {
@@ -172,8 +172,7 @@ void JobRunner::watchdog_loop() {
       next_expiry = clock::now() + expiry_period;
     }
     std::unique_lock<std::mutex> lock(watchdog_mutex_);
-    watchdog_wake_.wait_for(lock, std::chrono::milliseconds(100),
-                            [&] { return stopping_.load(); });
+    watchdog_wake_.wait_for(lock, std::chrono::milliseconds(100), [&] { return stopping_.load(); });
   }
 }
 

@@ -151,7 +151,8 @@ std::vector<ApiKey> load_api_keys(const std::filesystem::path& file) {
       throw std::invalid_argument(where + ": the name '" + k.owner + "' is used twice");
     keys.push_back(std::move(k));
   }
-  if (keys.empty()) throw std::invalid_argument("the API keys file " + file.string() + " holds no key");
+  if (keys.empty())
+    throw std::invalid_argument("the API keys file " + file.string() + " holds no key");
   return keys;
 }
 
