@@ -47,6 +47,25 @@ void set_error(httplib::Response& res, int status, const std::string& code,
                   "application/json");
 }
 
+// An error after which the connection is closed: used when the request's
+// body is left unread (refused before reading it), as httplib would otherwise
+// parse the rest of the body as further requests on the kept-alive
+// connection. The body goes out through a content provider that reports
+// failure once it has written everything, which makes httplib close the socket
+// after the response (its only way to close from a handler).
+void set_error_and_close(httplib::Response& res, int status, const std::string& code,
+                         const std::string& message) {
+  res.status = status;
+  auto body = std::make_shared<std::string>(
+      json{{"error", {{"code", code}, {"message", message}}}}.dump() + "\n");
+  res.set_header("Connection", "close");
+  res.set_content_provider(body->size(), "application/json",
+                           [body](std::size_t offset, std::size_t length, httplib::DataSink& sink) {
+                             sink.write(body->data() + offset, length);
+                             return false;
+                           });
+}
+
 void set_json(httplib::Response& res, int status, const json& body) {
   res.status = status;
   res.set_content(body.dump() + "\n", "application/json");
@@ -228,6 +247,8 @@ struct HttpApi::Impl {
   void delete_job(const httplib::Request& req, httplib::Response& res);
   void events(const httplib::Request& req, httplib::Response& res);
   void metrics(httplib::Response& res);
+  // Refusals decided from the request line and headers alone (see setup()).
+  bool refuse_early(const httplib::Request& req, httplib::Response& res) const;
   bool queue_full() const { return store.count(JobStatus::Queued) >= config.max_queued; }
 };
 
@@ -241,6 +262,52 @@ httplib::Server::Handler guarded(F f) {
       set_error(res, e.status, e.code, e.message);
     }
   };
+}
+
+bool HttpApi::Impl::refuse_early(const httplib::Request& req, httplib::Response& res) const {
+  auto refuse = [&](int status, const std::string& code, const std::string& message) {
+    set_error_and_close(res, status, code, message);
+    return true;
+  };
+  if (t_overflow_connection) {
+    res.set_header("Retry-After", "1");
+    return refuse(503, "overloaded", "too many open connections; retry later");
+  }
+  const bool v1 = req.path == "/v1" || req.path.rfind("/v1/", 0) == 0;
+  if (v1 && !owner(req)) {
+    res.set_header("WWW-Authenticate", "Bearer");
+    return refuse(401, "unauthorized", "missing or unknown API key (Authorization: Bearer KEY)");
+  }
+  if (req.method == "POST" && req.path == "/v1/jobs") {
+    if (stopping) {
+      res.set_header("Retry-After", "5");
+      return refuse(503, "shutting_down", "the server is shutting down; retry later");
+    }
+    if (req.has_header("Content-Length")) {
+      const std::string text = req.get_header_value("Content-Length");
+      std::size_t length = 0;
+      bool ok = !text.empty();
+      for (char c : text) {
+        if (c < '0' || c > '9' || length > (std::size_t(1) << 50)) {
+          ok = false;
+          break;
+        }
+        length = length * 10 + std::size_t(c - '0');
+      }
+      if (!ok) return refuse(400, "bad_request", "invalid Content-Length");
+      if (length > max_body)
+        return refuse(413, "payload_too_large",
+                      "the upload has " + text + " bytes; the limit is " +
+                          std::to_string(config.max_upload_mb) + " MB (--max-upload-mb)");
+    }
+    if (queue_full()) {
+      res.set_header("Retry-After", "10");
+      return refuse(429, "queue_full",
+                    "the queue holds " + std::to_string(config.max_queued) +
+                        " jobs (--max-queued); retry later");
+    }
+  }
+  return false;
 }
 
 void HttpApi::Impl::setup() {
@@ -262,54 +329,18 @@ void HttpApi::Impl::setup() {
   s.set_keep_alive_max_count(100);
 
   // Before routing, so before the body is read: overload, auth, body size and
-  // a full queue are refused without reading the upload.
+  // a full queue are refused without reading the upload. Clients that ask
+  // "Expect: 100-continue" (curl, for bodies over 1 MB) get the refusal
+  // instead of the 100 and never send the body.
   s.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
-    using R = httplib::Server::HandlerResponse;
-    auto refuse = [&](int status, const std::string& code, const std::string& message) {
-      set_error(res, status, code, message);
-      // The unread body must not be taken for the next request.
-      res.set_header("Connection", "close");
-      return R::Handled;
-    };
-    if (t_overflow_connection) {
-      res.set_header("Retry-After", "1");
-      return refuse(503, "overloaded", "too many open connections; retry later");
-    }
-    const bool v1 = req.path == "/v1" || req.path.rfind("/v1/", 0) == 0;
-    if (v1 && !owner(req)) {
-      res.set_header("WWW-Authenticate", "Bearer");
-      return refuse(401, "unauthorized", "missing or unknown API key (Authorization: Bearer KEY)");
-    }
-    if (req.method == "POST" && req.path == "/v1/jobs") {
-      if (stopping) {
-        res.set_header("Retry-After", "5");
-        return refuse(503, "shutting_down", "the server is shutting down; retry later");
-      }
-      if (req.has_header("Content-Length")) {
-        const std::string text = req.get_header_value("Content-Length");
-        std::size_t length = 0;
-        bool ok = !text.empty();
-        for (char c : text) {
-          if (c < '0' || c > '9' || length > (std::size_t(1) << 50)) {
-            ok = false;
-            break;
-          }
-          length = length * 10 + std::size_t(c - '0');
-        }
-        if (!ok) return refuse(400, "bad_request", "invalid Content-Length");
-        if (length > max_body)
-          return refuse(413, "payload_too_large",
-                        "the upload has " + text + " bytes; the limit is " +
-                            std::to_string(config.max_upload_mb) + " MB (--max-upload-mb)");
-      }
-      if (queue_full()) {
-        res.set_header("Retry-After", "10");
-        return refuse(429, "queue_full",
-                      "the queue holds " + std::to_string(config.max_queued) +
-                          " jobs (--max-queued); retry later");
-      }
-    }
-    return R::Unhandled;
+    return refuse_early(req, res) ? httplib::Server::HandlerResponse::Handled
+                                  : httplib::Server::HandlerResponse::Unhandled;
+  });
+  s.set_expect_100_continue_handler([this](const httplib::Request& req, httplib::Response& res) {
+    if (!refuse_early(req, res)) return 100;
+    // httplib writes this answer without computing its length.
+    res.set_header("Content-Length", std::to_string(res.content_length_));
+    return res.status;
   });
 
   // httplib's own errors (404 no route, 413 over the payload limit, 400 bad
@@ -317,7 +348,7 @@ void HttpApi::Impl::setup() {
   s.set_error_handler(httplib::Server::HandlerWithResponse([](const httplib::Request&,
                                                               httplib::Response& res) {
     using R = httplib::Server::HandlerResponse;
-    if (!res.body.empty()) return R::Unhandled;
+    if (!res.body.empty() || res.content_length_ > 0) return R::Unhandled;  // ours already
     switch (res.status) {
       case 404:
         set_error(res, 404, "not_found", "no such resource");
@@ -387,7 +418,12 @@ void HttpApi::Impl::setup() {
     try {
       post_job(q, r, reader);
     } catch (const HttpError& e) {
-      set_error(r, e.status, e.code, e.message);
+      // 413: the rest of the body is unread.
+      if (e.status == 413) {
+        set_error_and_close(r, e.status, e.code, e.message);
+      } else {
+        set_error(r, e.status, e.code, e.message);
+      }
     }
   });
   s.Get("/v1/jobs",
@@ -460,7 +496,6 @@ void HttpApi::Impl::post_job(const httplib::Request& req, httplib::Response& res
     });
   }
   if (too_large || (!read_ok && res.status == 413)) {
-    res.set_header("Connection", "close");
     throw HttpError{413, "payload_too_large",
                     "the upload is over the limit of " + std::to_string(config.max_upload_mb) +
                         " MB (--max-upload-mb)"};
