@@ -105,8 +105,10 @@ if [ -f "$compose" ]; then
   else
     fail "compose.yaml has no named volume on /var/lib/qmap"
   fi
-  if command -v python3 >/dev/null && python3 -c 'import yaml' 2>/dev/null; then
-    if python3 - "$compose" <<'PY'
+  py=/usr/bin/python3  # Debian's, where python3-yaml installs
+  [ -x "$py" ] || py=python3
+  if command -v "$py" >/dev/null && "$py" -c 'import yaml' 2>/dev/null; then
+    if "$py" - "$compose" <<'PY'
 import sys, yaml
 doc = yaml.safe_load(open(sys.argv[1]))
 svc = doc["services"]["qmap"]
@@ -132,20 +134,24 @@ if [ -n "$binary" ] && [ -x "$binary" ] && command -v ldd >/dev/null && command 
   sort -u -o "$tmp/available" "$tmp/available"
   # "libname dir" for each library, e.g. "libm.so.6 x86_64-linux-gnu".
   ldd "$binary" | awk '$3 ~ /^\// {n = split($3, p, "/"); print p[n], p[n - 1]}' | sort -u > "$tmp/libs"
-  # One dpkg query for all of them: "package:arch: /path/libname".
-  # shellcheck disable=SC2046
-  dpkg -S $(cut -d' ' -f1 "$tmp/libs") 2>/dev/null > "$tmp/owners" || true
+  # The files of the available packages, from dpkg's lists (fast; dpkg -S
+  # over the whole database only for the libraries not found there).
+  while read -r p; do
+    for f in "/var/lib/dpkg/info/$p.list" /var/lib/dpkg/info/"$p":*.list; do
+      [ -f "$f" ] && cat "$f"
+    done
+  done < "$tmp/available" > "$tmp/available-files"
   missing=""
   while read -r lib dir; do
-    pkg=$(awk -v want="/$dir/$lib" '{
+    if awk -v want="/$dir/$lib" 'substr($0, length($0) - length(want) + 1) == want { found = 1; exit }
+                                 END { exit !found }' "$tmp/available-files"; then
+      continue
+    fi
+    pkg=$(dpkg -S "$lib" 2>/dev/null | awk -v want="/$dir/$lib" '{
         i = index($0, ": "); path = substr($0, i + 2)
         if (substr(path, length(path) - length(want) + 1) == want) { print substr($0, 1, i - 1); exit }
-      }' "$tmp/owners" | cut -d: -f1 | cut -d, -f1)
-    if [ -z "$pkg" ]; then
-      missing="$missing $lib(no-package)"
-    elif ! grep -qx "$pkg" "$tmp/available"; then
-      missing="$missing $lib($pkg)"
-    fi
+      }' | cut -d: -f1 | cut -d, -f1)
+    missing="$missing $lib(${pkg:-no-package})"
   done < "$tmp/libs"
   if [ -z "$missing" ]; then
     ok "every library $(basename "$binary") loads comes from the runtime packages"
