@@ -197,9 +197,8 @@ def cmd_remesh(args):
             _say(args, "interrupted; cancelling job %s failed: %s" % (job.id, e))
         return EXIT_INTERRUPTED
     write_atomic(args.output, job.result(fmt))
-    metrics = None
+    metrics = job.metrics()
     if args.metrics:
-        metrics = job.metrics()
         write_atomic(args.metrics, (json.dumps(metrics, indent=2) + "\n").encode())
     if args.base:
         write_atomic(args.base, job.base())
@@ -208,9 +207,11 @@ def cmd_remesh(args):
         args.output,
         " and %s" % args.metrics if args.metrics else "",
         " in %.1f s" % elapsed if elapsed is not None else ""))
-    if metrics and not args.quiet:
+    if not args.quiet:
         print(_format_table([_summary_row(os.path.basename(args.input), "ok", metrics, elapsed)]),
               file=sys.stderr)
+        for w in metrics.get("warnings") or []:
+            print("qmap: warning: %s" % w, file=sys.stderr)
     return EXIT_OK
 
 
@@ -298,6 +299,7 @@ def cmd_batch(args):
     client = _client(args)
     options = _options(args)
     active = {}
+    warnings = {}
     lock = threading.Lock()
     total = len(plan)
     done_count = [0]
@@ -337,6 +339,9 @@ def cmd_batch(args):
             if seconds is None:
                 seconds = time.monotonic() - started
             report(name, "ok (%s, %.1f s)" % (out, seconds))
+            with lock:
+                for w in metrics.get("warnings") or []:
+                    warnings.setdefault(w, []).append(name)
             return _summary_row(name, "ok", metrics, seconds), None
         except Exception as e:  # one mesh's failure must not stop the batch
             report(name, "FAILED: %s" % e)
@@ -370,6 +375,9 @@ def cmd_batch(args):
     ok = sum(1 for r in rows if r[1] == "ok")
     skipped = sum(1 for r in rows if r[1] == "skipped")
     print("%d done, %d skipped (already done), %d failed" % (ok, skipped, len(failures)))
+    if not args.quiet:
+        for w, names in warnings.items():
+            print("qmap: warning (%s): %s" % (", ".join(sorted(names)), w), file=sys.stderr)
     for name, e in failures:
         print("qmap: %s: %s" % (name, e), file=sys.stderr)
     return EXIT_JOB_FAILED if failures else EXIT_OK
