@@ -1073,12 +1073,22 @@ class Simplifier {
     keyframe_due_ = false;
     ++(due_to_distance_ ? stats_.keyframes_by_distance : stats_.keyframes_by_flip);
     due_to_distance_ = false;
-    keyframes_.push_back(snapshot());
+    std::vector<Index> remap;
+    keyframes_.push_back(snapshot(&remap));
+    keyframe_ids_.push_back(ids_of(remap, keyframes_.back().num_vertices()));
     start_keyframe();
   }
 
  public:
   std::vector<PolyMesh> take_keyframes() { return std::move(keyframes_); }
+  std::vector<std::vector<Index>> take_keyframe_ids() { return std::move(keyframe_ids_); }
+  // The simplifier's vertex of each snapshot vertex (the inverse of a remap).
+  static std::vector<Index> ids_of(const std::vector<Index>& remap, std::size_t n) {
+    std::vector<Index> ids(n, kInvalidIndex);
+    for (std::size_t v = 0; v < remap.size(); ++v)
+      if (remap[v] != kInvalidIndex) ids[remap[v]] = Index(v);
+    return ids;
+  }
 
  private:
   // Valence energy of a vertex for a given valence: distance from regular.
@@ -1278,6 +1288,7 @@ class Simplifier {
   std::vector<Index> touched_, new_quads_, ring_;
   std::vector<const Quad*> fan_buffer_;
   std::vector<std::pair<Index, Index>> feature_moves_;
+  std::vector<std::vector<Index>> keyframe_ids_;
 };
 
 }  // namespace
@@ -1301,6 +1312,10 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
   if (options.keep_keyframes) {
     r.keyframes.push_back(quads);
     for (PolyMesh& k : s.take_keyframes()) r.keyframes.push_back(std::move(k));
+    std::vector<Index> identity(quads.num_vertices());
+    for (std::size_t v = 0; v < identity.size(); ++v) identity[v] = Index(v);
+    r.keyframe_ids.push_back(std::move(identity));
+    for (std::vector<Index>& ids : s.take_keyframe_ids()) r.keyframe_ids.push_back(std::move(ids));
   }
   std::vector<Index> remap;
   r.base = s.snapshot(&remap);
@@ -1313,9 +1328,12 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
   if (options.keep_keyframes) {
     if (r.keyframes.size() > 1 && r.keyframes.back().num_faces() == r.base.num_faces() &&
         r.keyframes.back().corner_vertex == r.base.corner_vertex &&
-        r.keyframes.back().positions == r.base.positions)
+        r.keyframes.back().positions == r.base.positions) {
       r.keyframes.pop_back();
+      r.keyframe_ids.pop_back();
+    }
     r.keyframes.push_back(r.base);
+    r.keyframe_ids.push_back(Simplifier::ids_of(remap, r.base.num_vertices()));
   }
   return r;
 }

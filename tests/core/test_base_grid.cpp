@@ -100,7 +100,8 @@ TEST_CASE("base charts unfold neighbours consistently with the surface", "[base_
 TEST_CASE("keyframe map of an unchanged stack is the identity", "[keyframe_map]") {
   const PolyMesh base = test::cube(1.0);
   const BaseCharts charts(base);
-  const KeyframeMap m = map_keyframes({base, base}, charts);
+  const std::vector<Index> ids = {0, 1, 2, 3, 4, 5, 6, 7};
+  const KeyframeMap m = map_keyframes({base, base}, {ids, ids}, charts);
   REQUIRE(m.vertex.size() == 8);
   REQUIRE(m.centroid.size() == 6);
   for (std::size_t v = 0; v < 8; ++v)
@@ -111,7 +112,8 @@ TEST_CASE("keyframe map of an unchanged stack is the identity", "[keyframe_map]"
     CHECK(m.centroid[f].v == Approx(0.5));
   }
   REQUIRE(m.levels.size() == 1);
-  CHECK(m.levels[0].flips_before == 0);
+  CHECK(m.levels[0].changed_quads == 0);
+  CHECK(m.folded_triangles == 0);
   // 6 unit squares covered once.
   CHECK(m.image_area == Approx(6.0));
 }

@@ -1,28 +1,37 @@
 #pragma once
-// Hierarchical keyframe mapping (sections 3.3 and 3.4 of the paper): a map of
-// the finest keyframe K^M = M onto the base domain K^0, built level by level.
+// Hierarchical keyframe mapping (sections 3.3 and 3.4 of the paper): a
+// bijective map of the finest keyframe K^M = M onto the base domain K^0, as
+// base coordinates (base quad, u, v) of every vertex and quad centroid of M.
 //
 // Every quad of every keyframe is split virtually into four triangles around
-// its centroid; the nodes of a keyframe are its vertices and its quad
-// centroids. phi^m sends each node of K^m to a location on K^{m-1} by
-// closest-point projection (Embree; boundary nodes onto boundary edges). The
-// composed map is built from the base upward: a node's base coordinates are the
-// barycentric combination, in the base chart of the triangle it landed on, of
-// the base coordinates of that triangle's three nodes (section 3.4's direct
-// case; across base edges and vertices the neighbouring charts are unfolded,
-// see base_charts.h; a triangle that spans charts which cannot be unfolded
-// together is pushed down by projecting its 3D image onto the base domain, the
-// ray-cast case).
+// its centroid (section 3.3). Points are located on a keyframe as (sub-triangle,
+// barycentric weights) and pushed down one keyframe at a time (section 3.4):
 //
-// After each level the triangles of that level are checked in their base
-// charts; flipped ones are relaxed (section 3.3: every node of a flipped
-// triangle moves half way, alpha = 0.5, toward the centroid of its neighbours,
-// tangentially, which in the base chart is exact and needs no reprojection),
-// growing the relaxed region until no triangle is flipped or the budget is
-// spent. A map that is still folded then is an error naming the level and
-// the number of folded triangles.
+// * Where the operations between two keyframes did not touch the mesh (a quad
+//   with the same corners, by simplifier vertex, in the same order), a point
+//   keeps its sub-triangle and weights: that part of phi^m is the identity,
+//   exactly, whatever smoothing did to positions.
+// * The quads the operations changed form regions. Each region and its
+//   counterpart on the coarser keyframe are topological disks bounded by the
+//   same cycle of unchanged vertices (grown by rings of unchanged quads until
+//   they are). Both are embedded in the unit disk by Tutte's barycentric
+//   embedding with that cycle on the circle, and a point goes from one
+//   embedding to the other. Both embeddings are bijective (Tutte, Floater), so
+//   is phi^m, with no fold to relax, at any coarseness. Points on the surface
+//   boundary move along the circle, so they stay on the boundary.
+//
+// This replaces the paper's closest-point projection and its relaxation of
+// flipped elements: between coarse keyframes closest points pile up on convex
+// corners (on the test models most of the map folded), which is what made the
+// paper's mapping stage slow (1348 s on its Bunny). A region that cannot be
+// made a disk (a strip around a handle) falls back to closest-point
+// projection onto the coarser region; the result is then checked for folds in
+// the base charts, and any fold left is an error (mapping_failed) naming the
+// level.
 
+#include <array>
 #include <atomic>
+#include <optional>
 #include <cstddef>
 #include <vector>
 
@@ -34,38 +43,59 @@
 namespace qmap {
 
 struct MapOptions {
-  double alpha = 0.5;               // relaxation step toward the neighbour centroid
-  int relax_iterations = 60;        // sweeps per relaxation round
-  int relax_rounds = 8;             // each round grows the relaxed region by one ring
-  unsigned threads = 0;             // 0 = all cores
+  int max_growth = 12;    // rings of unchanged quads added to make a region a disk
+  double tolerance = 1e-10;  // relative residual of the embedding solves
+  unsigned threads = 0;   // 0 = all cores
 };
 
 struct MapLevelStats {
-  std::size_t quads = 0;         // of the keyframe K^m
-  std::size_t flips_before = 0;  // flipped triangles (of 4 per quad) before relaxation
-  std::size_t flips_after = 0;
-  std::size_t iterations = 0;  // relaxation sweeps
-  std::size_t pushed_3d = 0;   // nodes pushed down by the 3D (ray-cast) case
+  std::size_t quads = 0;          // of the finer keyframe K^m
+  std::size_t changed_quads = 0;  // touched by the operations down to K^{m-1}
+  std::size_t regions = 0;        // disks embedded
+  std::size_t fallback_regions = 0;  // regions mapped by closest point instead
+  std::size_t solver_iterations = 0;  // conjugate-gradient iterations, all regions
 };
 
 struct KeyframeMap {
   // Base coordinates of every vertex and every quad centroid of M (= keyframes.front()).
   std::vector<BasePoint> vertex;
   std::vector<BasePoint> centroid;
-  // Levels from K^M (first) to K^1; K^0 is the base itself.
+  // One entry per consecutive pair, from (K^M, K^{M-1}) to (K^1, K^0).
   std::vector<MapLevelStats> levels;
-  std::size_t worst_flips = 0;  // the largest flips_before over the levels
-  std::size_t relax_iterations = 0;
-  // Sum of the (u, v) areas of M's triangles in their charts: the number of
-  // base quads when the map is bijective.
+  std::size_t fallback_regions = 0;
+  // Triangles of M (four per quad) whose image in the base charts is folded
+  // or degenerate. Zero for a bijective map.
+  std::size_t folded_triangles = 0;
+  // Sum of the signed (u, v) areas of M's triangles in the base charts: the
+  // number of base quads when the image covers the base exactly once
+  // (triangles around a cone vertex that do not unfold are left out).
   double image_area = 0;
+  std::size_t unfolded_triangles = 0;  // triangles in image_area
+  // Triangles that do not unfold (around cone vertices, or large), checked
+  // in 3D against the normal of the base quad under their centroid node.
+  std::size_t cone_triangles = 0;
+  std::size_t folded_cone_triangles = 0;
 };
 
-// `keyframes` as produced by simplify_to_base_domain (K^M first, K^0 last).
-// Throws Error("mapping_failed") when a level stays folded after relaxation,
-// CancelledError when `cancel` is set.
-KeyframeMap map_keyframes(const std::vector<PolyMesh>& keyframes, const BaseCharts& charts,
+// `keyframes` and `ids` (SimplifyResult::keyframe_ids) as produced by
+// simplify_to_base_domain (K^M first, K^0 last). Throws
+// Error("mapping_failed") when the map is folded, InvalidMeshError for a
+// stack that is not quad-only or whose ids do not match, CancelledError when
+// `cancel` is set.
+KeyframeMap map_keyframes(const std::vector<PolyMesh>& keyframes,
+                          const std::vector<std::vector<Index>>& ids, const BaseCharts& charts,
                           const MapOptions& options = {}, const ProgressFn& progress = {},
                           const std::atomic<bool>* cancel = nullptr);
+
+// The unfolded (u, v) corners of a triangle whose corners have base points
+// p0, p1, p2, in the chart of p2, when the unfolding is exact (one quad, two
+// quads sharing an edge, or quads around one vertex that is not a cone), and
+// the triangle is small against a chart; nullopt otherwise.
+std::optional<std::array<Vec2, 3>> unfold_triangle(const PolyMesh& base, const BaseCharts& charts,
+                                                   const std::vector<bool>& flat_vertex,
+                                                   const BasePoint& p0, const BasePoint& p1,
+                                                   const BasePoint& p2);
+// Per base vertex: not a cone (interior valence 4, or on the boundary).
+std::vector<bool> flat_base_vertices(const PolyMesh& base);
 
 }  // namespace qmap

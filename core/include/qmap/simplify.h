@@ -65,6 +65,10 @@ struct SimplifyStats {
 struct SimplifyResult {
   PolyMesh base;                    // M^0 = K^0
   std::vector<PolyMesh> keyframes;  // K^M = M first, K^0 = base last
+  // Per keyframe, per vertex: the vertex of M it descends from (the same id in
+  // two keyframes is the same simplifier vertex, possibly moved). The mapping
+  // uses it to carry unchanged regions over exactly.
+  std::vector<std::vector<Index>> keyframe_ids;
   std::size_t input_quads = 0;
   std::size_t base_quads = 0;
   std::size_t extraordinary = 0;                         // of the base domain
