@@ -568,13 +568,23 @@ class FastTest(ServerTestCase):
         s = self.start("--workers", "1", data_dir=data)
         job = s.submit(SPOT)
         s.wait(job["id"], ("running",))
+        # A client following the job's events hears of the shutdown.
+        conn = http.client.HTTPConnection("127.0.0.1", s.port, timeout=30)
+        conn.request("GET", "/v1/jobs/%s/events" % job["id"])
+        events = conn.getresponse()
+        self.assertEqual(events.readline().decode().strip(), "event: progress")
         t0 = time.time()
         self.assertEqual(s.stop(signal.SIGTERM), 0)
         self.assertLess(time.time() - t0, 5)
         self.assertTrue(any("stopped" in l for l in s.log), s.log)
+        self.assertIn(b"event: shutdown", events.read())
+        conn.close()
         s = self.start("--workers", "1", data_dir=data)
+        status, _, requeued = s.json("GET", "/v1/jobs/" + job["id"])
+        self.assertIn(requeued["status"], ("queued", "running"))
         done = s.wait(job["id"], timeout=180)
         self.assertEqual(done["status"], "succeeded")
+        self.assertEqual(done["attempts"], 2)
         self.assertEqual(s.stop(signal.SIGINT), 0)
 
 

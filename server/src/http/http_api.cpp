@@ -800,6 +800,10 @@ bool HttpApi::listen() {
 void HttpApi::stop() {
   Impl& im = *impl_;
   im.stopping = true;
+  // Event streams see `stopping` within 0.1 s and end with a "shutdown" event;
+  // httplib's stop() would cut them mid-stream.
+  for (int i = 0; i < 30 && im.event_streams.load() > 0; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
   // httplib's stop() only acts once the accept loop runs.
   while (!im.server.is_running() && !im.listening_done)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
