@@ -3,9 +3,9 @@
 // they live in the qmap_http library so the tests exercise the same code.
 //
 // Signals: SIGINT and SIGTERM are blocked in every thread and taken by one
-// thread with sigwait() (no work in a signal handler). It stops the HTTP
-// server; main() then interrupts running jobs, puts them back in the queue,
-// and exits 0.
+// thread with sigwait() (no work in a signal handler). It refuses new jobs,
+// interrupts running ones and puts them back in the queue, then stops the
+// HTTP server; main() exits 0.
 
 #include <pthread.h>
 #include <signal.h>
@@ -94,6 +94,11 @@ int main(int argc, char** argv) {
       if (sig == SIGINT || sig == SIGTERM)
         log_line(std::string("received ") + (sig == SIGINT ? "SIGINT" : "SIGTERM") +
                  ": stopping (running jobs go back to the queue)");
+      // No new jobs; running ones stop at their next checkpoint and go back
+      // to the queue (before the HTTP side winds down, so they cannot finish
+      // in the meantime and the shutdown stays quick); then stop serving.
+      api.refuse_new_jobs();
+      runner.stop();
       api.stop();
     });
     const bool ok = api.listen();

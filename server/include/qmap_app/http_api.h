@@ -39,6 +39,9 @@ class HttpApi {
   int bind();
   // Serves until stop(); returns false if listening failed.
   bool listen();
+  // First step of a shutdown: new jobs get 503 and /readyz says so; the rest
+  // of the API keeps answering.
+  void refuse_new_jobs();
   // Stops accepting, ends event streams, returns once listen() is unblocked.
   // Safe to call from another thread, also before listen() started.
   void stop();

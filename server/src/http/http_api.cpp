@@ -797,6 +797,10 @@ bool HttpApi::listen() {
   return ok;
 }
 
+void HttpApi::refuse_new_jobs() {
+  impl_->stopping = true;
+}
+
 void HttpApi::stop() {
   Impl& im = *impl_;
   im.stopping = true;
