@@ -95,6 +95,14 @@ void write_file_atomically(const fs::path& path, std::string_view bytes) {
   std::error_code ec;
   fs::rename(tmp, path, ec);
   if (ec) throw IoError("io_error", "cannot rename " + tmp.string() + ": " + ec.message());
+  // The rename is durable once the folder's entry is on disk too (matters for
+  // power loss; a killed process loses nothing the kernel has).
+  const fs::path parent = path.has_parent_path() ? path.parent_path() : fs::path(".");
+  const int dir = ::open(parent.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dir >= 0) {
+    ::fsync(dir);
+    ::close(dir);
+  }
 }
 
 namespace {
