@@ -386,9 +386,19 @@ void HttpApi::Impl::setup() {
         }
       });
 
-  s.set_logger([this](const httplib::Request&, const httplib::Response& res) {
-    std::lock_guard<std::mutex> lock(counts_mutex);
-    ++request_counts[res.status];
+  s.set_logger([this](const httplib::Request& req, const httplib::Response& res) {
+    {
+      std::lock_guard<std::mutex> lock(counts_mutex);
+      ++request_counts[res.status];
+    }
+    // Server-side failures are logged (client errors are the client's news).
+    if (res.status >= 500 && res.status != 503) {
+      std::string path = req.path.substr(0, 200);
+      for (char& c : path)
+        if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';  // no log injection
+      std::fprintf(stderr, "qmap-server: %s %s -> %d %s\n", req.method.c_str(), path.c_str(),
+                   res.status, res.body.substr(0, 300).c_str());
+    }
   });
 
   s.Get("/healthz", [](const httplib::Request&, httplib::Response& res) {
