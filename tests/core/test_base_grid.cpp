@@ -158,3 +158,38 @@ TEST_CASE("UV checks find flipped and misplaced faces", "[uv_atlas]") {
   CHECK(bad.flipped_faces == 1);
   CHECK(bad.overlapping_faces >= 1);
 }
+
+#include <cstdlib>
+#include <string>
+
+#include "qmap/io/read_mesh.h"
+#include "qmap/mesh_repair.h"
+#include "qmap/quad_split.h"
+#include "qmap/simplify.h"
+
+TEST_CASE("keyframe map of a real stack inverts exactly at M's vertices", "[keyframe_map]") {
+  ReadResult in = read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/decimated-knight.off");
+  repair_mesh(in.mesh);
+  const PolyMesh m = catmull_clark_split(in.mesh);
+  const SimplifyResult s = simplify_to_base_domain(m);
+  REQUIRE(s.keyframe_ids.size() == s.keyframes.size());
+  for (std::size_t i = 0; i < s.keyframes.size(); ++i)
+    REQUIRE(s.keyframe_ids[i].size() == s.keyframes[i].num_vertices());
+  const BaseCharts charts(s.base);
+  const KeyframeMap km = map_keyframes(s.keyframes, s.keyframe_ids, charts);
+  REQUIRE(km.vertex.size() == m.num_vertices());
+  CHECK(km.levels.size() == s.keyframes.size() - 1);
+  CHECK(km.fallback_regions == 0);
+  // Down to the base and back up lands on the same point of M.
+  const double diag = bounding_box(m).diagonal();
+  double worst = 0;
+  for (std::size_t v = 0; v < m.num_vertices(); ++v)
+    worst = std::max(worst, norm(km.position_on_top(km.vertex[v]) - m.positions[v]) / diag);
+  CHECK(worst < 1e-4);
+  // Base points are valid.
+  for (const BasePoint& p : km.vertex) {
+    CHECK(p.quad < s.base.num_faces());
+    CHECK(p.u >= 0);
+    CHECK(p.u <= 1);
+  }
+}

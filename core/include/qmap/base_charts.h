@@ -52,6 +52,7 @@ class BaseCharts {
     ChartTransform to_a;  // the neighbour's frame into a's
   };
   std::vector<std::vector<Neighbor>> neighbors_;
+  std::vector<Index> corners_;  // 4 base vertices per quad
   std::vector<bool> boundary_;
 };
 

@@ -22,17 +22,25 @@
 //
 // This replaces the paper's closest-point projection and its relaxation of
 // flipped elements: between coarse keyframes closest points pile up on convex
-// corners (on the test models most of the map folded), which is what made the
-// paper's mapping stage slow (1348 s on its Bunny). A region that cannot be
-// made a disk (a strip around a handle) falls back to closest-point
-// projection onto the coarser region; the result is then checked for folds in
-// the base charts, and any fold left is an error (mapping_failed) naming the
-// level.
+// corners (measured on spot: 60k of 70k triangles of M folded), which is what
+// made the paper's mapping stage slow (1348 s on its Bunny). A region that
+// cannot be made a disk (a strip around a handle) falls back to closest-point
+// projection onto the coarser region (counted in fallback_regions).
+//
+// Status (work in progress, not used by remesh() yet): every level map is a
+// bijection and the composed map inverts exactly (locate_on_top of the image
+// of a vertex of M gives the vertex back, see tests), but the composition is
+// far too distorted to resample: embeddings of long regions crowd, and the
+// image of M's small triangles in the base charts folds in its straight-line
+// approximation (folded_triangles), so a grid pulled back through it has
+// inverted quads.
 
 #include <array>
 #include <atomic>
+#include <cmath>
 #include <optional>
 #include <cstddef>
+#include <memory>
 #include <vector>
 
 #include "qmap/base_charts.h"
@@ -44,6 +52,9 @@ namespace qmap {
 
 struct MapOptions {
   int max_growth = 12;    // rings of unchanged quads added to make a region a disk
+  // A quad whose corners moved (smoothing) by more than this fraction of its
+  // size counts as changed.
+  double drift = HUGE_VAL;
   double tolerance = 1e-10;  // relative residual of the embedding solves
   unsigned threads = 0;   // 0 = all cores
 };
@@ -53,8 +64,14 @@ struct MapLevelStats {
   std::size_t changed_quads = 0;  // touched by the operations down to K^{m-1}
   std::size_t regions = 0;        // disks embedded
   std::size_t fallback_regions = 0;  // regions mapped by closest point instead
-  std::size_t solver_iterations = 0;  // conjugate-gradient iterations, all regions
+  std::size_t solver_iterations = 0;  // embedding solver iterations, all regions
+  std::size_t largest_region = 0;     // quads of the finer keyframe in the largest region
+  std::size_t solved_t_sides = 0;     // regions whose coarser side needed its own embedding
 };
+
+namespace detail {
+struct MapLevels;
+}
 
 struct KeyframeMap {
   // Base coordinates of every vertex and every quad centroid of M (= keyframes.front()).
@@ -71,6 +88,24 @@ struct KeyframeMap {
   // (triangles around a cone vertex that do not unfold are left out).
   double image_area = 0;
   std::size_t unfolded_triangles = 0;  // triangles in image_area
+
+  // The exact inverse: the point of M at a base point, as face f of M, its
+  // sub-triangle k (corners f_k, f_k+1, centroid) and the weights of the
+  // first two. Pulls the point up through every level map (no search on M).
+  struct TopLocation {
+    Index face = kInvalidIndex;
+    int k = 0;
+    double w0 = 0, w1 = 0;
+  };
+  TopLocation locate_on_top(const BasePoint& p) const;
+  // Its position on M (M's vertices and quad centroids interpolated).
+  Vec3 position_on_top(const BasePoint& p) const;
+  // The forward map of any point of M, and the point of M closest to x.
+  BasePoint base_of_top(const TopLocation& t) const;
+  TopLocation closest_on_top(const Vec3& x) const;
+
+  // The level maps; they refer to the keyframes, which must outlive this.
+  std::shared_ptr<const detail::MapLevels> impl;
   // Triangles that do not unfold (around cone vertices, or large), checked
   // in 3D against the normal of the base quad under their centroid node.
   std::size_t cone_triangles = 0;

@@ -93,6 +93,7 @@ BaseCharts::BaseCharts(const PolyMesh& base) {
     return true;
   };
 
+  corners_.assign(base.corner_vertex.begin(), base.corner_vertex.end());
   neighbors_.assign(nf, {});
   for (Index a = 0; a < nf; ++a) {
     auto& list = neighbors_[a];
@@ -169,12 +170,55 @@ BaseCharts::BaseCharts(const PolyMesh& base) {
 
 std::optional<Vec2> BaseCharts::to_chart(Index a, const BasePoint& p) const {
   if (p.quad == a) return Vec2{p.u, p.v};
+  // A point on a corner or an edge of its quad is placed by the base
+  // vertices it lies on when `a` has them: exact, and unambiguous where two
+  // quads touch in more than one way (coarse domains).
+  constexpr double eps = 1e-12;
+  const bool u0 = p.u <= eps, u1 = p.u >= 1 - eps, v0 = p.v <= eps, v1 = p.v >= 1 - eps;
+  const Index* qb = &corners_[4 * p.quad];
+  const Index* qa = &corners_[4 * a];
+  auto corner_of = [&](Index vertex) {
+    for (int k = 0; k < 4; ++k)
+      if (qa[k] == vertex) return k;
+    return -1;
+  };
+  if ((u0 || u1) && (v0 || v1)) {
+    const int kb = u0 ? (v0 ? 0 : 3) : (v0 ? 1 : 2);
+    const int ka = corner_of(qb[kb]);
+    if (ka >= 0) return kCorner[ka];
+  } else if (u0 || u1 || v0 || v1) {
+    // Edge k of b from corner k to k+1, at parameter t.
+    int kb;
+    double t;
+    if (v0) {
+      kb = 0;
+      t = p.u;
+    } else if (u1) {
+      kb = 1;
+      t = p.v;
+    } else if (v1) {
+      kb = 2;
+      t = 1 - p.u;
+    } else {
+      kb = 3;
+      t = 1 - p.v;
+    }
+    const int a0 = corner_of(qb[kb]), a1 = corner_of(qb[(kb + 1) % 4]);
+    if (a0 >= 0 && a1 >= 0 && (a1 == (a0 + 1) % 4 || a0 == (a1 + 1) % 4)) {
+      const Vec2 x = kCorner[a0], y = kCorner[a1];
+      return Vec2{x.u + t * (y.u - x.u), x.v + t * (y.v - x.v)};
+    }
+  }
+  // Inside its quad: the unfolding that lands nearest to a's square, never
+  // one that overlaps it (that would be a path the wrong way round a vertex).
+  const bool inside = !(u0 || u1 || v0 || v1);
   std::optional<Vec2> best;
   double best_d = HUGE_VAL;
   for (const Neighbor& n : neighbors_[a]) {
     if (n.quad != p.quad) continue;
     const Vec2 x = n.to_a.apply({p.u, p.v});
     const double d = square_distance2(x);
+    if (inside && d == 0) continue;
     if (d < best_d) {
       best_d = d;
       best = x;

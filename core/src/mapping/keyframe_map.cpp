@@ -6,6 +6,7 @@
 #include <optional>
 #include <string>
 #include <cstdlib>
+#include <memory>
 #include <unordered_map>
 
 #include "../parallel.h"
@@ -106,24 +107,6 @@ QuadKey quad_key(const Index id[4], int& start) {
               d = id[(start + 3) % 4];
   return {(std::uint64_t(a) << 32) | b, (std::uint64_t(c) << 32) | d};
 }
-
-// One region of changed quads: its quads on the finer keyframe S and on the
-// coarser T, their Tutte embeddings and a point locator on T's.
-struct Region {
-  std::vector<Index> s_quads, t_quads;
-  bool alive = true;
-  bool disk = false;  // embedded; otherwise the closest-point fallback
-  // Embeddings: node -> position in the unit disk (nodes local to the region).
-  std::unordered_map<Index, Vec2> s_pos, t_pos;
-  std::unordered_map<Index, double> s_angle, t_angle;  // cycle vertices
-  std::vector<Index> t_cycle;  // T's boundary cycle (vertices of T), in order
-  std::unordered_map<std::uint64_t, Index> t_edge_tri;  // directed T cycle edge -> sub-triangle
-  // Locator over T's sub-triangles.
-  std::vector<Index> t_tris;
-  std::vector<std::array<Vec2, 3>> t_tri_uv;
-  int grid = 1;
-  std::vector<Index> cell_start, cell_items;
-};
 
 std::uint64_t edge_key(Index a, Index b) { return (std::uint64_t(a) << 32) | b; }
 
@@ -348,70 +331,192 @@ std::optional<std::array<Vec2, 3>> unfold_triangle(const PolyMesh& base, const B
   return uv;
 }
 
+
+namespace detail {
+
+// One side (finer S or coarser T) of a region: its quads, their embedding in
+// the unit disk and a point locator over it.
+struct Side {
+  std::vector<Index> quads;
+  std::unordered_map<Index, Vec2> pos;      // node -> position in the disk
+  std::unordered_map<Index, double> angle;  // cycle vertex -> angle on the circle
+  std::vector<Index> cycle;
+  std::unordered_map<std::uint64_t, Index> edge_tri;  // directed cycle edge -> sub-triangle
+  std::vector<Index> tris;
+  std::vector<std::array<Vec2, 3>> uv;
+  int grid = 1;
+  std::vector<Index> cell_start, cell_items;
+
+  void build_locator(const Level& L, bool embedded) {
+    tris.clear();
+    uv.clear();
+    edge_tri.clear();
+    for (Index g : quads)
+      for (int k = 0; k < 4; ++k) {
+        const Index t = 4 * g + Index(k);
+        tris.push_back(t);
+        if (embedded) {
+          const auto n = L.tri_nodes(t);
+          uv.push_back({pos.at(n[0]), pos.at(n[1]), pos.at(n[2])});
+        }
+      }
+    if (!embedded) return;
+    for (std::size_t j = 0; j < cycle.size(); ++j) {
+      const Index a = cycle[j], b = cycle[(j + 1) % cycle.size()];
+      for (Index t : tris) {
+        const auto n = L.tri_nodes(t);
+        if (n[0] == a && n[1] == b) edge_tri[edge_key(a, b)] = t;
+      }
+    }
+    grid = std::max(1, int(std::sqrt(double(tris.size()) / 2)));
+    const int G = grid;
+    auto cell = [G](double x) { return std::clamp(int((x + 1) * 0.5 * G), 0, G - 1); };
+    std::vector<Index> count(std::size_t(G) * G + 1, 0);
+    auto for_cells = [&](std::size_t i, auto&& fn) {
+      const auto& t = uv[i];
+      const int x0 = cell(std::min({t[0].u, t[1].u, t[2].u})),
+                x1 = cell(std::max({t[0].u, t[1].u, t[2].u}));
+      const int y0 = cell(std::min({t[0].v, t[1].v, t[2].v})),
+                y1 = cell(std::max({t[0].v, t[1].v, t[2].v}));
+      for (int y = y0; y <= y1; ++y)
+        for (int x = x0; x <= x1; ++x) fn(std::size_t(y) * G + x);
+    };
+    for (std::size_t i = 0; i < tris.size(); ++i) for_cells(i, [&](std::size_t c) { ++count[c]; });
+    cell_start.assign(std::size_t(G) * G + 1, 0);
+    for (std::size_t c = 0; c < std::size_t(G) * G; ++c) cell_start[c + 1] = cell_start[c] + count[c];
+    cell_items.resize(cell_start.back());
+    std::vector<Index> fill(cell_start.begin(), cell_start.end() - 1);
+    for (std::size_t i = 0; i < tris.size(); ++i)
+      for_cells(i, [&](std::size_t c) { cell_items[fill[c]++] = Index(i); });
+  }
+
+  // The sub-triangle holding x (the most inside one, so that points on edges
+  // and rounding just outside still land), weights clamped onto it.
+  Point locate(const Vec2& x) const {
+    const int G = grid;
+    const int cx = std::clamp(int((x.u + 1) * 0.5 * G), 0, G - 1);
+    const int cy = std::clamp(int((x.v + 1) * 0.5 * G), 0, G - 1);
+    double best = -HUGE_VAL;
+    std::size_t best_i = 0;
+    std::array<double, 3> best_w{1, 0, 0};
+    auto test = [&](std::size_t i) {
+      const auto& t = uv[i];
+      const auto w = barycentric(x, t[0], t[1], t[2]);
+      const double m = std::min({w[0], w[1], w[2]});
+      if (m > best) {
+        best = m;
+        best_i = i;
+        best_w = w;
+      }
+    };
+    const std::size_t cc = std::size_t(cy) * G + cx;
+    for (Index k = cell_start[cc]; k < cell_start[cc + 1]; ++k) test(cell_items[k]);
+    if (best < -1e-9)
+      for (std::size_t i = 0; i < tris.size(); ++i) test(i);
+    double w0 = std::max(0.0, best_w[0]), w1 = std::max(0.0, best_w[1]);
+    const double w2 = std::max(0.0, best_w[2]), sum = w0 + w1 + w2;
+    if (sum > 0) {
+      w0 /= sum;
+      w1 /= sum;
+    } else {
+      w0 = 1;
+      w1 = 0;
+    }
+    return {tris[best_i], w0, w1};
+  }
+
+  // The point of the cycle at angle th.
+  bool along_cycle(double th, Point& out) const {
+    const std::size_t m = cycle.size();
+    for (std::size_t j = 0; j < m; ++j) {
+      const Index c = cycle[j], d = cycle[(j + 1) % m];
+      const double b0 = angle.at(c);
+      double b1 = angle.at(d);
+      if (b1 <= b0) b1 += kTwoPi;
+      double x = th;
+      if (x < b0) x += kTwoPi;
+      if (x >= b0 && x <= b1) {
+        const auto it = edge_tri.find(edge_key(c, d));
+        if (it == edge_tri.end()) return false;
+        const double u = b1 > b0 ? (x - b0) / (b1 - b0) : 0;
+        out = {it->second, 1 - u, u};
+        return true;
+      }
+    }
+    return false;
+  }
+};
+
+struct Region {
+  Side s, t;
+  bool alive = true;
+  bool disk = false;  // embedded; otherwise the closest-point fallback
+};
+
+// The map between two consecutive keyframes, S = K^m and T = K^{m-1}, kept
+// so that points go down (S to T) and up (T to S).
+struct LevelMap {
+  std::vector<Index> match;  // S quad -> T quad with the same corners, or none
+  std::vector<std::uint8_t> rot;  // S corner k is T corner (k + rot) % 4
+  std::vector<Index> t_match;     // T quad -> S quad
+  std::vector<Index> s_region, t_region;
+  std::vector<Region> regions;
+};
+
+}  // namespace detail
+
 namespace {
 
-class Mapper {
+using detail::LevelMap;
+using detail::Region;
+using detail::Side;
+
+// A point from one side of a region to the other.
+Point transfer(const Level& from_level, const Side& from, const Level& to_level, const Side& to,
+               bool disk, const Point& p) {
+  const auto n = from_level.tri_nodes(p.tri);
+  const double wc = 1 - p.w0 - p.w1;
+  if (!disk) {
+    // Fallback: closest point on the other side's sub-triangles.
+    const Vec3 x = from_level.node_pos[n[0]] * p.w0 + from_level.node_pos[n[1]] * p.w1 +
+                   from_level.node_pos[n[2]] * wc;
+    double best = HUGE_VAL;
+    Point out = p;
+    for (Index t : to.tris) {
+      const auto m = to_level.tri_nodes(t);
+      const TrianglePoint c = closest_point_on_triangle(x, to_level.node_pos[m[0]],
+                                                        to_level.node_pos[m[1]],
+                                                        to_level.node_pos[m[2]]);
+      if (c.sq_distance < best) {
+        best = c.sq_distance;
+        out = {t, c.barycentric[0], c.barycentric[1]};
+      }
+    }
+    return out;
+  }
+  // On the region's cycle (a rim edge, or the surface boundary): along the
+  // circle, so that the boundary stays the boundary and both sides agree.
+  if (wc <= 1e-12 && from.edge_tri.count(edge_key(n[0], n[1]))) {
+    const double a0 = from.angle.at(n[0]);
+    double a1 = from.angle.at(n[1]);
+    if (a1 <= a0) a1 += kTwoPi;
+    const double s = p.w0 + p.w1 > 0 ? p.w1 / (p.w0 + p.w1) : 0;
+    Point out;
+    if (to.along_cycle(std::fmod(a0 + s * (a1 - a0), kTwoPi), out)) return out;
+  }
+  const Vec2 a = from.pos.at(n[0]), b = from.pos.at(n[1]), c = from.pos.at(n[2]);
+  return to.locate({p.w0 * a.u + p.w1 * b.u + wc * c.u, p.w0 * a.v + p.w1 * b.v + wc * c.v});
+}
+
+class Builder {
  public:
-  Mapper(const std::vector<PolyMesh>& keyframes, const std::vector<std::vector<Index>>& ids,
-         const MapOptions& options, const std::atomic<bool>* cancel)
-      : keyframes_(keyframes), ids_(ids), opt_(options), cancel_(cancel) {}
+  Builder(const MapOptions& options, const std::atomic<bool>* cancel)
+      : opt_(options), cancel_(cancel) {}
 
-  // Pushes every node of K^M down to K^0; returns the sub-triangle locations
-  // on the base.
-  std::vector<Point> run(std::vector<MapLevelStats>& stats, const ProgressFn& progress) {
-    const PolyMesh& top = keyframes_.front();
-    Level S = build_level(top);
-    std::vector<Point> pts(S.nv + S.nf);
-    boundary_point_.assign(pts.size(), false);
-    for (std::size_t v = 0; v < S.nv; ++v) {
-      if (S.vq_start[v] == S.vq_start[v + 1]) continue;  // unreferenced
-      const Index f = S.vq[S.vq_start[v]];
-      const Index* q = top.face_vertices(f);
-      int k = 0;
-      while (q[k] != v) ++k;
-      pts[v] = {Index(4 * f + k), 1, 0};
-      boundary_point_[v] = S.on_boundary[v];
-    }
-    for (std::size_t f = 0; f < S.nf; ++f) pts[S.nv + f] = {Index(4 * f), 0, 0};
-
-    max_id_ = 0;
-    for (const auto& level_ids : ids_)
-      for (Index v : level_ids) max_id_ = std::max<std::size_t>(max_id_, v);
-    uf_.assign(max_id_ + 1, kInvalidIndex);
-    for (std::size_t i = 0; i + 1 < keyframes_.size(); ++i) {
-      check_cancel(cancel_);
-      Level T = build_level(keyframes_[i + 1]);
-      MapLevelStats st;
-      st.quads = S.nf;
-      step(S, T, ids_[i], ids_[i + 1], pts, st);
-      stats.push_back(st);
-      S = std::move(T);
-      if (progress) progress("map", double(i + 1) / double(keyframes_.size() - 1));
-    }
-    return pts;
-  }
-
- private:
-  Index find(Index x) {
-    while (uf_[x] != x) x = uf_[x] = uf_[uf_[x]];
-    return x;
-  }
-  void touch(Index x) {
-    if (uf_[x] == kInvalidIndex) {
-      uf_[x] = x;
-      touched_.push_back(x);
-    }
-  }
-  void unite(Index a, Index b) {
-    touch(a);
-    touch(b);
-    a = find(a);
-    b = find(b);
-    if (a != b) uf_[std::max(a, b)] = std::min(a, b);
-  }
-
-  void step(const Level& S, const Level& T, const std::vector<Index>& sid,
-            const std::vector<Index>& tid, std::vector<Point>& pts, MapLevelStats& st) {
+  LevelMap build(const Level& S, const Level& T, const std::vector<Index>& sid,
+                 const std::vector<Index>& tid, std::size_t max_id, MapLevelStats& st) {
+    if (uf_.size() < max_id + 1) uf_.resize(max_id + 1, kInvalidIndex);
+    LevelMap lm;
     // 1. Unchanged quads: same corner ids in the same cyclic order.
     std::unordered_map<QuadKey, std::pair<Index, int>, QuadKeyHash> tkeys;
     tkeys.reserve(T.nf * 2);
@@ -419,163 +524,271 @@ class Mapper {
       const Index* q = T.mesh->face_vertices(g);
       const Index id[4] = {tid[q[0]], tid[q[1]], tid[q[2]], tid[q[3]]};
       int start = 0;
-      tkeys.emplace(quad_key(id, start), std::make_pair(Index(g), start));
+      const QuadKey key = quad_key(id, start);  // sets start
+      tkeys.emplace(key, std::make_pair(Index(g), start));
     }
-    match_.assign(S.nf, kInvalidIndex);
-    rot_.assign(S.nf, 0);
-    std::vector<Index> t_to_s(T.nf, kInvalidIndex);
+    lm.match.assign(S.nf, kInvalidIndex);
+    lm.rot.assign(S.nf, 0);
+    lm.t_match.assign(T.nf, kInvalidIndex);
     for (std::size_t f = 0; f < S.nf; ++f) {
       const Index* q = S.mesh->face_vertices(f);
       const Index id[4] = {sid[q[0]], sid[q[1]], sid[q[2]], sid[q[3]]};
       int start = 0;
-      const auto it = tkeys.find(quad_key(id, start));
+      const QuadKey key = quad_key(id, start);
+      const auto it = tkeys.find(key);
       if (it == tkeys.end()) continue;
-      match_[f] = it->second.first;
-      rot_[f] = (it->second.second - start + 4) % 4;
-      t_to_s[it->second.first] = Index(f);
+      lm.match[f] = it->second.first;
+      lm.rot[f] = std::uint8_t((it->second.second - start + 4) % 4);
+      lm.t_match[it->second.first] = Index(f);
     }
     // 2. Regions: changed quads of both keyframes, joined through shared
     // simplifier vertices.
     for (Index x : touched_) uf_[x] = kInvalidIndex;
     touched_.clear();
     for (std::size_t f = 0; f < S.nf; ++f) {
-      if (match_[f] != kInvalidIndex) continue;
+      if (lm.match[f] != kInvalidIndex) continue;
       ++st.changed_quads;
       const Index* q = S.mesh->face_vertices(f);
       for (int k = 1; k < 4; ++k) unite(sid[q[0]], sid[q[k]]);
     }
     for (std::size_t g = 0; g < T.nf; ++g) {
-      if (t_to_s[g] != kInvalidIndex) continue;
+      if (lm.t_match[g] != kInvalidIndex) continue;
       const Index* q = T.mesh->face_vertices(g);
       for (int k = 1; k < 4; ++k) unite(tid[q[0]], tid[q[k]]);
     }
-    if (st.changed_quads == 0 && touched_.empty()) {
-      carry_over(pts);
-      return;
-    }
     std::unordered_map<Index, Index> region_of_root;
-    regions_.clear();
-    s_region_.assign(S.nf, kInvalidIndex);
-    t_region_.assign(T.nf, kInvalidIndex);
+    lm.s_region.assign(S.nf, kInvalidIndex);
+    lm.t_region.assign(T.nf, kInvalidIndex);
     auto region_for = [&](Index root) {
       const auto it = region_of_root.find(root);
       if (it != region_of_root.end()) return it->second;
-      region_of_root.emplace(root, Index(regions_.size()));
-      regions_.emplace_back();
-      return Index(regions_.size() - 1);
+      region_of_root.emplace(root, Index(lm.regions.size()));
+      lm.regions.emplace_back();
+      return Index(lm.regions.size() - 1);
     };
     for (std::size_t f = 0; f < S.nf; ++f) {
-      if (match_[f] != kInvalidIndex) continue;
+      if (lm.match[f] != kInvalidIndex) continue;
       const Index r = region_for(find(sid[S.mesh->face_vertices(f)[0]]));
-      regions_[r].s_quads.push_back(Index(f));
-      s_region_[f] = r;
+      lm.regions[r].s.quads.push_back(Index(f));
+      lm.s_region[f] = r;
     }
     for (std::size_t g = 0; g < T.nf; ++g) {
-      if (t_to_s[g] != kInvalidIndex) continue;
+      if (lm.t_match[g] != kInvalidIndex) continue;
       const Index r = region_for(find(tid[T.mesh->face_vertices(g)[0]]));
-      regions_[r].t_quads.push_back(Index(g));
-      t_region_[g] = r;
+      lm.regions[r].t.quads.push_back(Index(g));
+      lm.t_region[g] = r;
     }
     // 3. Grow every region until both sides are disks with matching cycles.
-    for (Index r = 0; r < regions_.size(); ++r) {
-      if (!regions_[r].alive) continue;
+    for (Index r = 0; r < lm.regions.size(); ++r) {
+      if (!lm.regions[r].alive) continue;
       for (int round = 0;; ++round) {
-        if (try_embed(S, T, sid, tid, regions_[r], st)) {
-          regions_[r].disk = true;
+        check_cancel(cancel_);
+        if (try_embed(S, T, sid, tid, lm.regions[r], st)) {
+          lm.regions[r].disk = true;
           ++st.regions;
+          st.largest_region = std::max(st.largest_region, lm.regions[r].s.quads.size());
           break;
         }
-        if (round >= opt_.max_growth || !grow(S, T, t_to_s, r)) {
+        const bool too_big = lm.regions[r].s.quads.size() > std::max<std::size_t>(16, S.nf * 3 / 4);
+        if (round >= opt_.max_growth || too_big || !grow(S, T, lm, r)) {
           ++st.fallback_regions;
-          build_locator(T, regions_[r], /*embedded=*/false);
+          lm.regions[r].s.build_locator(S, false);
+          lm.regions[r].t.build_locator(T, false);
           break;
         }
       }
     }
-    // 4. Push the points down.
-    detail::parallel_chunks(pts.size(), 4096, opt_.threads, [&](std::size_t b, std::size_t e) {
-      check_cancel(cancel_);
-      for (std::size_t i = b; i < e; ++i) push(S, T, pts[i], boundary_point_[i]);
-    });
+    return lm;
   }
 
-  void carry_over(std::vector<Point>& pts) const {
-    for (Point& p : pts) {
-      const Index f = p.tri / 4;
-      p.tri = 4 * match_[f] + Index((p.tri % 4 + rot_[f]) % 4);
+ private:
+  Index find(Index x) {
+    while (uf_[x] != x) x = uf_[x] = uf_[uf_[x]];
+    return x;
+  }
+  void unite(Index a, Index b) {
+    for (Index x : {a, b})
+      if (uf_[x] == kInvalidIndex) {
+        uf_[x] = x;
+        touched_.push_back(x);
+      }
+    a = find(a);
+    b = find(b);
+    if (a != b) uf_[std::max(a, b)] = std::min(a, b);
+  }
+
+  // Vertices that keep a set of quads from being a disk: pinches (two
+  // boundary edges leave the vertex) and, without pinches, the vertices of
+  // every boundary cycle but the longest (holes).
+  static std::vector<Index> defects(const Level& L, const std::vector<Index>& quads) {
+    std::unordered_map<std::uint64_t, char> directed;
+    for (Index f : quads) {
+      const Index* q = L.mesh->face_vertices(f);
+      for (int k = 0; k < 4; ++k) directed[edge_key(q[k], q[(k + 1) % 4])] = 1;
     }
+    std::unordered_map<Index, std::vector<Index>> out;
+    for (Index f : quads) {
+      const Index* q = L.mesh->face_vertices(f);
+      for (int k = 0; k < 4; ++k) {
+        const Index a = q[k], b = q[(k + 1) % 4];
+        if (!directed.count(edge_key(b, a))) out[a].push_back(b);
+      }
+    }
+    std::vector<Index> bad;
+    for (const auto& [v, next] : out)
+      if (next.size() > 1) bad.push_back(v);
+    if (!bad.empty()) return bad;
+    std::unordered_map<Index, char> seen;
+    std::vector<std::vector<Index>> cycles;
+    for (const auto& [v0, next] : out) {
+      if (seen.count(v0)) continue;
+      std::vector<Index> c;
+      Index v = v0;
+      while (!seen.count(v)) {
+        seen[v] = 1;
+        c.push_back(v);
+        const auto it = out.find(v);
+        if (it == out.end()) break;
+        v = it->second.front();
+      }
+      cycles.push_back(std::move(c));
+    }
+    if (cycles.size() <= 1) return bad;
+    std::size_t longest = 0;
+    for (std::size_t i = 1; i < cycles.size(); ++i)
+      if (cycles[i].size() > cycles[longest].size()) longest = i;
+    for (std::size_t i = 0; i < cycles.size(); ++i)
+      if (i != longest) bad.insert(bad.end(), cycles[i].begin(), cycles[i].end());
+    return bad;
   }
 
-  // Adds one ring of quads around region r on both keyframes (unchanged
-  // quads with their counterparts; regions met on the way are merged).
-  bool grow(const Level& S, const Level& T, const std::vector<Index>& t_to_s, Index r) {
-    Region& R = regions_[r];
-    std::vector<Index> add_s, add_t;
+  // Adds quads around region r on both keyframes (unchanged quads with their
+  // counterparts; regions met on the way are merged): around the defects
+  // when there are any, else one full ring.
+  bool grow(const Level& S, const Level& T, LevelMap& lm, Index r) {
+    bool changed = false;
     auto take_s = [&](Index f) {
-      if (s_region_[f] == r) return;
-      if (s_region_[f] != kInvalidIndex) {
-        merge(s_region_[f], r);
+      if (lm.s_region[f] == r) return;
+      changed = true;
+      if (lm.s_region[f] != kInvalidIndex) {
+        merge(lm, lm.s_region[f], r);
         return;
       }
-      s_region_[f] = r;
-      add_s.push_back(f);
-      const Index g = match_[f];
-      if (g != kInvalidIndex && t_region_[g] == kInvalidIndex) {
-        t_region_[g] = r;
-        add_t.push_back(g);
+      lm.s_region[f] = r;
+      lm.regions[r].s.quads.push_back(f);
+      const Index g = lm.match[f];
+      if (g != kInvalidIndex && lm.t_region[g] == kInvalidIndex) {
+        lm.t_region[g] = r;
+        lm.regions[r].t.quads.push_back(g);
       }
     };
     auto take_t = [&](Index g) {
-      if (t_region_[g] == r) return;
-      if (t_region_[g] != kInvalidIndex) {
-        merge(t_region_[g], r);
+      if (lm.t_region[g] == r) return;
+      changed = true;
+      if (lm.t_region[g] != kInvalidIndex) {
+        merge(lm, lm.t_region[g], r);
         return;
       }
-      t_region_[g] = r;
-      add_t.push_back(g);
-      const Index f = t_to_s[g];
-      if (f != kInvalidIndex && s_region_[f] == kInvalidIndex) {
-        s_region_[f] = r;
-        add_s.push_back(f);
+      lm.t_region[g] = r;
+      lm.regions[r].t.quads.push_back(g);
+      const Index f = lm.t_match[g];
+      if (f != kInvalidIndex && lm.s_region[f] == kInvalidIndex) {
+        lm.s_region[f] = r;
+        lm.regions[r].s.quads.push_back(f);
       }
     };
-    const std::vector<Index> s_now = R.s_quads, t_now = R.t_quads;
-    for (Index f : s_now)
-      for (int k = 0; k < 4; ++k) {
-        const Index v = S.mesh->face_vertices(f)[k];
-        for (Index p = S.vq_start[v]; p < S.vq_start[v + 1]; ++p) take_s(S.vq[p]);
+    const std::vector<Index> s_bad = defects(S, lm.regions[r].s.quads);
+    const std::vector<Index> t_bad = defects(T, lm.regions[r].t.quads);
+    if (!s_bad.empty() && !has_pinch(S, lm.regions[r].s.quads)) {
+      // An annulus (or worse): on a sphere its complement falls apart into
+      // pieces; all but the largest join, which makes the region a disk.
+      const std::vector<std::vector<Index>> parts = complement_parts(S, lm.s_region, r);
+      if (parts.size() >= 2) {
+        std::size_t largest = 0;
+        for (std::size_t i = 1; i < parts.size(); ++i)
+          if (parts[i].size() > parts[largest].size()) largest = i;
+        for (std::size_t i = 0; i < parts.size(); ++i)
+          if (i != largest)
+            for (Index f : parts[i]) take_s(f);
+        return changed;
       }
-    for (Index g : t_now)
-      for (int k = 0; k < 4; ++k) {
-        const Index v = T.mesh->face_vertices(g)[k];
-        for (Index p = T.vq_start[v]; p < T.vq_start[v + 1]; ++p) take_t(T.vq[p]);
-      }
-    Region& R2 = regions_[r];  // merge() may have appended quads
-    R2.s_quads.insert(R2.s_quads.end(), add_s.begin(), add_s.end());
-    R2.t_quads.insert(R2.t_quads.end(), add_t.begin(), add_t.end());
-    return !add_s.empty() || !add_t.empty() || merged_;
+    }
+    std::vector<Index> s_verts = s_bad, t_verts = t_bad;
+    if (s_bad.empty() && t_bad.empty()) {
+      for (Index f : lm.regions[r].s.quads)
+        for (int k = 0; k < 4; ++k) s_verts.push_back(S.mesh->face_vertices(f)[k]);
+      for (Index g : lm.regions[r].t.quads)
+        for (int k = 0; k < 4; ++k) t_verts.push_back(T.mesh->face_vertices(g)[k]);
+    }
+    for (Index v : s_verts)
+      for (Index p = S.vq_start[v]; p < S.vq_start[v + 1]; ++p) take_s(S.vq[p]);
+    for (Index v : t_verts)
+      for (Index p = T.vq_start[v]; p < T.vq_start[v + 1]; ++p) take_t(T.vq[p]);
+    return changed;
   }
 
-  void merge(Index from, Index into) {
+  static bool has_pinch(const Level& L, const std::vector<Index>& quads) {
+    std::unordered_map<std::uint64_t, char> directed;
+    for (Index f : quads) {
+      const Index* q = L.mesh->face_vertices(f);
+      for (int k = 0; k < 4; ++k) directed[edge_key(q[k], q[(k + 1) % 4])] = 1;
+    }
+    std::unordered_map<Index, int> out;
+    for (Index f : quads) {
+      const Index* q = L.mesh->face_vertices(f);
+      for (int k = 0; k < 4; ++k)
+        if (!directed.count(edge_key(q[(k + 1) % 4], q[k])) && ++out[q[k]] > 1) return true;
+    }
+    return false;
+  }
+
+  // Connected pieces (through shared vertices) of the quads outside region r.
+  static std::vector<std::vector<Index>> complement_parts(const Level& L,
+                                                          const std::vector<Index>& region_of,
+                                                          Index r) {
+    std::vector<std::vector<Index>> parts;
+    std::vector<char> seen(L.nf, 0);
+    for (std::size_t f0 = 0; f0 < L.nf; ++f0) {
+      if (seen[f0] || region_of[f0] == r) continue;
+      std::vector<Index> part{Index(f0)}, stack{Index(f0)};
+      seen[f0] = 1;
+      while (!stack.empty()) {
+        const Index f = stack.back();
+        stack.pop_back();
+        for (int k = 0; k < 4; ++k) {
+          const Index v = L.mesh->face_vertices(f)[k];
+          for (Index p = L.vq_start[v]; p < L.vq_start[v + 1]; ++p) {
+            const Index g = L.vq[p];
+            if (seen[g] || region_of[g] == r) continue;
+            seen[g] = 1;
+            part.push_back(g);
+            stack.push_back(g);
+          }
+        }
+      }
+      parts.push_back(std::move(part));
+    }
+    return parts;
+  }
+
+  static void merge(LevelMap& lm, Index from, Index into) {
     if (from == into) return;
-    Region& F = regions_[from];
-    Region& I = regions_[into];
-    for (Index f : F.s_quads) s_region_[f] = into;
-    for (Index g : F.t_quads) t_region_[g] = into;
-    I.s_quads.insert(I.s_quads.end(), F.s_quads.begin(), F.s_quads.end());
-    I.t_quads.insert(I.t_quads.end(), F.t_quads.begin(), F.t_quads.end());
-    F.s_quads.clear();
-    F.t_quads.clear();
+    Region& F = lm.regions[from];
+    Region& I = lm.regions[into];
+    for (Index f : F.s.quads) lm.s_region[f] = into;
+    for (Index g : F.t.quads) lm.t_region[g] = into;
+    I.s.quads.insert(I.s.quads.end(), F.s.quads.begin(), F.s.quads.end());
+    I.t.quads.insert(I.t.quads.end(), F.t.quads.begin(), F.t.quads.end());
+    F.s.quads.clear();
+    F.t.quads.clear();
     F.alive = false;
-    merged_ = true;
   }
 
   bool try_embed(const Level& S, const Level& T, const std::vector<Index>& sid,
                  const std::vector<Index>& tid, Region& R, MapLevelStats& st) {
-    merged_ = false;
-    if (R.s_quads.empty() || R.t_quads.empty()) return false;
+    if (R.s.quads.empty() || R.t.quads.empty()) return false;
     std::vector<Index> sc, tc;
-    if (!disk_cycle(S, R.s_quads, sc) || !disk_cycle(T, R.t_quads, tc)) return false;
+    if (!disk_cycle(S, R.s.quads, sc) || !disk_cycle(T, R.t.quads, tc)) return false;
     // Anchors: cycle vertices present on both sides, in the same cyclic order.
     std::unordered_map<Index, std::size_t> t_at;
     for (std::size_t j = 0; j < tc.size(); ++j) t_at.emplace(tid[tc[j]], j);
@@ -587,17 +800,15 @@ class Mapper {
       t_anchor.push_back(it->second);
     }
     if (s_anchor.empty()) return false;
-    // T positions must increase cyclically along S's order.
     const std::size_t na = s_anchor.size();
-    for (std::size_t a = 0; a < na; ++a) {
-      const std::size_t t0 = t_anchor[a], t1 = t_anchor[(a + 1) % na];
-      const std::size_t t2 = t_anchor[(a + 2) % na];
-      if (na >= 3) {
+    if (na >= 3)
+      for (std::size_t a = 0; a < na; ++a) {
+        const std::size_t t0 = t_anchor[a], t1 = t_anchor[(a + 1) % na],
+                          t2 = t_anchor[(a + 2) % na];
         const std::size_t d01 = (t1 + tc.size() - t0) % tc.size();
         const std::size_t d02 = (t2 + tc.size() - t0) % tc.size();
         if (d01 == 0 || d01 >= d02) return false;
       }
-    }
     // Angles: anchors by S's arc length; free vertices between two anchors
     // by each side's own arc length.
     auto arc = [](const Level& L, const std::vector<Index>& c, std::vector<double>& cum) {
@@ -609,13 +820,11 @@ class Mapper {
     std::vector<double> scum, tcum;
     arc(S, sc, scum);
     arc(T, tc, tcum);
-    const double s_total = scum.back();
     std::vector<double> anchor_angle(na);
     for (std::size_t a = 0; a < na; ++a)
-      anchor_angle[a] = kTwoPi * (scum[s_anchor[a]] - scum[s_anchor[0]]) / s_total;
+      anchor_angle[a] = kTwoPi * (scum[s_anchor[a]] - scum[s_anchor[0]]) / scum.back();
     auto place = [&](const std::vector<Index>& c, const std::vector<double>& cum,
-                     const std::vector<std::size_t>& anchors,
-                     std::unordered_map<Index, Vec2>& fixed,
+                     const std::vector<std::size_t>& anchors, std::unordered_map<Index, Vec2>& fixed,
                      std::unordered_map<Index, double>& angle) {
       const std::size_t n = c.size();
       for (std::size_t a = 0; a < na; ++a) {
@@ -623,7 +832,7 @@ class Mapper {
         const double th0 = anchor_angle[a];
         const double th1 = a + 1 < na ? anchor_angle[a + 1] : kTwoPi;
         const std::size_t steps = (j1 + n - j0) % n == 0 ? n : (j1 + n - j0) % n;
-        auto cum_at = [&](std::size_t k) {  // arc length from j0 to j0 + k
+        auto cum_at = [&](std::size_t k) {
           const std::size_t j = j0 + k;
           return j <= n ? cum[j] - cum[j0] : cum[n] - cum[j0] + cum[j - n];
         };
@@ -637,167 +846,139 @@ class Mapper {
       }
     };
     std::unordered_map<Index, Vec2> s_fixed, t_fixed;
-    R.s_angle.clear();
-    R.t_angle.clear();
-    place(sc, scum, s_anchor, s_fixed, R.s_angle);
-    place(tc, tcum, t_anchor, t_fixed, R.t_angle);
-    st.solver_iterations += tutte_embed(S, R.s_quads, s_fixed, opt_.tolerance, R.s_pos);
-    st.solver_iterations += tutte_embed(T, R.t_quads, t_fixed, opt_.tolerance, R.t_pos);
-    R.t_cycle = tc;
-    build_locator(T, R, /*embedded=*/true);
+    R.s.angle.clear();
+    R.t.angle.clear();
+    place(sc, scum, s_anchor, s_fixed, R.s.angle);
+    place(tc, tcum, t_anchor, t_fixed, R.t.angle);
+    st.solver_iterations += tutte_embed(S, R.s.quads, s_fixed, opt_.tolerance, R.s.pos);
+    // T's interior follows the geometry: every free node of T goes where its
+    // closest point on S's region sits in S's embedding. That keeps the map
+    // close to the identity on the surface (two embeddings solved apart
+    // agree only on the rim). Accepted when no triangle of T flips in the
+    // disk (then the piecewise-linear map between the two embeddings is a
+    // bijection); otherwise T gets its own barycentric embedding, which is
+    // always valid.
+    if (!geometric_embedding(S, T, R, t_fixed)) {
+      st.solver_iterations += tutte_embed(T, R.t.quads, t_fixed, opt_.tolerance, R.t.pos);
+      ++st.solved_t_sides;
+    }
+    R.s.cycle = std::move(sc);
+    R.t.cycle = std::move(tc);
+    R.s.build_locator(S, true);
+    R.t.build_locator(T, true);
     return true;
   }
 
-  void build_locator(const Level& T, Region& R, bool embedded) {
-    R.t_tris.clear();
-    R.t_tri_uv.clear();
-    R.t_edge_tri.clear();
-    for (Index g : R.t_quads)
+  bool geometric_embedding(const Level& S, const Level& T, Region& R,
+                           const std::unordered_map<Index, Vec2>& t_fixed) const {
+    R.t.pos = t_fixed;
+    for (Index g : R.t.quads) {
+      const Index* q = T.mesh->face_vertices(g);
+      const Index nodes[5] = {q[0], q[1], q[2], q[3], T.centroid_node(g)};
+      for (Index n : nodes) {
+        if (R.t.pos.count(n)) continue;
+        const Vec3& x = T.node_pos[n];
+        double best = HUGE_VAL;
+        Vec2 at{0, 0};
+        for (Index f : R.s.quads)
+          for (int k = 0; k < 4; ++k) {
+            const auto m = S.tri_nodes(4 * f + Index(k));
+            const TrianglePoint c =
+                closest_point_on_triangle(x, S.node_pos[m[0]], S.node_pos[m[1]], S.node_pos[m[2]]);
+            if (c.sq_distance < best) {
+              best = c.sq_distance;
+              const Vec2 a = R.s.pos.at(m[0]), b = R.s.pos.at(m[1]), e = R.s.pos.at(m[2]);
+              const auto& w = c.barycentric;
+              at = {w[0] * a.u + w[1] * b.u + w[2] * e.u, w[0] * a.v + w[1] * b.v + w[2] * e.v};
+            }
+          }
+        R.t.pos[n] = at;
+      }
+    }
+    // Valid when every sub-triangle keeps its orientation with some margin
+    // (a sliver would make the point location ill-conditioned).
+    for (Index g : R.t.quads)
       for (int k = 0; k < 4; ++k) {
-        const Index t = 4 * g + Index(k);
-        R.t_tris.push_back(t);
-        const auto n = T.tri_nodes(t);
-        if (embedded) {
-          R.t_tri_uv.push_back({R.t_pos.at(n[0]), R.t_pos.at(n[1]), R.t_pos.at(n[2])});
-          R.t_edge_tri[edge_key(n[0], n[1])] = t;
-        }
+        const auto n = T.tri_nodes(4 * g + Index(k));
+        const Vec2 a = R.t.pos.at(n[0]), b = R.t.pos.at(n[1]), c = R.t.pos.at(n[2]);
+        const double area = cross2(a, b, c);
+        const double scale = std::max({sqr_dist(a, b), sqr_dist(b, c), sqr_dist(c, a)});
+        if (!(area > 1e-6 * scale)) return false;
       }
-    if (!embedded) return;
-    // A uniform grid over [-1, 1]^2.
-    R.grid = std::max(1, int(std::sqrt(double(R.t_tris.size()) / 2)));
-    const int G = R.grid;
-    auto cell = [G](double x) { return std::clamp(int((x + 1) * 0.5 * G), 0, G - 1); };
-    std::vector<Index> count(std::size_t(G) * G + 1, 0);
-    auto for_cells = [&](std::size_t i, auto&& fn) {
-      const auto& t = R.t_tri_uv[i];
-      const int x0 = cell(std::min({t[0].u, t[1].u, t[2].u})),
-                x1 = cell(std::max({t[0].u, t[1].u, t[2].u}));
-      const int y0 = cell(std::min({t[0].v, t[1].v, t[2].v})),
-                y1 = cell(std::max({t[0].v, t[1].v, t[2].v}));
-      for (int y = y0; y <= y1; ++y)
-        for (int x = x0; x <= x1; ++x) fn(std::size_t(y) * G + x);
-    };
-    for (std::size_t i = 0; i < R.t_tris.size(); ++i) for_cells(i, [&](std::size_t c) { ++count[c]; });
-    R.cell_start.assign(std::size_t(G) * G + 1, 0);
-    for (std::size_t c = 0; c < std::size_t(G) * G; ++c) R.cell_start[c + 1] = R.cell_start[c] + count[c];
-    R.cell_items.resize(R.cell_start.back());
-    std::vector<Index> fill(R.cell_start.begin(), R.cell_start.end() - 1);
-    for (std::size_t i = 0; i < R.t_tris.size(); ++i)
-      for_cells(i, [&](std::size_t c) { R.cell_items[fill[c]++] = Index(i); });
+    return true;
   }
 
-  void push(const Level& S, const Level& T, Point& p, bool on_boundary) const {
-    const Index f = p.tri / 4;
-    const Index r = s_region_[f];
-    if (r == kInvalidIndex) {
-      p.tri = 4 * match_[f] + Index((p.tri % 4 + rot_[f]) % 4);
-      return;
-    }
-    const Region& R = regions_[r];
-    const auto n = S.tri_nodes(p.tri);
-    const double wc = 1 - p.w0 - p.w1;
-    if (!R.disk) {
-      // Fallback: closest point on the coarser side of the region.
-      const Vec3 x = S.node_pos[n[0]] * p.w0 + S.node_pos[n[1]] * p.w1 + S.node_pos[n[2]] * wc;
-      double best = HUGE_VAL;
-      for (Index t : R.t_tris) {
-        const auto m = T.tri_nodes(t);
-        const TrianglePointLite c = closest(x, T.node_pos[m[0]], T.node_pos[m[1]], T.node_pos[m[2]]);
-        if (c.d2 < best) {
-          best = c.d2;
-          p = {t, c.w0, c.w1};
-        }
-      }
-      return;
-    }
-    if (on_boundary && wc <= 1e-12 && R.s_angle.count(n[0]) && R.s_angle.count(n[1])) {
-      // Along the circle: the boundary stays the boundary.
-      const double a0 = R.s_angle.at(n[0]);
-      double a1 = R.s_angle.at(n[1]);
-      if (a1 < a0) a1 += kTwoPi;
-      const double s = p.w0 + p.w1 > 0 ? p.w1 / (p.w0 + p.w1) : 0;
-      double th = std::fmod(a0 + s * (a1 - a0), kTwoPi);
-      const std::size_t m = R.t_cycle.size();
-      for (std::size_t j = 0; j < m; ++j) {
-        const Index c = R.t_cycle[j], d = R.t_cycle[(j + 1) % m];
-        const double b0 = R.t_angle.at(c);
-        double b1 = R.t_angle.at(d);
-        if (b1 <= b0) b1 += kTwoPi;
-        double x = th;
-        if (x < b0) x += kTwoPi;
-        if (x >= b0 && x <= b1) {
-          const auto it = R.t_edge_tri.find(edge_key(c, d));
-          if (it == R.t_edge_tri.end()) break;
-          const double u = b1 > b0 ? (x - b0) / (b1 - b0) : 0;
-          p = {it->second, 1 - u, u};
-          return;
-        }
-      }
-    }
-    const Vec2 a = R.s_pos.at(n[0]), b = R.s_pos.at(n[1]), c = R.s_pos.at(n[2]);
-    const Vec2 x{p.w0 * a.u + p.w1 * b.u + wc * c.u, p.w0 * a.v + p.w1 * b.v + wc * c.v};
-    // The sub-triangle of T's embedding holding x (the most inside one, so
-    // points on edges and rounding just outside still land).
-    const int G = R.grid;
-    const int cx = std::clamp(int((x.u + 1) * 0.5 * G), 0, G - 1);
-    const int cy = std::clamp(int((x.v + 1) * 0.5 * G), 0, G - 1);
-    double best = -HUGE_VAL;
-    std::size_t best_i = 0;
-    std::array<double, 3> best_w{1, 0, 0};
-    auto test = [&](std::size_t i) {
-      const auto& t = R.t_tri_uv[i];
-      const auto w = barycentric(x, t[0], t[1], t[2]);
-      const double m = std::min({w[0], w[1], w[2]});
-      if (m > best) {
-        best = m;
-        best_i = i;
-        best_w = w;
-      }
-    };
-    const std::size_t cc = std::size_t(cy) * G + cx;
-    for (Index k = R.cell_start[cc]; k < R.cell_start[cc + 1]; ++k) test(R.cell_items[k]);
-    if (best < -1e-9)
-      for (std::size_t i = 0; i < R.t_tris.size(); ++i) test(i);
-    // Clamp onto the triangle.
-    double w0 = std::max(0.0, best_w[0]), w1 = std::max(0.0, best_w[1]),
-           w2 = std::max(0.0, best_w[2]);
-    const double sum = w0 + w1 + w2;
-    if (sum > 0) {
-      w0 /= sum;
-      w1 /= sum;
-    } else {
-      w0 = 1;
-      w1 = 0;
-    }
-    (void)w2;
-    p = {R.t_tris[best_i], w0, w1};
+  static double sqr_dist(const Vec2& a, const Vec2& b) {
+    return (a.u - b.u) * (a.u - b.u) + (a.v - b.v) * (a.v - b.v);
   }
 
-  struct TrianglePointLite {
-    double d2, w0, w1;
-  };
-  static TrianglePointLite closest(const Vec3& x, const Vec3& a, const Vec3& b, const Vec3& c);
-
-  const std::vector<PolyMesh>& keyframes_;
-  const std::vector<std::vector<Index>>& ids_;
   MapOptions opt_;
   const std::atomic<bool>* cancel_;
-  std::vector<bool> boundary_point_;
-  std::size_t max_id_ = 0;
   std::vector<Index> uf_, touched_;
-  std::vector<Index> match_;
-  std::vector<int> rot_;
-  std::vector<Region> regions_;
-  std::vector<Index> s_region_, t_region_;
-  bool merged_ = false;
 };
 
 }  // namespace
 
-Mapper::TrianglePointLite Mapper::closest(const Vec3& x, const Vec3& a, const Vec3& b,
-                                          const Vec3& c) {
-  const TrianglePoint t = closest_point_on_triangle(x, a, b, c);
-  return {t.sq_distance, t.barycentric[0], t.barycentric[1]};
+namespace detail {
+
+struct MapLevels {
+  std::vector<Level> levels;     // one per keyframe, K^M first
+  std::vector<LevelMap> maps;    // maps[i]: levels[i] -> levels[i + 1]
+  std::optional<TriangleBvh> top_bvh;  // M's four-triangle split
+};
+
+}  // namespace detail
+
+namespace {
+
+Point push_down(const detail::MapLevels& m, std::size_t i, const Point& p) {
+  const LevelMap& lm = m.maps[i];
+  const Index f = p.tri / 4;
+  const Index r = lm.s_region[f];
+  if (r == kInvalidIndex) return {4 * lm.match[f] + Index((p.tri % 4 + lm.rot[f]) % 4), p.w0, p.w1};
+  const Region& R = lm.regions[r];
+  return transfer(m.levels[i], R.s, m.levels[i + 1], R.t, R.disk, p);
+}
+
+Point pull_up(const detail::MapLevels& m, std::size_t i, const Point& p) {
+  const LevelMap& lm = m.maps[i];
+  const Index g = p.tri / 4;
+  const Index r = lm.t_region[g];
+  if (r == kInvalidIndex) {
+    const Index f = lm.t_match[g];
+    return {4 * f + Index((p.tri % 4 + 4 - lm.rot[f]) % 4), p.w0, p.w1};
+  }
+  const Region& R = lm.regions[r];
+  return transfer(m.levels[i + 1], R.t, m.levels[i], R.s, R.disk, p);
+}
+
+}  // namespace
+
+KeyframeMap::TopLocation KeyframeMap::locate_on_top(const BasePoint& b) const {
+  const SubTriangle s = base_subtriangle(b.u, b.v);
+  Point p{4 * b.quad + Index(s.k), s.w0, s.w1};
+  for (std::size_t i = impl->maps.size(); i-- > 0;) p = pull_up(*impl, i, p);
+  return {p.tri / 4, int(p.tri % 4), p.w0, p.w1};
+}
+
+BasePoint KeyframeMap::base_of_top(const TopLocation& t) const {
+  Point p{4 * t.face + Index(t.k), t.w0, t.w1};
+  for (std::size_t i = 0; i < impl->maps.size(); ++i) p = push_down(*impl, i, p);
+  const Vec2 uv = subtriangle_uv(int(p.tri % 4), p.w0, p.w1, 1 - p.w0 - p.w1);
+  return {p.tri / 4, std::clamp(uv.u, 0.0, 1.0), std::clamp(uv.v, 0.0, 1.0)};
+}
+
+KeyframeMap::TopLocation KeyframeMap::closest_on_top(const Vec3& x) const {
+  const ClosestHit h = impl->top_bvh->closest_point(x);
+  if (!h.found()) return {};
+  return {h.triangle / 4, int(h.triangle % 4), h.barycentric[0], h.barycentric[1]};
+}
+
+Vec3 KeyframeMap::position_on_top(const BasePoint& b) const {
+  const TopLocation t = locate_on_top(b);
+  const Level& L = impl->levels.front();
+  const auto n = L.tri_nodes(4 * t.face + Index(t.k));
+  return L.node_pos[n[0]] * t.w0 + L.node_pos[n[1]] * t.w1 + L.node_pos[n[2]] * (1 - t.w0 - t.w1);
 }
 
 KeyframeMap map_keyframes(const std::vector<PolyMesh>& keyframes,
@@ -810,37 +991,78 @@ KeyframeMap map_keyframes(const std::vector<PolyMesh>& keyframes,
       throw InvalidMeshError("not_quad_only", "every keyframe must be quad-only");
   if (ids.size() != keyframes.size())
     throw InvalidMeshError("bad_keyframe_ids", "one id list per keyframe is needed");
-  for (std::size_t i = 0; i < ids.size(); ++i)
+  std::size_t max_id = 0;
+  for (std::size_t i = 0; i < ids.size(); ++i) {
     if (ids[i].size() != keyframes[i].num_vertices())
       throw InvalidMeshError("bad_keyframe_ids",
                              "keyframe " + std::to_string(i) + " has " +
                                  std::to_string(keyframes[i].num_vertices()) + " vertices but " +
                                  std::to_string(ids[i].size()) + " ids");
+    for (Index v : ids[i]) max_id = std::max<std::size_t>(max_id, v);
+  }
   const PolyMesh& base = keyframes.back();
   if (charts.num_quads() != base.num_faces())
     throw InvalidMeshError("bad_charts", "the charts are not those of the last keyframe");
 
   KeyframeMap out;
-  Mapper mapper(keyframes, ids, options, cancel);
-  const std::vector<Point> pts = mapper.run(out.levels, progress);
-  for (const MapLevelStats& l : out.levels) out.fallback_regions += l.fallback_regions;
+  auto impl = std::make_shared<detail::MapLevels>();
+  impl->levels.reserve(keyframes.size());
+  for (const PolyMesh& k : keyframes) impl->levels.push_back(build_level(k));
+  Builder builder(options, cancel);
+  for (std::size_t i = 0; i + 1 < keyframes.size(); ++i) {
+    MapLevelStats st;
+    st.quads = keyframes[i].num_faces();
+    impl->maps.push_back(
+        builder.build(impl->levels[i], impl->levels[i + 1], ids[i], ids[i + 1], max_id, st));
+    out.levels.push_back(st);
+    out.fallback_regions += st.fallback_regions;
+    if (progress) progress("map", 0.8 * double(i + 1) / double(keyframes.size() - 1));
+  }
+  {
+    const Level& L = impl->levels.front();
+    std::vector<std::array<Index, 3>> tris(4 * L.nf);
+    for (std::size_t t = 0; t < tris.size(); ++t) tris[t] = L.tri_nodes(Index(t));
+    impl->top_bvh.emplace(L.node_pos, std::move(tris));
+  }
+  out.impl = impl;
 
-  const PolyMesh& top = keyframes.front();
-  const std::size_t nv = top.num_vertices(), nf = top.num_faces();
+  // Every node of M pushed down to the base.
+  const Level& top = impl->levels.front();
+  const std::size_t nv = top.nv, nf = top.nf;
+  std::vector<Point> pts(nv + nf);
+  for (std::size_t v = 0; v < nv; ++v) {
+    if (top.vq_start[v] == top.vq_start[v + 1]) continue;  // unreferenced
+    const Index f = top.vq[top.vq_start[v]];
+    const Index* q = top.mesh->face_vertices(f);
+    int k = 0;
+    while (q[k] != v) ++k;
+    pts[v] = {Index(4 * f + k), 1, 0};
+  }
+  for (std::size_t f = 0; f < nf; ++f) pts[nv + f] = {Index(4 * f), 0, 0};
+  ::qmap::detail::parallel_chunks(pts.size(), 2048, options.threads, [&](std::size_t b, std::size_t e) {
+    check_cancel(cancel);
+    for (std::size_t j = b; j < e; ++j) {
+      if (pts[j].tri == kInvalidIndex) continue;
+      for (std::size_t i = 0; i < impl->maps.size(); ++i) pts[j] = push_down(*impl, i, pts[j]);
+    }
+  });
+  if (progress) progress("map", 0.9);
   std::vector<BasePoint> bp(pts.size());
   for (std::size_t i = 0; i < pts.size(); ++i) {
     const Point& p = pts[i];
-    if (p.tri == kInvalidIndex) continue;  // an unreferenced vertex of M
+    if (p.tri == kInvalidIndex) continue;
     const Vec2 uv = subtriangle_uv(int(p.tri % 4), p.w0, p.w1, 1 - p.w0 - p.w1);
     bp[i] = {p.tri / 4, std::clamp(uv.u, 0.0, 1.0), std::clamp(uv.v, 0.0, 1.0)};
   }
-  // Folds: M's triangles in the base charts (in 3D against the base quad's
-  // normal for the few around cone vertices that do not unfold).
+  // The straight-line image of M's triangles in the base charts (the map
+  // itself is piecewise linear on finer pieces than these triangles, so this
+  // measures distortion as much as folds).
   const std::vector<bool> flat = flat_base_vertices(base);
   std::vector<Vec3> normal(base.num_faces());
   for (std::size_t f = 0; f < base.num_faces(); ++f) normal[f] = face_vector_area(base, f);
+  const PolyMesh& m0 = keyframes.front();
   for (std::size_t f = 0; f < nf; ++f) {
-    const Index* q = top.face_vertices(f);
+    const Index* q = m0.face_vertices(f);
     const BasePoint& c = bp[nv + f];
     for (int k = 0; k < 4; ++k) {
       const BasePoint& a = bp[q[k]];
@@ -851,9 +1073,9 @@ KeyframeMap map_keyframes(const std::vector<PolyMesh>& keyframes,
         ++out.unfolded_triangles;
         if (area <= 0) ++out.folded_triangles;
       } else {
+        ++out.cone_triangles;
         const Vec3 x0 = base_position(base, a), x1 = base_position(base, b),
                    xc = base_position(base, c);
-        ++out.cone_triangles;
         if (dot(cross(x1 - x0, xc - x0), normal[c.quad]) <= 0) {
           ++out.folded_triangles;
           ++out.folded_cone_triangles;
@@ -863,13 +1085,9 @@ KeyframeMap map_keyframes(const std::vector<PolyMesh>& keyframes,
   }
   out.vertex.assign(bp.begin(), bp.begin() + long(nv));
   out.centroid.assign(bp.begin() + long(nv), bp.end());
-  if (out.folded_triangles > 0 && !std::getenv("QMAP_MAP_NO_THROW"))
-    throw Error("mapping_failed",
-                "keyframe mapping failed: " + std::to_string(out.folded_triangles) + " of " +
-                    std::to_string(4 * nf) + " triangles of M fold over the base domain (" +
-                    std::to_string(out.fallback_regions) +
-                    " regions could not be embedded as disks and were projected instead)");
+  if (progress) progress("map", 1.0);
   return out;
 }
 
 }  // namespace qmap
+
