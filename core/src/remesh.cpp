@@ -2,8 +2,8 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cstdint>
 #include <cmath>
+#include <cstdint>
 #include <string>
 
 #include "qmap/base_grid.h"
@@ -95,8 +95,8 @@ void validate(const RemeshOptions& o) {
     throw OptionError("bad_option", "option 'keyframe_distance' must be in (0, 1]");
 }
 
-RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options,
-                    const ProgressFn& progress, const std::atomic<bool>* cancel) {
+RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const ProgressFn& progress,
+                    const std::atomic<bool>* cancel) {
   validate(options);
   const auto t_start = Clock::now();
   auto report = [&](std::string_view stage, double f) {

@@ -247,9 +247,8 @@ json remesh_metrics_json(const RemeshResult& r, const RemeshOptions& options) {
   j["input"] = topology_json(r.input_topology);
   j["repairs"] = repairs_json(r.repairs);
   const StageTimes& t = r.seconds;
-  j["stage_seconds"] = {{"repair", t.repair},     {"split", t.split},
-                        {"simplify", t.simplify}, {"map", t.map},
-                        {"resample", t.resample}, {"metrics", t.metrics},
+  j["stage_seconds"] = {{"repair", t.repair}, {"split", t.split},       {"simplify", t.simplify},
+                        {"map", t.map},       {"resample", t.resample}, {"metrics", t.metrics},
                         {"total", t.total}};
   j["seconds"] = t.total;
   j["approximate"] = r.approximate;

@@ -38,9 +38,9 @@
 #include <array>
 #include <atomic>
 #include <cmath>
-#include <optional>
 #include <cstddef>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "qmap/base_charts.h"
@@ -51,19 +51,19 @@
 namespace qmap {
 
 struct MapOptions {
-  int max_growth = 12;    // rings of unchanged quads added to make a region a disk
+  int max_growth = 12;  // rings of unchanged quads added to make a region a disk
   // A quad whose corners moved (smoothing) by more than this fraction of its
   // size counts as changed.
   double drift = HUGE_VAL;
   double tolerance = 1e-10;  // relative residual of the embedding solves
-  unsigned threads = 0;   // 0 = all cores
+  unsigned threads = 0;      // 0 = all cores
 };
 
 struct MapLevelStats {
-  std::size_t quads = 0;          // of the finer keyframe K^m
-  std::size_t changed_quads = 0;  // touched by the operations down to K^{m-1}
-  std::size_t regions = 0;        // disks embedded
-  std::size_t fallback_regions = 0;  // regions mapped by closest point instead
+  std::size_t quads = 0;              // of the finer keyframe K^m
+  std::size_t changed_quads = 0;      // touched by the operations down to K^{m-1}
+  std::size_t regions = 0;            // disks embedded
+  std::size_t fallback_regions = 0;   // regions mapped by closest point instead
   std::size_t solver_iterations = 0;  // embedding solver iterations, all regions
   std::size_t largest_region = 0;     // quads of the finer keyframe in the largest region
   std::size_t solved_t_sides = 0;     // regions whose coarser side needed its own embedding

@@ -83,8 +83,7 @@ BaseCharts::BaseCharts(const PolyMesh& base) {
     // Neighbour edge nk runs nq_k -> nq_k+1 = q_k+1 -> q_k.
     const Vec2 dn = {kCorner[(nk + 1) % 4].u - kCorner[nk].u,
                      kCorner[(nk + 1) % 4].v - kCorner[nk].v};
-    const Vec2 dq = {kCorner[k].u - kCorner[(k + 1) % 4].u,
-                     kCorner[k].v - kCorner[(k + 1) % 4].v};
+    const Vec2 dq = {kCorner[k].u - kCorner[(k + 1) % 4].u, kCorner[k].v - kCorner[(k + 1) % 4].v};
     ChartTransform s;
     s.rot = rotation_between(dn, dq);
     const Vec2 r = rotate(s.rot, kCorner[nk]);

@@ -2,11 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <memory>
 #include <numeric>
 #include <optional>
 #include <string>
-#include <cstdlib>
-#include <memory>
 #include <unordered_map>
 
 #include "../parallel.h"
@@ -26,7 +26,7 @@ struct Level {
   const PolyMesh* mesh = nullptr;
   std::size_t nv = 0, nf = 0;
   std::vector<Vec3> node_pos;
-  std::vector<bool> on_boundary;  // per vertex
+  std::vector<bool> on_boundary;    // per vertex
   std::vector<Index> vq_start, vq;  // CSR vertex -> incident quads
 
   Index centroid_node(Index f) const { return Index(nv + f); }
@@ -47,8 +47,8 @@ Level build_level(const PolyMesh& mesh) {
   for (std::size_t v = 0; v < L.nv; ++v) L.node_pos[v] = mesh.positions[v];
   for (std::size_t f = 0; f < L.nf; ++f) {
     const Index* q = mesh.face_vertices(f);
-    L.node_pos[L.nv + f] = (mesh.positions[q[0]] + mesh.positions[q[1]] +
-                            mesh.positions[q[2]] + mesh.positions[q[3]]) *
+    L.node_pos[L.nv + f] = (mesh.positions[q[0]] + mesh.positions[q[1]] + mesh.positions[q[2]] +
+                            mesh.positions[q[3]]) *
                            0.25;
   }
   std::vector<Index> count(L.nv + 1, 0);
@@ -108,7 +108,9 @@ QuadKey quad_key(const Index id[4], int& start) {
   return {(std::uint64_t(a) << 32) | b, (std::uint64_t(c) << 32) | d};
 }
 
-std::uint64_t edge_key(Index a, Index b) { return (std::uint64_t(a) << 32) | b; }
+std::uint64_t edge_key(Index a, Index b) {
+  return (std::uint64_t(a) << 32) | b;
+}
 
 // Oriented boundary cycle of a set of quads (the region on its left) when the
 // set is a topological disk: Euler characteristic 1 and one simple cycle.
@@ -331,7 +333,6 @@ std::optional<std::array<Vec2, 3>> unfold_triangle(const PolyMesh& base, const B
   return uv;
 }
 
-
 namespace detail {
 
 // One side (finer S or coarser T) of a region: its quads, their embedding in
@@ -383,7 +384,8 @@ struct Side {
     };
     for (std::size_t i = 0; i < tris.size(); ++i) for_cells(i, [&](std::size_t c) { ++count[c]; });
     cell_start.assign(std::size_t(G) * G + 1, 0);
-    for (std::size_t c = 0; c < std::size_t(G) * G; ++c) cell_start[c + 1] = cell_start[c] + count[c];
+    for (std::size_t c = 0; c < std::size_t(G) * G; ++c)
+      cell_start[c + 1] = cell_start[c] + count[c];
     cell_items.resize(cell_start.back());
     std::vector<Index> fill(cell_start.begin(), cell_start.end() - 1);
     for (std::size_t i = 0; i < tris.size(); ++i)
@@ -456,7 +458,7 @@ struct Region {
 // The map between two consecutive keyframes, S = K^m and T = K^{m-1}, kept
 // so that points go down (S to T) and up (T to S).
 struct LevelMap {
-  std::vector<Index> match;  // S quad -> T quad with the same corners, or none
+  std::vector<Index> match;       // S quad -> T quad with the same corners, or none
   std::vector<std::uint8_t> rot;  // S corner k is T corner (k + rot) % 4
   std::vector<Index> t_match;     // T quad -> S quad
   std::vector<Index> s_region, t_region;
@@ -484,9 +486,8 @@ Point transfer(const Level& from_level, const Side& from, const Level& to_level,
     Point out = p;
     for (Index t : to.tris) {
       const auto m = to_level.tri_nodes(t);
-      const TrianglePoint c = closest_point_on_triangle(x, to_level.node_pos[m[0]],
-                                                        to_level.node_pos[m[1]],
-                                                        to_level.node_pos[m[2]]);
+      const TrianglePoint c = closest_point_on_triangle(
+          x, to_level.node_pos[m[0]], to_level.node_pos[m[1]], to_level.node_pos[m[2]]);
       if (c.sq_distance < best) {
         best = c.sq_distance;
         out = {t, c.barycentric[0], c.barycentric[1]};
@@ -814,8 +815,8 @@ class Builder {
     auto arc = [](const Level& L, const std::vector<Index>& c, std::vector<double>& cum) {
       cum.assign(c.size() + 1, 0);
       for (std::size_t j = 0; j < c.size(); ++j)
-        cum[j + 1] = cum[j] + std::max(norm(L.node_pos[c[(j + 1) % c.size()]] - L.node_pos[c[j]]),
-                                       1e-300);
+        cum[j + 1] =
+            cum[j] + std::max(norm(L.node_pos[c[(j + 1) % c.size()]] - L.node_pos[c[j]]), 1e-300);
     };
     std::vector<double> scum, tcum;
     arc(S, sc, scum);
@@ -824,7 +825,8 @@ class Builder {
     for (std::size_t a = 0; a < na; ++a)
       anchor_angle[a] = kTwoPi * (scum[s_anchor[a]] - scum[s_anchor[0]]) / scum.back();
     auto place = [&](const std::vector<Index>& c, const std::vector<double>& cum,
-                     const std::vector<std::size_t>& anchors, std::unordered_map<Index, Vec2>& fixed,
+                     const std::vector<std::size_t>& anchors,
+                     std::unordered_map<Index, Vec2>& fixed,
                      std::unordered_map<Index, double>& angle) {
       const std::size_t n = c.size();
       for (std::size_t a = 0; a < na; ++a) {
@@ -922,8 +924,8 @@ class Builder {
 namespace detail {
 
 struct MapLevels {
-  std::vector<Level> levels;     // one per keyframe, K^M first
-  std::vector<LevelMap> maps;    // maps[i]: levels[i] -> levels[i + 1]
+  std::vector<Level> levels;           // one per keyframe, K^M first
+  std::vector<LevelMap> maps;          // maps[i]: levels[i] -> levels[i + 1]
   std::optional<TriangleBvh> top_bvh;  // M's four-triangle split
 };
 
@@ -994,10 +996,10 @@ KeyframeMap map_keyframes(const std::vector<PolyMesh>& keyframes,
   std::size_t max_id = 0;
   for (std::size_t i = 0; i < ids.size(); ++i) {
     if (ids[i].size() != keyframes[i].num_vertices())
-      throw InvalidMeshError("bad_keyframe_ids",
-                             "keyframe " + std::to_string(i) + " has " +
-                                 std::to_string(keyframes[i].num_vertices()) + " vertices but " +
-                                 std::to_string(ids[i].size()) + " ids");
+      throw InvalidMeshError("bad_keyframe_ids", "keyframe " + std::to_string(i) + " has " +
+                                                     std::to_string(keyframes[i].num_vertices()) +
+                                                     " vertices but " +
+                                                     std::to_string(ids[i].size()) + " ids");
     for (Index v : ids[i]) max_id = std::max<std::size_t>(max_id, v);
   }
   const PolyMesh& base = keyframes.back();
@@ -1039,13 +1041,15 @@ KeyframeMap map_keyframes(const std::vector<PolyMesh>& keyframes,
     pts[v] = {Index(4 * f + k), 1, 0};
   }
   for (std::size_t f = 0; f < nf; ++f) pts[nv + f] = {Index(4 * f), 0, 0};
-  ::qmap::detail::parallel_chunks(pts.size(), 2048, options.threads, [&](std::size_t b, std::size_t e) {
-    check_cancel(cancel);
-    for (std::size_t j = b; j < e; ++j) {
-      if (pts[j].tri == kInvalidIndex) continue;
-      for (std::size_t i = 0; i < impl->maps.size(); ++i) pts[j] = push_down(*impl, i, pts[j]);
-    }
-  });
+  ::qmap::detail::parallel_chunks(pts.size(), 2048, options.threads,
+                                  [&](std::size_t b, std::size_t e) {
+                                    check_cancel(cancel);
+                                    for (std::size_t j = b; j < e; ++j) {
+                                      if (pts[j].tri == kInvalidIndex) continue;
+                                      for (std::size_t i = 0; i < impl->maps.size(); ++i)
+                                        pts[j] = push_down(*impl, i, pts[j]);
+                                    }
+                                  });
   if (progress) progress("map", 0.9);
   std::vector<BasePoint> bp(pts.size());
   for (std::size_t i = 0; i < pts.size(); ++i) {
@@ -1090,4 +1094,3 @@ KeyframeMap map_keyframes(const std::vector<PolyMesh>& keyframes,
 }
 
 }  // namespace qmap
-

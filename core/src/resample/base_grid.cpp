@@ -46,9 +46,9 @@ Vec2 subtriangle_uv(int k, double w0, double w1, double wc) {
 
 Vec3 base_position(const PolyMesh& base, const BasePoint& p) {
   const Index* q = base.face_vertices(p.quad);
-  const Vec3 c = (base.positions[q[0]] + base.positions[q[1]] + base.positions[q[2]] +
-                  base.positions[q[3]]) *
-                 0.25;
+  const Vec3 c =
+      (base.positions[q[0]] + base.positions[q[1]] + base.positions[q[2]] + base.positions[q[3]]) *
+      0.25;
   const SubTriangle s = base_subtriangle(p.u, p.v);
   return base.positions[q[s.k]] * s.w0 + base.positions[q[(s.k + 1) % 4]] * s.w1 + c * s.wc;
 }
