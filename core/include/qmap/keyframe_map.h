@@ -67,6 +67,7 @@ struct MapLevelStats {
   std::size_t solver_iterations = 0;  // embedding solver iterations, all regions
   std::size_t largest_region = 0;     // quads of the finer keyframe in the largest region
   std::size_t solved_t_sides = 0;     // regions whose coarser side needed its own embedding
+  std::size_t planar_regions = 0;     // regions embedded on their own plane (not the circle)
 };
 
 namespace detail {

@@ -678,9 +678,13 @@ class Builder {
       lm.s_region[f] = r;
       lm.regions[r].s.quads.push_back(f);
       const Index g = lm.match[f];
-      if (g != kInvalidIndex && lm.t_region[g] == kInvalidIndex) {
-        lm.t_region[g] = r;
-        lm.regions[r].t.quads.push_back(g);
+      if (g != kInvalidIndex) {
+        if (lm.t_region[g] == kInvalidIndex) {
+          lm.t_region[g] = r;
+          lm.regions[r].t.quads.push_back(g);
+        } else if (lm.t_region[g] != r) {
+          merge(lm, lm.t_region[g], r);
+        }
       }
     };
     auto take_t = [&](Index g) {
@@ -693,9 +697,13 @@ class Builder {
       lm.t_region[g] = r;
       lm.regions[r].t.quads.push_back(g);
       const Index f = lm.t_match[g];
-      if (f != kInvalidIndex && lm.s_region[f] == kInvalidIndex) {
-        lm.s_region[f] = r;
-        lm.regions[r].s.quads.push_back(f);
+      if (f != kInvalidIndex) {
+        if (lm.s_region[f] == kInvalidIndex) {
+          lm.s_region[f] = r;
+          lm.regions[r].s.quads.push_back(f);
+        } else if (lm.s_region[f] != r) {
+          merge(lm, lm.s_region[f], r);
+        }
       }
     };
     const std::vector<Index> s_bad = defects(S, lm.regions[r].s.quads);
@@ -852,23 +860,75 @@ class Builder {
     R.t.angle.clear();
     place(sc, scum, s_anchor, s_fixed, R.s.angle);
     place(tc, tcum, t_anchor, t_fixed, R.t.angle);
-    st.solver_iterations += tutte_embed(S, R.s.quads, s_fixed, opt_.tolerance, R.s.pos);
-    // T's interior follows the geometry: every free node of T goes where its
-    // closest point on S's region sits in S's embedding. That keeps the map
-    // close to the identity on the surface (two embeddings solved apart
-    // agree only on the rim). Accepted when no triangle of T flips in the
-    // disk (then the piecewise-linear map between the two embeddings is a
-    // bijection); otherwise T gets its own barycentric embedding, which is
-    // always valid.
-    if (!geometric_embedding(S, T, R, t_fixed)) {
-      st.solver_iterations += tutte_embed(T, R.t.quads, t_fixed, opt_.tolerance, R.t.pos);
-      ++st.solved_t_sides;
+    // First choice: the region flattened onto its own plane (rim projected,
+    // interior by mean value weights), which is nearly isometric for the small,
+    // nearly flat regions most operations leave, so the map bends little.
+    // Taken only if neither side flips; a curved region gets the circle,
+    // where the embedding is always valid (Floater).
+    if (planar_embedding(S, T, sid, tid, sc, tc, R, st)) {
+      ++st.planar_regions;
+    } else {
+      st.solver_iterations += tutte_embed(S, R.s.quads, s_fixed, opt_.tolerance, R.s.pos);
+      // T's interior follows the geometry: every free node of T goes where
+      // its closest point on S's region sits in S's embedding (two
+      // embeddings solved apart agree only on the rim). Accepted when no
+      // triangle of T flips; otherwise T gets its own barycentric embedding.
+      if (!geometric_embedding(S, T, R, t_fixed)) {
+        st.solver_iterations += tutte_embed(T, R.t.quads, t_fixed, opt_.tolerance, R.t.pos);
+        ++st.solved_t_sides;
+      }
     }
     R.s.cycle = std::move(sc);
     R.t.cycle = std::move(tc);
     R.s.build_locator(S, true);
     R.t.build_locator(T, true);
     return true;
+  }
+
+  static bool embedding_valid(const Level& L, const Side& side) {
+    for (Index g : side.quads)
+      for (int k = 0; k < 4; ++k) {
+        const auto n = L.tri_nodes(4 * g + Index(k));
+        const Vec2 a = side.pos.at(n[0]), b = side.pos.at(n[1]), c = side.pos.at(n[2]);
+        const double scale = std::max({sqr_dist(a, b), sqr_dist(b, c), sqr_dist(c, a)});
+        if (!(cross2(a, b, c) > 1e-6 * scale)) return false;
+      }
+    return true;
+  }
+
+  bool planar_embedding(const Level& S, const Level& T, const std::vector<Index>& sid,
+                        const std::vector<Index>& tid, const std::vector<Index>& sc,
+                        const std::vector<Index>& tc, Region& R, MapLevelStats& st) const {
+    Vec3 normal, centre;
+    for (Index f : R.s.quads) normal += face_vector_area(*S.mesh, f);
+    for (Index v : sc) centre += S.node_pos[v];
+    centre = centre / double(sc.size());
+    normal = normalized(normal);
+    if (sqr_norm(normal) == 0) return false;
+    const Vec3 helper = std::fabs(normal.x) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
+    const Vec3 e1 = normalized(cross(normal, helper)), e2 = cross(normal, e1);
+    double radius = 0;
+    for (Index v : sc) radius = std::max(radius, norm(S.node_pos[v] - centre));
+    if (!(radius > 0)) return false;
+    auto flat = [&](const Vec3& x) {
+      const Vec3 d = (x - centre) / radius;
+      return Vec2{dot(d, e1), dot(d, e2)};
+    };
+    std::unordered_map<Index, Vec2> s_fixed, t_fixed;
+    std::unordered_map<Index, Vec2> by_id;
+    for (Index v : sc) {
+      s_fixed[v] = flat(S.node_pos[v]);
+      by_id[sid[v]] = s_fixed[v];
+    }
+    for (Index v : tc) {
+      const auto it = by_id.find(tid[v]);
+      t_fixed[v] = it != by_id.end() ? it->second : flat(T.node_pos[v]);
+    }
+    st.solver_iterations += tutte_embed(S, R.s.quads, s_fixed, opt_.tolerance, R.s.pos);
+    if (!embedding_valid(S, R.s)) return false;
+    if (geometric_embedding(S, T, R, t_fixed)) return true;
+    st.solver_iterations += tutte_embed(T, R.t.quads, t_fixed, opt_.tolerance, R.t.pos);
+    return embedding_valid(T, R.t);
   }
 
   bool geometric_embedding(const Level& S, const Level& T, Region& R,
@@ -898,16 +958,77 @@ class Builder {
       }
     }
     // Valid when every sub-triangle keeps its orientation with some margin
-    // (a sliver would make the point location ill-conditioned).
+    // (a sliver would make the point location ill-conditioned). Flipped
+    // spots are first relaxed locally: their free nodes move to the mean
+    // value combination of their neighbours, the spot growing by a ring per
+    // round.
+    auto bad_triangles = [&](std::vector<Index>& bad) {
+      bad.clear();
+      for (Index g : R.t.quads)
+        for (int k = 0; k < 4; ++k) {
+          const Index t = 4 * g + Index(k);
+          const auto n = T.tri_nodes(t);
+          const Vec2 a = R.t.pos.at(n[0]), b = R.t.pos.at(n[1]), c = R.t.pos.at(n[2]);
+          const double area = cross2(a, b, c);
+          const double scale = std::max({sqr_dist(a, b), sqr_dist(b, c), sqr_dist(c, a)});
+          if (!(area > 1e-6 * scale)) bad.push_back(t);
+        }
+      return bad.empty();
+    };
+    std::vector<Index> bad;
+    if (bad_triangles(bad)) return true;
+    // Mean value weights of the free nodes (T's geometry).
+    std::unordered_map<Index, std::unordered_map<Index, double>> w;
+    auto tan_half = [](const Vec3& u, const Vec3& v) {
+      const double c = norm(cross(u, v)), d = norm(u) * norm(v) + dot(u, v);
+      return d > 1e-300 ? c / d : 1e3;
+    };
     for (Index g : R.t.quads)
       for (int k = 0; k < 4; ++k) {
-        const auto n = T.tri_nodes(4 * g + Index(k));
-        const Vec2 a = R.t.pos.at(n[0]), b = R.t.pos.at(n[1]), c = R.t.pos.at(n[2]);
-        const double area = cross2(a, b, c);
-        const double scale = std::max({sqr_dist(a, b), sqr_dist(b, c), sqr_dist(c, a)});
-        if (!(area > 1e-6 * scale)) return false;
+        const auto tri = T.tri_nodes(4 * g + Index(k));
+        for (int a = 0; a < 3; ++a) {
+          if (t_fixed.count(tri[a])) continue;
+          const Index b = tri[(a + 1) % 3], c = tri[(a + 2) % 3];
+          const Vec3 xa = T.node_pos[tri[a]], eb = T.node_pos[b] - xa, ec = T.node_pos[c] - xa;
+          const double tw = tan_half(eb, ec);
+          w[tri[a]][b] += tw / std::max(norm(eb), 1e-300);
+          w[tri[a]][c] += tw / std::max(norm(ec), 1e-300);
+        }
       }
-    return true;
+    std::unordered_map<Index, char> active;
+    for (Index t : bad)
+      for (Index n : T.tri_nodes(t))
+        if (!t_fixed.count(n)) active[n] = 1;
+    for (int round = 0; round < 4; ++round) {
+      for (int sweep = 0; sweep < 40; ++sweep)
+        for (const auto& [n, unused] : active) {
+          (void)unused;
+          double total = 0;
+          Vec2 x{0, 0};
+          for (const auto& [j, wt] : w.at(n)) {
+            const Vec2 p = R.t.pos.at(j);
+            x.u += wt * p.u;
+            x.v += wt * p.v;
+            total += wt;
+          }
+          if (total > 0) R.t.pos[n] = {x.u / total, x.v / total};
+        }
+      if (bad_triangles(bad)) return true;
+      // Grow the spot by a ring.
+      std::vector<Index> ring;
+      for (const auto& [n, unused] : active) {
+        (void)unused;
+        for (const auto& [j, wt] : w.at(n)) {
+          (void)wt;
+          if (!t_fixed.count(j) && !active.count(j)) ring.push_back(j);
+        }
+      }
+      for (Index t : bad)
+        for (Index n : T.tri_nodes(t))
+          if (!t_fixed.count(n)) ring.push_back(n);
+      for (Index n : ring) active[n] = 1;
+    }
+    return false;
   }
 
   static double sqr_dist(const Vec2& a, const Vec2& b) {
