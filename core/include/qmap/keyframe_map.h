@@ -54,7 +54,9 @@ struct MapOptions {
   int max_growth = 12;  // rings of unchanged quads added to make a region a disk
   // A quad whose corners moved (smoothing) by more than this fraction of its
   // size counts as changed.
-  double drift = HUGE_VAL;
+  bool planar = true;        // try each region on its own plane before the circle
+  bool geometric = true;     // place the coarser side by closest points
+  double drift = 0.2;        // (relative to the quad's diagonal; infinite = off)
   double tolerance = 1e-10;  // relative residual of the embedding solves
   unsigned threads = 0;      // 0 = all cores
 };
@@ -98,7 +100,9 @@ struct KeyframeMap {
     int k = 0;
     double w0 = 0, w1 = 0;
   };
-  TopLocation locate_on_top(const BasePoint& p) const;
+  // `region_steps`, when given, counts the levels where the point crossed a
+  // changed region (the others carry it over exactly).
+  TopLocation locate_on_top(const BasePoint& p, std::size_t* region_steps = nullptr) const;
   // Its position on M (M's vertices and quad centroids interpolated).
   Vec3 position_on_top(const BasePoint& p) const;
   // The forward map of any point of M, and the point of M closest to x.

@@ -538,8 +538,21 @@ class Builder {
       const QuadKey key = quad_key(id, start);
       const auto it = tkeys.find(key);
       if (it == tkeys.end()) continue;
+      const int rot = (it->second.second - start + 4) % 4;
+      if (std::isfinite(opt_.drift)) {
+        // Moved by smoothing more than a part of its size: changed too, so
+        // that the map follows the geometry instead of dragging points along
+        // with the quad.
+        const Index* r = T.mesh->face_vertices(it->second.first);
+        const double size2 = sqr_norm(S.node_pos[q[2]] - S.node_pos[q[0]]) +
+                             sqr_norm(S.node_pos[q[3]] - S.node_pos[q[1]]);
+        double moved2 = 0;
+        for (int k = 0; k < 4; ++k)
+          moved2 = std::max(moved2, sqr_norm(S.node_pos[q[k]] - T.node_pos[r[(k + rot) % 4]]));
+        if (moved2 > opt_.drift * opt_.drift * 0.5 * size2) continue;
+      }
       lm.match[f] = it->second.first;
-      lm.rot[f] = std::uint8_t((it->second.second - start + 4) % 4);
+      lm.rot[f] = std::uint8_t(rot);
       lm.t_match[it->second.first] = Index(f);
     }
     // 2. Regions: changed quads of both keyframes, joined through shared
@@ -865,7 +878,7 @@ class Builder {
     // nearly flat regions most operations leave, so the map bends little.
     // Taken only if neither side flips; a curved region gets the circle,
     // where the embedding is always valid (Floater).
-    if (planar_embedding(S, T, sid, tid, sc, tc, R, st)) {
+    if (opt_.planar && planar_embedding(S, T, sid, tid, sc, tc, R, st)) {
       ++st.planar_regions;
     } else {
       st.solver_iterations += tutte_embed(S, R.s.quads, s_fixed, opt_.tolerance, R.s.pos);
@@ -873,7 +886,7 @@ class Builder {
       // its closest point on S's region sits in S's embedding (two
       // embeddings solved apart agree only on the rim). Accepted when no
       // triangle of T flips; otherwise T gets its own barycentric embedding.
-      if (!geometric_embedding(S, T, R, t_fixed)) {
+      if (!opt_.geometric || !geometric_embedding(S, T, R, t_fixed)) {
         st.solver_iterations += tutte_embed(T, R.t.quads, t_fixed, opt_.tolerance, R.t.pos);
         ++st.solved_t_sides;
       }
@@ -924,8 +937,19 @@ class Builder {
       const auto it = by_id.find(tid[v]);
       t_fixed[v] = it != by_id.end() ? it->second : flat(T.node_pos[v]);
     }
-    st.solver_iterations += tutte_embed(S, R.s.quads, s_fixed, opt_.tolerance, R.s.pos);
-    if (!embedding_valid(S, R.s)) return false;
+    // S itself projected onto the plane when that keeps every triangle
+    // (an exact, smooth flattening); mean value weights inside otherwise.
+    R.s.pos = s_fixed;
+    for (Index f : R.s.quads) {
+      const Index* q = S.mesh->face_vertices(f);
+      for (int k = 0; k < 4; ++k)
+        if (!R.s.pos.count(q[k])) R.s.pos[q[k]] = flat(S.node_pos[q[k]]);
+      R.s.pos[S.centroid_node(f)] = flat(S.node_pos[S.centroid_node(f)]);
+    }
+    if (!embedding_valid(S, R.s)) {
+      st.solver_iterations += tutte_embed(S, R.s.quads, s_fixed, opt_.tolerance, R.s.pos);
+      if (!embedding_valid(S, R.s)) return false;
+    }
     if (geometric_embedding(S, T, R, t_fixed)) return true;
     st.solver_iterations += tutte_embed(T, R.t.quads, t_fixed, opt_.tolerance, R.t.pos);
     return embedding_valid(T, R.t);
@@ -1077,10 +1101,14 @@ Point pull_up(const detail::MapLevels& m, std::size_t i, const Point& p) {
 
 }  // namespace
 
-KeyframeMap::TopLocation KeyframeMap::locate_on_top(const BasePoint& b) const {
+KeyframeMap::TopLocation KeyframeMap::locate_on_top(const BasePoint& b,
+                                                    std::size_t* region_steps) const {
   const SubTriangle s = base_subtriangle(b.u, b.v);
   Point p{4 * b.quad + Index(s.k), s.w0, s.w1};
-  for (std::size_t i = impl->maps.size(); i-- > 0;) p = pull_up(*impl, i, p);
+  for (std::size_t i = impl->maps.size(); i-- > 0;) {
+    if (region_steps && impl->maps[i].t_region[p.tri / 4] != kInvalidIndex) ++*region_steps;
+    p = pull_up(*impl, i, p);
+  }
   return {p.tri / 4, int(p.tri % 4), p.w0, p.w1};
 }
 
