@@ -22,6 +22,7 @@
 #include "qmap/io/read_mesh.h"
 #include "qmap/io/write_mesh.h"
 #include "qmap/mesh.h"
+#include "qmap/mesh_repair.h"
 
 using namespace qmap;
 namespace fs = std::filesystem;
@@ -690,6 +691,11 @@ TEST_CASE("io: test models survive our own Draco writer", "[io]") {
       // Points with the same position merge into one vertex on reading.
       CHECK(r.mesh.num_vertices() == distinct_positions(m));
       CHECK(r.mesh.has_uvs() == m.has_uvs());
+      // The quads' diagonals are chosen so that none doubles an edge:
+      // suzanne has a quad whose (a, c) diagonal is an edge already, which
+      // made a non-manifold edge when read as triangles.
+      PolyMesh tri = r.mesh;
+      CHECK_NOTHROW(repair_mesh(tri));
     }
     fs::remove(path);
   }

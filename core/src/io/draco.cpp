@@ -18,6 +18,7 @@
 #include <new>
 #include <string>
 #include <unordered_map>
+#include <unordered_set>
 #include <vector>
 
 #include "draco/compression/decode.h"
@@ -291,11 +292,36 @@ std::string write_draco_marked(const PolyMesh& mesh, const WriteOptions& options
   }
 
   // Triangles: quad k -> 2k = (a,b,c), 2k+1 = (a,c,d); other polygons fanned.
+  // The fan starts at the first corner whose diagonals are not edges of the
+  // mesh already (or diagonals of an earlier face): a diagonal that is also
+  // an edge would give an edge with four triangles, which readers that keep
+  // the triangles reject as non-manifold. For quads that rotates the quad's
+  // first corner only (the same quad when read back).
   const auto point = [&](Index c) { return draco::PointIndex(corner_point[c]); };
+  const auto key = [&](Index c0, Index c1) {
+    const Index a = mesh.corner_vertex[c0], b = mesh.corner_vertex[c1];
+    return (std::uint64_t(std::min(a, b)) << 32) | std::max(a, b);
+  };
+  std::unordered_set<std::uint64_t> used;
+  used.reserve(2 * mesh.num_corners());
   for (std::size_t f = 0; f < mesh.num_faces(); ++f) {
-    const Index s = mesh.face_start[f];
-    for (Index k = 1; k + 1 < mesh.face_size(f); ++k)
-      dm.AddFace({point(s), point(s + k), point(s + k + 1)});
+    const Index s = mesh.face_start[f], n = mesh.face_size(f);
+    for (Index k = 0; k < n; ++k) used.insert(key(s + k, s + (k + 1) % n));
+  }
+  for (std::size_t f = 0; f < mesh.num_faces(); ++f) {
+    const Index s = mesh.face_start[f], n = mesh.face_size(f);
+    Index start = 0;
+    for (Index r = 0; r < n && n > 3; ++r) {
+      bool fresh = true;
+      for (Index k = 2; k + 1 < n && fresh; ++k) fresh = !used.count(key(s + r, s + (r + k) % n));
+      if (fresh) {
+        start = r;
+        break;
+      }
+    }
+    for (Index k = 2; k + 1 < n; ++k) used.insert(key(s + start, s + (start + k) % n));
+    const auto c = [&](Index k) { return point(s + (start + k) % n); };
+    for (Index k = 1; k + 1 < n; ++k) dm.AddFace({c(0), c(k), c(k + 1)});
   }
   if (mark_quads) {
     auto md = std::make_unique<draco::GeometryMetadata>();
