@@ -607,18 +607,10 @@ class SlowTest(ServerTestCase):
             status, _, job = s.json("POST", "/v1/jobs", body, {"Content-Type": ctype})
             self.assertEqual(status, 202, job)
             jobs.append((model, "multipart", job))
-            # The Draco file is what the CLI wrote; when the CLI's own
-            # validation refuses it (suzanne: a quad fanned over a diagonal
-            # that is already an edge, a writer issue), the server must
-            # refuse it the same way, with 422 and the same code.
+            # The Draco file is what the CLI wrote; every one must read back.
             info = subprocess.run([QMAP, "info", drc], capture_output=True, text=True)
-            if info.returncode == 3:
-                code = re.search(r"error: (\w+):", info.stderr).group(1)
-                self.assert_error(s.request("POST", "/v1/jobs", read(drc)), 422, code)
-                print("note: %s as Draco is refused by the CLI and the server: %s"
-                      % (model, info.stderr.strip()), file=sys.stderr)
-            else:
-                jobs.append((model, "drc", s.submit(drc)))
+            self.assertEqual(info.returncode, 0, info.stderr)
+            jobs.append((model, "drc", s.submit(drc)))
         failures = []
         for model, how, job in jobs:
             done = s.wait(job["id"], timeout=900)
