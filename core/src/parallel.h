@@ -39,7 +39,13 @@ void parallel_chunks(std::size_t n, std::size_t chunk, unsigned threads, Fn&& fn
   };
   {
     std::vector<std::jthread> pool;
-    for (unsigned t = 1; t < threads; ++t) pool.emplace_back(worker);
+    try {
+      pool.reserve(threads - 1);
+      for (unsigned t = 1; t < threads; ++t) pool.emplace_back(worker);
+    } catch (...) {
+      stop.store(true);
+      throw;  // the started threads join on the way out
+    }
     worker();
   }
   if (error) std::rethrow_exception(error);

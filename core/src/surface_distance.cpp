@@ -7,6 +7,7 @@
 #include <string>
 #include <thread>
 
+#include "parallel.h"
 #include "qmap/errors.h"
 #include "qmap/progress.h"
 #include "qmap/raycast/embree_scene.h"
@@ -285,46 +286,17 @@ SurfaceDistance surface_distance(const PolyMesh& a, const PolyMesh& b,
   const std::size_t num_chunks = sides[0].num_chunks + sides[1].num_chunks;
   std::vector<ChunkResult> chunks(num_chunks);
 
-  std::atomic<std::size_t> next{0};
-  std::atomic<bool> stop{false};
-  std::exception_ptr error;
-  std::mutex error_mutex;
-  auto worker = [&] {
-    try {
-      ScopedFlushDenormals ftz;
-      std::vector<Vec3> buffer(kChunk);
-      for (;;) {
-        if (stop.load(std::memory_order_relaxed)) return;
-        const std::size_t c = next.fetch_add(1, std::memory_order_relaxed);
-        if (c >= num_chunks) return;
-        check_cancel(cancel);
-        const Side& side = c < sides[1].first_chunk ? sides[0] : sides[1];
-        const std::size_t begin = (c - side.first_chunk) * kChunk;
-        const std::size_t end = std::min(side.samples->size(), begin + kChunk);
-        chunks[c] = run_chunk(side, begin, end, buffer.data());
-      }
-    } catch (...) {
-      stop.store(true);
-      std::lock_guard<std::mutex> lock(error_mutex);
-      if (!error) error = std::current_exception();
+  detail::parallel_chunks(num_chunks, 1, options.threads, [&](std::size_t first, std::size_t last) {
+    ScopedFlushDenormals ftz;
+    std::vector<Vec3> buffer(kChunk);
+    for (std::size_t c = first; c < last; ++c) {
+      check_cancel(cancel);
+      const Side& side = c < sides[1].first_chunk ? sides[0] : sides[1];
+      const std::size_t begin = (c - side.first_chunk) * kChunk;
+      const std::size_t end = std::min(side.samples->size(), begin + kChunk);
+      chunks[c] = run_chunk(side, begin, end, buffer.data());
     }
-  };
-
-  unsigned threads = options.threads ? options.threads : std::thread::hardware_concurrency();
-  threads = static_cast<unsigned>(
-      std::clamp<std::size_t>(threads, 1, std::max<std::size_t>(1, num_chunks)));
-  {
-    std::vector<std::jthread> pool;
-    try {
-      pool.reserve(threads - 1);
-      for (unsigned t = 1; t < threads; ++t) pool.emplace_back(worker);
-    } catch (...) {
-      stop.store(true);
-      throw;  // the jthreads join on the way out
-    }
-    worker();
-  }
-  if (error) std::rethrow_exception(error);
+  });
 
   const OneSided ab = reduce(sides[0], chunks);
   const OneSided ba = reduce(sides[1], chunks);
