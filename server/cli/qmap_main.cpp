@@ -24,6 +24,7 @@
 #include "qmap/errors.h"
 #include "qmap/io/read_mesh.h"
 #include "qmap/io/write_mesh.h"
+#include "qmap/keyframe_map.h"
 #include "qmap/mesh_repair.h"
 #include "qmap/metrics.h"
 #include "qmap/quad_split.h"
@@ -49,6 +50,9 @@ const char* kUsage =
     "          [--base-quads N | --max-extraordinary N]   domain (paper 3.1, 3.2); JSON summary\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--keyframes-dir DIR]\n"
     "          [--progress | --no-progress]   (a bar on stderr; default: when a terminal)\n"
+    "  map IN -o MAPPED [--base BASE]     debugging view of the keyframe map (work in progress):\n"
+    "          [--base-quads N | --max-extraordinary N]   M with every vertex at its image on\n"
+    "          [--feature-angle DEG] [--keyframe-distance D]   the base domain; JSON summary\n"
     "  remesh IN -o OUT                   the whole pipeline: quad remesh with UVs + metrics\n"
     "          [--base-quads N | --max-extraordinary N] [--target-vertices N | --level L]\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--metrics FILE] [--base FILE]\n"
@@ -287,6 +291,69 @@ int cmd_simplify(const Args& a) {
   return kExitOk;
 }
 
+// The keyframe map's debugging view (issue 4; the map is work in progress and
+// remesh does not use it yet): M with every vertex moved to its image on the
+// base domain, and a JSON summary of the levels.
+int cmd_map(const Args& a) {
+  if (a.positional.size() != 1) throw UsageError("map needs exactly one input file");
+  const std::string out = need_output(a, "map");
+  qmap::SimplifyOptions opt;
+  if (auto s = a.get("--base-quads")) opt.base_quads = parse_count("--base-quads", *s);
+  if (auto s = a.get("--max-extraordinary"))
+    opt.max_extraordinary = long(parse_count("--max-extraordinary", *s));
+  if (a.has("--base-quads") && a.has("--max-extraordinary"))
+    throw UsageError("give --base-quads or --max-extraordinary, not both");
+  if (auto s = a.get("--keyframe-distance"))
+    opt.keyframe_distance = parse_number("--keyframe-distance", *s);
+  if (auto s = a.get("--feature-angle")) opt.feature_angle = parse_number("--feature-angle", *s);
+  const Loaded l = load(a.positional[0]);
+  print_repairs(l.repairs);
+  const auto t0 = std::chrono::steady_clock::now();
+  const qmap::PolyMesh m = qmap::catmull_clark_split(l.read.mesh);
+  const qmap::SimplifyResult r = qmap::simplify_to_base_domain(m, opt);
+  const auto t1 = std::chrono::steady_clock::now();
+  const qmap::BaseCharts charts(r.base);
+  const qmap::KeyframeMap map = qmap::map_keyframes(r.keyframes, r.keyframe_ids, charts);
+  const auto t2 = std::chrono::steady_clock::now();
+  qmap::PolyMesh image = m;
+  for (std::size_t v = 0; v < image.num_vertices(); ++v)
+    if (map.vertex[v].quad != qmap::kInvalidIndex)
+      image.positions[v] = qmap::base_position(r.base, map.vertex[v]);
+  qmap::write_mesh_file(image, out);
+  if (auto base = a.get("--base")) qmap::write_mesh_file(r.base, *base);
+  std::size_t changed = 0, regions = 0, planar = 0, fallback = 0, largest = 0, iterations = 0;
+  for (const qmap::MapLevelStats& s : map.levels) {
+    changed += s.changed_quads;
+    regions += s.regions;
+    planar += s.planar_regions;
+    fallback += s.fallback_regions;
+    largest = std::max(largest, s.largest_region);
+    iterations += s.solver_iterations;
+  }
+  const nlohmann::json j = {{"input_quads", m.num_faces()},
+                            {"base_quads", r.base_quads},
+                            {"keyframes", r.keyframes.size()},
+                            {"levels",
+                             {{"changed_quads", changed},
+                              {"regions", regions},
+                              {"planar_regions", planar},
+                              {"fallback_regions", fallback},
+                              {"largest_region_quads", largest},
+                              {"solver_iterations", iterations}}},
+                            {"image",
+                             {{"folded_triangles", map.folded_triangles},
+                              {"triangles", 4 * m.num_faces()},
+                              {"unfolded_triangles", map.unfolded_triangles},
+                              {"area", map.image_area}}},
+                            {"work_in_progress", true},
+                            {"seconds",
+                             {{"simplify", std::chrono::duration<double>(t1 - t0).count()},
+                              {"map", std::chrono::duration<double>(t2 - t1).count()}}},
+                            {"output", out}};
+  std::cout << j.dump(2) << "\n";
+  return kExitOk;
+}
+
 int cmd_remesh(const Args& a) {
   if (a.positional.size() != 1) throw UsageError("remesh needs exactly one input file");
   const std::string out = need_output(a, "remesh");
@@ -360,6 +427,11 @@ int main(int argc, char** argv) {
                                      {"-o", "--base-quads", "--max-extraordinary",
                                       "--keyframe-distance", "--keyframes-dir", "--feature-angle"},
                                      {"--progress", "--no-progress"}));
+    if (cmd == "map")
+      return cmd_map(parse_args(argc, argv,
+                                {"-o", "--base", "--base-quads", "--max-extraordinary",
+                                 "--keyframe-distance", "--feature-angle"},
+                                {}));
     if (cmd == "remesh")
       return cmd_remesh(parse_args(
           argc, argv,

@@ -192,6 +192,24 @@ class CliTest(unittest.TestCase):
         r = run("info", base, "--json")
         self.assertEqual(json.loads(r.stdout)["faces_by_size"], {"4": m["base_domain"]["quads"]})
 
+    def test_map_debug_view(self):
+        model = os.path.join(DATA, "decimated-knight.off")
+        out, base = self.path("mapped.obj"), self.path("base.obj")
+        r = run("map", model, "-o", out, "--base", base)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        j = json.loads(r.stdout)
+        self.assertTrue(j["work_in_progress"])
+        self.assertEqual(j["input_quads"], 3000)
+        self.assertGreater(j["keyframes"], 1)
+        self.assertEqual(j["image"]["triangles"], 4 * 3000)
+        self.assertEqual(j["levels"]["fallback_regions"], 0)
+        with open(out) as f:
+            self.assertEqual(sum(1 for l in f if l.startswith("f ")), 3000)
+        r = run("info", base, "--json")
+        self.assertEqual(json.loads(r.stdout)["faces_by_size"], {"4": j["base_quads"]})
+        r = run("map", model, "-o", out, "--base-quads", "5", "--max-extraordinary", "5")
+        self.assertEqual(r.returncode, 2)
+
     def test_remesh_bad_options(self):
         model = os.path.join(DATA, "decimated-knight.off")
         for args, needle in [(("--level", "x"), "level"),
