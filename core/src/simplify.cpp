@@ -172,6 +172,7 @@ class Simplifier {
     }
     diag_ = bounding_box(m).diagonal();
     if (opt_.feature_angle > 0) detect_features();
+    if (opt_.track_points) init_tracking(m);
   }
 
   std::size_t feature_edge_count() const { return input_features_; }
@@ -188,6 +189,13 @@ class Simplifier {
   std::size_t alive_quads() const { return alive_quads_; }
   std::size_t extraordinary() const { return extraordinary_; }
   const SimplifyStats& stats() const { return stats_; }
+
+  // The face index of alive quad q in snapshot(): its rank among alive quads.
+  Index face_index_of(Index q) const {
+    Index rank = 0;
+    for (Index i = 0; i < q; ++i) rank += qalive_[i] ? 1 : 0;
+    return rank;
+  }
 
   PolyMesh snapshot(std::vector<Index>* remap_out = nullptr) const {
     PolyMesh out;
@@ -433,6 +441,8 @@ class Simplifier {
       log->dead = p.dead;
       log->touched = touched_;
     }
+    if (opt_.track_points)
+      for (Index v : p.moved) group_old_.emplace(v, pos_[v]);
     for (Index q : p.removed) remove_quad(q);
     for (std::size_t i = 0; i < p.moved.size(); ++i) {
       pos_[p.moved[i]] = p.moved_pos[i];
@@ -448,6 +458,7 @@ class Simplifier {
 
   // Restores the state before apply(p, &log) (quads come back under new ids).
   void revert(const Applied& log) {
+    for (Index v : log.moved) group_old_.erase(v);
     for (Index q : log.added_ids) remove_quad(q);
     for (std::size_t i = 0; i < log.moved.size(); ++i) {
       pos_[log.moved[i]] = log.old_pos[i];
@@ -951,6 +962,315 @@ class Simplifier {
     return true;
   }
 
+  // --- Tracking M's points through every operation -----------------------
+  // Every vertex and quad centroid of M is hosted by a current quad, as a
+  // sub-triangle (corners k, k+1, centroid) and weights. An operation (or a
+  // smoothing move) replaces a few quads by others over the same rim: both
+  // sides are projected onto the plane of the old side and, when neither
+  // projection flips a sub-triangle, a point goes to the new sub-triangle
+  // under its projection. Both sides triangulate the same planar polygon, so
+  // the map is a bijection, and it is geometric (points stay where they are
+  // on the surface). A side that flips (a strongly curved region, a closed
+  // polychord's ring) falls back to closest points in 3D.
+  struct Tracked {
+    Index quad;
+    int k;
+    double w0, w1;
+  };
+
+ public:
+  const std::vector<Tracked>& tracked() const { return tp_; }
+  std::size_t tracked_transfers() const { return track_transfers_; }
+  std::size_t tracked_fallbacks() const { return track_fallbacks_; }
+
+ private:
+  void init_tracking(const PolyMesh& m) {
+    tp_.assign(m.num_vertices() + m.num_faces(), Tracked{kInvalidIndex, 0, 0, 0});
+    tp_host_.assign(quads_.size(), {});
+    for (std::size_t v = 0; v < m.num_vertices(); ++v) {
+      if (vq_[v].empty()) continue;
+      const Index q = vq_[v].front();
+      int k = 0;
+      while (quads_[q][k] != v) ++k;
+      tp_[v] = {q, k, 1, 0};
+      tp_host_[q].push_back(Index(v));
+    }
+    for (std::size_t f = 0; f < m.num_faces(); ++f) {
+      tp_[m.num_vertices() + f] = {Index(f), 0, 0, 0};
+      tp_host_[f].push_back(Index(m.num_vertices() + f));
+    }
+  }
+
+  void track_group(const std::vector<Index>& removed, const std::vector<Index>& added) {
+    std::vector<Index> before, after;
+    for (Index q : removed)
+      if (!qalive_[q] && std::find(added.begin(), added.end(), q) == added.end())
+        before.push_back(q);
+    for (Index q : added)
+      if (qalive_[q]) after.push_back(q);
+    // Quads that stayed but have a corner that moved (a polychord's
+    // survivors) changed shape: they belong to both sides.
+    for (const auto& [v, unused] : group_old_) {
+      (void)unused;
+      if (!valive_[v]) continue;
+      for (Index q : vq_[v])
+        if (std::find(added.begin(), added.end(), q) == added.end()) {
+          before.push_back(q);
+          after.push_back(q);
+        }
+    }
+    std::sort(before.begin(), before.end());
+    before.erase(std::unique(before.begin(), before.end()), before.end());
+    std::sort(after.begin(), after.end());
+    after.erase(std::unique(after.begin(), after.end()), after.end());
+    const auto old_pos = [&](Index v) {
+      const auto it = group_old_.find(v);
+      return it != group_old_.end() ? it->second : pos_[v];
+    };
+    transfer_points(before, old_pos, after);
+    group_old_.clear();
+  }
+
+  void track_move(Index v, const Vec3& old_p) {
+    const std::vector<Index> fan = vq_[v];
+    const auto old_pos = [&](Index w) { return w == v ? old_p : pos_[w]; };
+    transfer_points(fan, old_pos, fan);
+  }
+
+  // Both sides over the unit disk: the rim (the same vertices on both sides)
+  // on the circle by the old side's arc length, every other node (corners and
+  // centroids) at the mean-value combination of its neighbours (Floater:
+  // bijective with a convex boundary). For regions no plane flattens.
+  template <class OldPos>
+  bool circle_embedding(const std::vector<Index>& before, const OldPos& old_pos,
+                        const std::vector<Index>& after,
+                        std::unordered_map<Index, std::array<Vec2, 5>>& s2,
+                        std::unordered_map<Index, std::array<Vec2, 5>>& t2) const {
+    auto cycle_of = [&](const std::vector<Index>& quads, std::vector<Index>& cycle) {
+      std::unordered_set<std::uint64_t> directed;
+      for (Index q : quads)
+        for (int k = 0; k < 4; ++k)
+          directed.insert((std::uint64_t(quads_[q][k]) << 32) | quads_[q][(k + 1) % 4]);
+      std::unordered_map<Index, Index> next;
+      for (Index q : quads)
+        for (int k = 0; k < 4; ++k) {
+          const Index a = quads_[q][k], b = quads_[q][(k + 1) % 4];
+          if (directed.count((std::uint64_t(b) << 32) | a)) continue;
+          if (!next.emplace(a, b).second) return false;
+        }
+      if (next.empty()) return false;
+      cycle.clear();
+      Index v = next.begin()->first;
+      do {
+        cycle.push_back(v);
+        const auto it = next.find(v);
+        if (it == next.end() || cycle.size() > next.size()) return false;
+        v = it->second;
+      } while (v != cycle.front());
+      return cycle.size() == next.size();
+    };
+    std::vector<Index> sc, tc;
+    if (!cycle_of(before, sc) || !cycle_of(after, tc)) return false;
+    if (sc.size() != tc.size()) return false;
+    // Same rim: the same vertices in the same order.
+    std::size_t shift = 0;
+    while (shift < tc.size() && tc[shift] != sc[0]) ++shift;
+    if (shift == tc.size()) return false;
+    for (std::size_t j = 0; j < sc.size(); ++j)
+      if (tc[(j + shift) % tc.size()] != sc[j]) return false;
+    std::unordered_map<Index, Vec2> rim;
+    {
+      std::vector<double> cum(sc.size() + 1, 0);
+      for (std::size_t j = 0; j < sc.size(); ++j)
+        cum[j + 1] =
+            cum[j] + std::max(norm(old_pos(sc[(j + 1) % sc.size()]) - old_pos(sc[j])), 1e-300);
+      for (std::size_t j = 0; j < sc.size(); ++j) {
+        const double th = 6.283185307179586 * cum[j] / cum.back();
+        rim[sc[j]] = {std::cos(th), std::sin(th)};
+      }
+    }
+    // Mean-value embedding of one side; nodes: vertices, and ~quad for centroids.
+    auto embed = [&](const std::vector<Index>& quads, bool old_side,
+                     std::unordered_map<Index, std::array<Vec2, 5>>& out) {
+      auto P = [&](Index v) { return old_side ? old_pos(v) : pos_[v]; };
+      std::unordered_map<Index, Vec3> x;  // node -> 3D
+      std::unordered_map<Index, std::vector<std::pair<Index, double>>> w;
+      auto tan_half = [](const Vec3& u, const Vec3& v) {
+        const double c = norm(cross(u, v)), d = norm(u) * norm(v) + dot(u, v);
+        return d > 1e-300 ? c / d : 1e3;
+      };
+      for (Index q : quads) {
+        Vec3 c;
+        for (int k = 0; k < 4; ++k) c += P(quads_[q][k]) * 0.25;
+        x[~q] = c;
+        for (int k = 0; k < 4; ++k) x[quads_[q][k]] = P(quads_[q][k]);
+      }
+      for (Index q : quads)
+        for (int k = 0; k < 4; ++k) {
+          const Index tri[3] = {quads_[q][k], quads_[q][(k + 1) % 4], ~q};
+          for (int a = 0; a < 3; ++a) {
+            if (rim.count(tri[a])) continue;
+            const Index b = tri[(a + 1) % 3], c = tri[(a + 2) % 3];
+            const Vec3 eb = x[b] - x[tri[a]], ec = x[c] - x[tri[a]];
+            const double t = tan_half(eb, ec);
+            w[tri[a]].push_back({b, t / std::max(norm(eb), 1e-300)});
+            w[tri[a]].push_back({c, t / std::max(norm(ec), 1e-300)});
+          }
+        }
+      std::unordered_map<Index, Vec2> pos = rim;
+      for (const auto& [n, unused] : w) {
+        (void)unused;
+        pos[n] = {0, 0};
+      }
+      for (int sweep = 0; sweep < 500; ++sweep) {
+        double change = 0;
+        for (const auto& [n, ws] : w) {
+          Vec2 sum{0, 0};
+          double total = 0;
+          for (const auto& [m, wt] : ws) {
+            const Vec2 p = pos[m];
+            sum.u += wt * p.u;
+            sum.v += wt * p.v;
+            total += wt;
+          }
+          const Vec2 next{sum.u / total, sum.v / total};
+          Vec2& cur = pos[n];
+          change = std::max(change, std::fabs(next.u - cur.u) + std::fabs(next.v - cur.v));
+          cur = next;
+        }
+        if (change < 1e-13) break;
+      }
+      out.clear();
+      for (Index q : quads) {
+        std::array<Vec2, 5> f;
+        for (int k = 0; k < 4; ++k) f[k] = pos[quads_[q][k]];
+        f[4] = pos[~q];
+        for (int k = 0; k < 4; ++k) {
+          const Vec2 a = f[k], b = f[(k + 1) % 4], c = f[4];
+          if ((b.u - a.u) * (c.v - a.v) - (b.v - a.v) * (c.u - a.u) <= 0) return false;
+        }
+        out[q] = f;
+      }
+      return true;
+    };
+    return embed(before, true, s2) && embed(after, false, t2);
+  }
+
+  template <class OldPos>
+  void transfer_points(const std::vector<Index>& before, const OldPos& old_pos,
+                       const std::vector<Index>& after) {
+    if (tp_host_.size() < quads_.size()) tp_host_.resize(quads_.size());
+    std::vector<Index> pts;
+    for (Index q : before) pts.insert(pts.end(), tp_host_[q].begin(), tp_host_[q].end());
+    for (Index q : before) tp_host_[q].clear();
+    if (pts.empty() || after.empty()) {
+      if (!after.empty())
+        for (Index i : pts) {
+          tp_[i] = {after.front(), 0, 0, 0};
+          tp_host_[after.front()].push_back(i);
+        }
+      return;
+    }
+    ++track_transfers_;
+    // Sub-triangle corners (3D) of both sides.
+    auto corners = [&](Index q, bool old_side, Vec3 c[5]) {
+      for (int i = 0; i < 4; ++i) c[i] = old_side ? old_pos(quads_[q][i]) : pos_[quads_[q][i]];
+      c[4] = (c[0] + c[1] + c[2] + c[3]) * 0.25;
+    };
+    // The plane: the old side's, else the new side's, else both together.
+    Vec3 n_before, n_after, origin;
+    std::size_t count = 0;
+    for (Index q : before) {
+      Vec3 c[5];
+      corners(q, true, c);
+      n_before += cross(c[2] - c[0], c[3] - c[1]);
+      origin += c[4];
+      ++count;
+    }
+    for (Index q : after) {
+      Vec3 c[5];
+      corners(q, false, c);
+      n_after += cross(c[2] - c[0], c[3] - c[1]);
+    }
+    origin = origin / double(count);
+    auto area2 = [](const Vec2& a, const Vec2& b, const Vec2& c) {
+      return (b.u - a.u) * (c.v - a.v) - (b.v - a.v) * (c.u - a.u);
+    };
+    std::unordered_map<Index, std::array<Vec2, 5>> s2, t2;
+    bool valid = false;
+    for (const Vec3& candidate : {n_before, n_after, n_before + n_after}) {
+      const Vec3 normal = normalized(candidate);
+      if (sqr_norm(normal) == 0) continue;
+      const Vec3 helper = std::fabs(normal.x) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
+      const Vec3 e1 = normalized(cross(normal, helper)), e2 = cross(normal, e1);
+      auto flat = [&](const Vec3& x) { return Vec2{dot(x - origin, e1), dot(x - origin, e2)}; };
+      s2.clear();
+      t2.clear();
+      valid = true;
+      for (int side = 0; side < 2 && valid; ++side)
+        for (Index q : side == 0 ? before : after) {
+          Vec3 c[5];
+          corners(q, side == 0, c);
+          std::array<Vec2, 5> f;
+          for (int i = 0; i < 5; ++i) f[i] = flat(c[i]);
+          for (int k = 0; k < 4 && valid; ++k) valid = area2(f[k], f[(k + 1) % 4], f[4]) > 0;
+          (side == 0 ? s2 : t2)[q] = f;
+          if (!valid) break;
+        }
+      if (valid) break;
+    }
+    if (!valid) valid = circle_embedding(before, old_pos, after, s2, t2);
+    if (!valid) ++track_fallbacks_;
+    for (Index i : pts) {
+      Tracked& t = tp_[i];
+      const double wc = 1 - t.w0 - t.w1;
+      Tracked best{after.front(), 0, 1, 0};
+      double score = -HUGE_VAL;
+      if (valid) {
+        const auto& f = s2.at(t.quad);
+        const Vec2 a = f[t.k], b = f[(t.k + 1) % 4], c = f[4];
+        const Vec2 x{t.w0 * a.u + t.w1 * b.u + wc * c.u, t.w0 * a.v + t.w1 * b.v + wc * c.v};
+        for (Index q : after) {
+          const auto& g = t2.at(q);
+          for (int k = 0; k < 4; ++k) {
+            const Vec2 p0 = g[k], p1 = g[(k + 1) % 4], p2 = g[4];
+            const double d = area2(p0, p1, p2);
+            const double l0 = area2(x, p1, p2) / d, l1 = area2(p0, x, p2) / d, l2 = 1 - l0 - l1;
+            const double m = std::min({l0, l1, l2});
+            if (m > score) {
+              score = m;
+              double u0 = std::max(0.0, l0), u1 = std::max(0.0, l1), u2 = std::max(0.0, l2);
+              const double sum = u0 + u1 + u2;
+              best = {q, k, u0 / sum, u1 / sum};
+            }
+          }
+        }
+      } else {
+        Vec3 c[5];
+        corners(t.quad, true, c);
+        const Vec3 x = c[t.k] * t.w0 + c[(t.k + 1) % 4] * t.w1 + c[4] * wc;
+        for (Index q : after) {
+          Vec3 d[5];
+          corners(q, false, d);
+          for (int k = 0; k < 4; ++k) {
+            const TrianglePoint h = closest_point_on_triangle(x, d[k], d[(k + 1) % 4], d[4]);
+            if (-h.sq_distance > score) {
+              score = -h.sq_distance;
+              best = {q, k, h.barycentric[0], h.barycentric[1]};
+            }
+          }
+        }
+      }
+      t = best;
+      tp_host_[best.quad].push_back(i);
+    }
+  }
+
+  std::vector<Tracked> tp_;
+  std::vector<std::vector<Index>> tp_host_;
+  std::unordered_map<Index, Vec3> group_old_;
+  std::size_t track_transfers_ = 0, track_fallbacks_ = 0;
+
   // --- Keyframes (section 3.2) -------------------------------------------
   // Every vertex of the last keyframe K^m is hosted by the current quad it
   // projects onto. An operation hands the points of the quads it removes to
@@ -991,6 +1311,7 @@ class Simplifier {
   }
 
   void rehost(const std::vector<Index>& removed, const std::vector<Index>& added) {
+    if (opt_.track_points) track_group(removed, added);
     if (!opt_.keep_keyframes) return;
     if (host_.size() < quads_.size()) host_.resize(quads_.size());
     targets_.clear();
@@ -1254,6 +1575,7 @@ class Simplifier {
       // Heap keys of the quads around v go slightly stale; that only
       // perturbs the order of later collapses, not their checks.
       ++stats_.smoothing_moves;
+      if (opt_.track_points) track_move(v, old_p);
     }
   }
 
@@ -1319,6 +1641,22 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
   }
   std::vector<Index> remap;
   r.base = s.snapshot(&remap);
+  if (options.track_points) {
+    // Base faces are the alive quads in id order (snapshot's order).
+    std::unordered_map<Index, Index> face;
+    r.point_map.reserve(s.tracked().size());
+    for (const auto& t : s.tracked()) {
+      if (t.quad == kInvalidIndex) {
+        r.point_map.push_back({});
+        continue;
+      }
+      auto it = face.find(t.quad);
+      if (it == face.end()) it = face.emplace(t.quad, s.face_index_of(t.quad)).first;
+      r.point_map.push_back({it->second, t.k, t.w0, t.w1});
+    }
+    r.tracked_transfers = s.tracked_transfers();
+    r.tracked_fallbacks = s.tracked_fallbacks();
+  }
   r.feature_edges = s.feature_edge_count();
   r.base_feature_edges = s.feature_edges_of(remap);
   r.base_quads = s.alive_quads();

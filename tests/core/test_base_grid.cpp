@@ -193,3 +193,71 @@ TEST_CASE("keyframe map of a real stack inverts exactly at M's vertices", "[keyf
     CHECK(p.u <= 1);
   }
 }
+
+#include <random>
+
+#include "qmap/backproject.h"
+
+TEST_CASE("points tracked through simplification of a flat grid stay in place",
+          "[simplify][tracking]") {
+  // On a plane every operation's map is the identity, so each node of M
+  // must land on the base domain exactly where it is.
+  PolyMesh m = test::grid(24);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> jitter(-0.2, 0.2);
+  for (Vec3& p : m.positions)
+    if (p.x > 0 && p.y > 0 && p.x < 24 && p.y < 24) {
+      p.x += jitter(rng);
+      p.y += jitter(rng);
+    }
+  SimplifyOptions so;
+  so.keep_keyframes = false;
+  so.track_points = true;
+  so.base_quads = 150;
+  const SimplifyResult s = simplify_to_base_domain(m, so);
+  REQUIRE(s.point_map.size() == m.num_vertices() + m.num_faces());
+  CHECK(s.tracked_transfers > 0);
+  CHECK(s.tracked_fallbacks == 0);
+  double worst = 0;
+  for (std::size_t v = 0; v < m.num_vertices(); ++v) {
+    const SimplifyResult::BaseLocation& l = s.point_map[v];
+    REQUIRE(l.face < s.base.num_faces());
+    const Vec2 uv = subtriangle_uv(l.k, l.w0, l.w1, 1 - l.w0 - l.w1);
+    worst = std::max(worst, norm(base_position(s.base, {l.face, uv.u, uv.v}) - m.positions[v]));
+  }
+  CHECK(worst < 1e-9);
+}
+
+TEST_CASE("backward projection locates base points in the image of M", "[backproject]") {
+  // M = the cube split into quads; its nodes mapped onto the cube (the base)
+  // by their own positions: every base point comes back to itself.
+  const PolyMesh base = test::cube(2.0);
+  const BaseCharts charts(base);
+  const BaseGrid m = refine_base_domain(base, 3);
+  std::vector<Vec3> node_pos = m.mesh.positions;
+  std::vector<BasePoint> node_base = m.point;
+  std::vector<std::array<Index, 3>> tris;
+  const std::size_t nv = m.mesh.num_vertices();
+  for (std::size_t f = 0; f < m.mesh.num_faces(); ++f) {
+    const Index* q = m.mesh.face_vertices(f);
+    Vec3 c;
+    double u = 0, v = 0;
+    for (int k = 0; k < 4; ++k) {
+      c += m.mesh.positions[q[k]] * 0.25;
+      u += m.corner_uv[4 * f + k].u * 0.25;
+      v += m.corner_uv[4 * f + k].v * 0.25;
+    }
+    node_pos.push_back(c);
+    node_base.push_back({m.face_quad[f], u, v});
+    for (int k = 0; k < 4; ++k) tris.push_back({q[k], q[(k + 1) % 4], Index(nv + f)});
+  }
+  const BaseLocator locator(base, charts, node_pos, node_base, tris);
+  for (Index q = 0; q < 6; ++q)
+    for (double u : {0.0, 0.1, 0.5, 0.77, 1.0})
+      for (double v : {0.0, 0.33, 0.5, 0.9, 1.0}) {
+        const BasePoint p{q, u, v};
+        const BaseLocator::Hit h = locator.locate(p);
+        CHECK(h.inside);
+        CHECK(norm(h.position - base_position(base, p)) < 1e-9);
+      }
+}

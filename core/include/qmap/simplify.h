@@ -41,6 +41,11 @@ struct SimplifyOptions {
   // Keep the intermediate keyframes (K^M .. K^0) in the result. The mapping
   // stage needs them; `qmap simplify` without --keyframes-dir does not.
   bool keep_keyframes = true;
+  // Track every vertex and quad centroid of M through every operation and
+  // smoothing move (a bijective, geometric map of each operation's small
+  // disk, see simplify.cpp), giving SimplifyResult::point_map. Work in
+  // progress; off by default.
+  bool track_points = false;
   // Edges of M whose dihedral angle (between the two quads' normals) is above
   // this many degrees are feature curves: no operation collapses across them,
   // so they stay base-domain edges. 0 = off (the default, as in Blender's and
@@ -69,6 +74,17 @@ struct SimplifyResult {
   // two keyframes is the same simplifier vertex, possibly moved). The mapping
   // uses it to carry unchanged regions over exactly.
   std::vector<std::vector<Index>> keyframe_ids;
+  // With track_points: where each vertex (first) and each quad centroid of M
+  // ended on the base domain: base face, its sub-triangle k (corners k, k+1
+  // and the centroid) and the weights of the first two.
+  struct BaseLocation {
+    Index face = kInvalidIndex;
+    int k = 0;
+    double w0 = 0, w1 = 0;
+  };
+  std::vector<BaseLocation> point_map;
+  std::size_t tracked_transfers = 0;  // operations that moved tracked points
+  std::size_t tracked_fallbacks = 0;  // of them, regions mapped by closest point
   std::size_t input_quads = 0;
   std::size_t base_quads = 0;
   std::size_t extraordinary = 0;                         // of the base domain
