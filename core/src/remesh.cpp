@@ -1,11 +1,14 @@
 #include "qmap/remesh.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <string>
 
+#include "qmap/backproject.h"
+#include "qmap/base_charts.h"
 #include "qmap/base_grid.h"
 #include "qmap/errors.h"
 #include "qmap/quad_quality.h"
@@ -26,55 +29,6 @@ double seconds_since(Clock::time_point t) {
 // Most vertices a remesh may have: 2^level grids on a large base domain grow
 // fast, and the result must fit in memory and in a response.
 constexpr std::size_t kMaxOutputVertices = 20'000'000;
-
-// Tangential Laplacian relaxation of a quad mesh on a surface: every interior
-// vertex moves to the mean of its edge neighbours and back onto the surface
-// by closest point; boundary vertices stay. Part of the quality phase of
-// section 3.5, used here on the interim R^0.
-void relax_on_surface(PolyMesh& mesh, const PolyMesh& surface, int iterations,
-                      const std::atomic<bool>* cancel) {
-  const std::size_t nv = mesh.num_vertices();
-  std::vector<std::vector<Index>> nb(nv);
-  std::vector<int> edge_use;
-  std::vector<std::pair<std::uint64_t, int>> edges;
-  for (std::size_t f = 0; f < mesh.num_faces(); ++f) {
-    const Index n = mesh.face_size(f);
-    const Index* q = mesh.face_vertices(f);
-    for (Index k = 0; k < n; ++k) {
-      const Index a = q[k], b = q[(k + 1) % n];
-      edges.push_back({(std::uint64_t(std::min(a, b)) << 32) | std::max(a, b), 1});
-    }
-  }
-  std::sort(edges.begin(), edges.end());
-  std::vector<bool> boundary(nv, false);
-  for (std::size_t i = 0; i < edges.size();) {
-    std::size_t j = i;
-    while (j < edges.size() && edges[j].first == edges[i].first) ++j;
-    const Index a = Index(edges[i].first >> 32), b = Index(edges[i].first & 0xffffffffu);
-    nb[a].push_back(b);
-    nb[b].push_back(a);
-    if (j - i == 1) boundary[a] = boundary[b] = true;
-    i = j;
-  }
-  const TriangleBvh bvh(surface);
-  ScopedFlushDenormals ftz;
-  std::vector<Vec3> next(nv);
-  for (int it = 0; it < iterations; ++it) {
-    check_cancel(cancel);
-    for (std::size_t v = 0; v < nv; ++v) {
-      if (boundary[v] || nb[v].empty()) {
-        next[v] = mesh.positions[v];
-        continue;
-      }
-      Vec3 sum;
-      for (Index w : nb[v]) sum += mesh.positions[w];
-      const Vec3 target = sum / double(nb[v].size());
-      const ClosestHit h = bvh.closest_point(target);
-      next[v] = h.found() ? h.point : target;
-    }
-    mesh.positions.swap(next);
-  }
-}
 
 }  // namespace
 
@@ -127,7 +81,13 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   so.max_extraordinary = options.max_extraordinary;
   so.keyframe_distance = options.keyframe_distance;
   so.feature_angle = options.feature_angle;
-  so.keep_keyframes = true;
+  // The map: M's points tracked through every operation (see simplify.cpp);
+  // the keyframe stack is not needed for it. Without a target, stop where
+  // the domain leaves the input by more than base_tolerance.
+  so.keep_keyframes = false;
+  so.track_points = true;
+  if (options.base_quads == 0 && options.max_extraordinary < 0)
+    so.max_distance = options.base_tolerance;
   SimplifyResult s = simplify_to_base_domain(quads, so, progress, cancel);
   r.seconds.simplify = seconds_since(t);
   r.base = s.base;
@@ -138,9 +98,8 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   if (!s.target_reached)
     r.warnings.push_back("the base domain target was not reached: " + s.stop_reason);
 
-  // Map + resample. INTERIM: until the keyframe mapping lands, grid points of
-  // R^0 are placed by closest-point projection of the base domain onto the
-  // input, which is not the paper's bijective map and may fold.
+  // Resample: R^0 located in the image of M on the base domain (exact
+  // backward projection: every vertex lies on M).
   t = Clock::now();
   report("resample", 0);
   std::size_t n = options.level > 0 ? (std::size_t(1) << options.level)
@@ -150,22 +109,52 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
                                         std::to_string(kMaxOutputVertices) +
                                         " vertices on this base domain; choose a lower level");
   BaseGrid grid = refine_base_domain(r.base, n);
+  std::size_t outside = 0;
   {
-    const TriangleBvh bvh(original);
-    ScopedFlushDenormals ftz;
+    const std::size_t nv = quads.num_vertices(), nf = quads.num_faces();
+    std::vector<Vec3> node_pos(quads.positions);
+    std::vector<BasePoint> node_base(nv + nf);
+    std::vector<std::array<Index, 3>> tris;
+    tris.reserve(4 * nf);
+    for (std::size_t f = 0; f < nf; ++f) {
+      const Index* q = quads.face_vertices(f);
+      node_pos.push_back((quads.positions[q[0]] + quads.positions[q[1]] + quads.positions[q[2]] +
+                          quads.positions[q[3]]) *
+                         0.25);
+      for (int k = 0; k < 4; ++k) tris.push_back({q[k], q[(k + 1) % 4], Index(nv + f)});
+    }
+    for (std::size_t i = 0; i < s.point_map.size(); ++i) {
+      const SimplifyResult::BaseLocation& l = s.point_map[i];
+      if (l.face == kInvalidIndex) continue;
+      const Vec2 uv = subtriangle_uv(l.k, l.w0, l.w1, 1 - l.w0 - l.w1);
+      node_base[i] = {l.face, std::clamp(uv.u, 0.0, 1.0), std::clamp(uv.v, 0.0, 1.0)};
+    }
+    const BaseCharts base_charts(r.base);
+    const BaseLocator locator(r.base, base_charts, std::move(node_pos), node_base, tris);
+    report("resample", 0.3);
     for (std::size_t v = 0; v < grid.mesh.num_vertices(); ++v) {
       if (v % 4096 == 0) check_cancel(cancel);
-      const ClosestHit h = bvh.closest_point(grid.mesh.positions[v]);
-      if (h.found()) grid.mesh.positions[v] = h.point;
+      const BaseLocator::Hit h = locator.locate(grid.point[v]);
+      grid.mesh.positions[v] = h.position;
+      outside += !h.inside;
     }
   }
-  relax_on_surface(grid.mesh, original, 20, cancel);
   r.approximate = true;
   r.warnings.push_back(
-      "approximate remesh: the keyframe mapping stage is not finished, so the grid R^0 is placed "
-      "by closest-point projection of the base domain onto the input and Laplacian relaxation; "
-      "expect folded quads and regions of the input that the remesh misses (see "
-      "hausdorff_over_diag and scaled_jacobian.inverted)");
+      "approximate remesh: the input is mapped onto the base domain through every simplification "
+      "step and the grid is placed on the input exactly through that map, but the resampling is "
+      "a uniform grid per base quad: the area-weighted relaxation of section 3.5 is not built, so "
+      "very coarse base domains give stretched and some inverted quads (see scaled_jacobian)");
+  if (outside > 0)
+    r.warnings.push_back(std::to_string(outside) + " of " +
+                         std::to_string(grid.mesh.num_vertices()) +
+                         " grid vertices fell outside the image of the input on the base domain "
+                         "(a fold of the map) and were put on the nearest triangle");
+  if (s.tracked_fallbacks > 0)
+    r.warnings.push_back(std::to_string(s.tracked_fallbacks) + " of " +
+                         std::to_string(s.tracked_transfers) +
+                         " simplification steps were mapped by closest point (their region did "
+                         "not flatten); the map may fold there");
   r.seconds.resample = seconds_since(t);
 
   // UV atlas: one chart per base quad.

@@ -4,6 +4,7 @@
 #include <array>
 #include <cassert>
 #include <cmath>
+#include <cstdio>
 #include <queue>
 #include <unordered_map>
 #include <unordered_set>
@@ -263,6 +264,13 @@ class Simplifier {
         // has lost another 5% of its quads, let the boundary catch up.
         if (alive_quads_ < next_boundary_check_) {
           next_boundary_check_ = alive_quads_ - alive_quads_ / 20;
+          if (opt_.track_points && opt_.max_distance > 0) {
+            tracked_distance_ = tracked_deviation();
+            if (tracked_distance_ > opt_.max_distance) {
+              stopped_by_distance_ = true;
+              break;
+            }
+          }
           min_quality_ = opt_.min_quality;
           balance_boundary();
         }
@@ -271,8 +279,14 @@ class Simplifier {
       }
     }
     // With no target, the coarsest domain is what was asked for.
-    target_reached = !has_target || reached();
-    if (!has_target) {
+    target_reached = !has_target || reached() || stopped_by_distance_;
+    if (stopped_by_distance_) {
+      char text[160];
+      std::snprintf(text, sizeof text,
+                    "the domain deviates from the input by more than %.3g of d_B (%.3g)",
+                    opt_.max_distance, tracked_distance_);
+      stop_reason = text;
+    } else if (!has_target) {
       stop_reason = "coarsest domain the operators allow";
     } else if (target_reached) {
       stop_reason = "target reached";
@@ -985,6 +999,7 @@ class Simplifier {
 
  private:
   void init_tracking(const PolyMesh& m) {
+    surface_vertices_ = m.num_vertices();
     tp_.assign(m.num_vertices() + m.num_faces(), Tracked{kInvalidIndex, 0, 0, 0});
     tp_host_.assign(quads_.size(), {});
     for (std::size_t v = 0; v < m.num_vertices(); ++v) {
@@ -1266,6 +1281,27 @@ class Simplifier {
     }
   }
 
+  // Largest distance from a vertex of M to its tracked point, over d_B.
+  double tracked_deviation() const {
+    double worst = 0;
+    for (std::size_t v = 0; v < tp_.size() && v < surface_vertices_; ++v) {
+      const Tracked& t = tp_[v];
+      if (t.quad == kInvalidIndex) continue;
+      const Quad& Q = quads_[t.quad];
+      const Vec3 c = (pos_[Q[0]] + pos_[Q[1]] + pos_[Q[2]] + pos_[Q[3]]) * 0.25;
+      const Vec3 x = pos_[Q[t.k]] * t.w0 + pos_[Q[(t.k + 1) % 4]] * t.w1 + c * (1 - t.w0 - t.w1);
+      worst = std::max(worst, sqr_norm(x - surface_.positions()[v]));
+    }
+    return std::sqrt(worst) / diag_;
+  }
+
+ public:
+  double tracked_distance() const { return tracked_distance_; }
+
+ private:
+  bool stopped_by_distance_ = false;
+  double tracked_distance_ = 0;
+  std::size_t surface_vertices_ = 0;
   std::vector<Tracked> tp_;
   std::vector<std::vector<Index>> tp_host_;
   std::unordered_map<Index, Vec3> group_old_;
@@ -1656,6 +1692,7 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
     }
     r.tracked_transfers = s.tracked_transfers();
     r.tracked_fallbacks = s.tracked_fallbacks();
+    r.tracked_distance = s.tracked_distance();
   }
   r.feature_edges = s.feature_edge_count();
   r.base_feature_edges = s.feature_edges_of(remap);

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -17,6 +18,9 @@
 #include <string>
 #include <vector>
 
+#include "qmap/backproject.h"
+#include "qmap/base_charts.h"
+#include "qmap/base_grid.h"
 #include "qmap/io/read_mesh.h"
 #include "qmap/io/write_mesh.h"
 #include "qmap/mesh_repair.h"
@@ -40,6 +44,59 @@ double median_seconds(int repeats, const std::function<void()>& fn) {
 }
 
 }  // namespace
+
+// Work in progress (issue 4/5): M's points tracked through the simplification,
+// a uniform grid of about 10,000 vertices on the base domain located in M's
+// image (exact backward projection). Prints what that remesh would measure.
+void bench_tracked_map(const std::string& data) {
+  std::printf(
+      "\ntracked map + backward projection, uniform grid (work in progress; not what remesh "
+      "uses)\n%-22s %6s %6s %9s %9s %8s %8s %8s\n",
+      "model", "base", "grid", "simp_s", "locate_s", "H/d_B", "SJ_med", "inverted");
+  for (const char* name : {"decimated-knight.off", "suzanne.obj", "spot.obj", "cow.obj"}) {
+    qmap::PolyMesh original = qmap::read_mesh_file(data + "/" + name).mesh;
+    qmap::repair_mesh(original);
+    const qmap::PolyMesh m = qmap::catmull_clark_split(original);
+    for (std::size_t target : {std::size_t(300), std::size_t(0)}) {
+      qmap::SimplifyOptions so;
+      so.keep_keyframes = false;
+      so.track_points = true;
+      so.base_quads = target;
+      const auto t0 = std::chrono::steady_clock::now();
+      const qmap::SimplifyResult s = qmap::simplify_to_base_domain(m, so);
+      const auto t1 = std::chrono::steady_clock::now();
+      const std::size_t nv = m.num_vertices(), nf = m.num_faces();
+      std::vector<qmap::Vec3> node_pos(m.positions);
+      std::vector<qmap::BasePoint> node_base(nv + nf);
+      std::vector<std::array<qmap::Index, 3>> tris;
+      for (std::size_t f = 0; f < nf; ++f) {
+        const qmap::Index* q = m.face_vertices(f);
+        node_pos.push_back(
+            (m.positions[q[0]] + m.positions[q[1]] + m.positions[q[2]] + m.positions[q[3]]) * 0.25);
+        for (int k = 0; k < 4; ++k) tris.push_back({q[k], q[(k + 1) % 4], qmap::Index(nv + f)});
+      }
+      for (std::size_t i = 0; i < node_base.size(); ++i) {
+        const auto& l = s.point_map[i];
+        if (l.face == qmap::kInvalidIndex) continue;
+        const qmap::Vec2 uv = qmap::subtriangle_uv(l.k, l.w0, l.w1, 1 - l.w0 - l.w1);
+        node_base[i] = {l.face, std::clamp(uv.u, 0.0, 1.0), std::clamp(uv.v, 0.0, 1.0)};
+      }
+      const qmap::BaseCharts charts(s.base);
+      const qmap::BaseLocator locator(s.base, charts, node_pos, node_base, tris);
+      const std::size_t n = qmap::grid_size_for_vertices(s.base_quads, 10000);
+      qmap::BaseGrid g = qmap::refine_base_domain(s.base, n);
+      for (std::size_t v = 0; v < g.mesh.num_vertices(); ++v)
+        g.mesh.positions[v] = locator.locate(g.point[v]).position;
+      const auto t2 = std::chrono::steady_clock::now();
+      const qmap::RemeshMetrics r = qmap::compute_metrics(original, g.mesh);
+      std::printf("%-22s %6zu %6zu %9.3f %9.3f %8.4f %8.3f %8zu\n", name, s.base_quads, n,
+                  std::chrono::duration<double>(t1 - t0).count(),
+                  std::chrono::duration<double>(t2 - t1).count(), r.hausdorff_over_diag,
+                  r.quality.scaled_jacobian.median, r.quality.inverted);
+      std::fflush(stdout);
+    }
+  }
+}
 
 int main(int argc, char** argv) {
   int repeats = 7;
@@ -166,6 +223,7 @@ int main(int argc, char** argv) {
                   sp == std::string::npos ? "" : got.substr(sp + 1).c_str());
       std::fflush(stdout);
     }
+    bench_tracked_map(data);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "qmap_bench: %s\n", e.what());
     return 1;

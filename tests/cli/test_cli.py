@@ -179,6 +179,10 @@ class CliTest(unittest.TestCase):
         self.assertEqual(m["extraordinary_vertices"]["total"],
                          m["base_domain"]["extraordinary_vertices"])
         self.assertEqual(m["options"]["target_vertices"], 2000)
+        # Default stopping rule: the base domain stays within base_tolerance.
+        self.assertIn("deviates from the input", m["base_domain"]["stop_reason"])
+        self.assertLess(m["hausdorff_over_diag"], 0.1)
+        self.assertLess(m["scaled_jacobian"]["inverted"], 0.2 * m["faces"])
         self.assertGreater(m["stage_seconds"]["total"], 0)
         # Until the keyframe map is wired in, the result says it is approximate.
         self.assertTrue(m["approximate"])

@@ -46,6 +46,11 @@ struct SimplifyOptions {
   // disk, see simplify.cpp), giving SimplifyResult::point_map. Work in
   // progress; off by default.
   bool track_points = false;
+  // With track_points and no other target: stop once the domain deviates
+  // from M by more than this (relative to d_B; the largest distance from a
+  // vertex of M to its tracked point, checked every time another 5% of the
+  // quads is gone). 0 = off.
+  double max_distance = 0;
   // Edges of M whose dihedral angle (between the two quads' normals) is above
   // this many degrees are feature curves: no operation collapses across them,
   // so they stay base-domain edges. 0 = off (the default, as in Blender's and
@@ -85,6 +90,7 @@ struct SimplifyResult {
   std::vector<BaseLocation> point_map;
   std::size_t tracked_transfers = 0;  // operations that moved tracked points
   std::size_t tracked_fallbacks = 0;  // of them, regions mapped by closest point
+  double tracked_distance = 0;        // the last deviation measured (relative to d_B)
   std::size_t input_quads = 0;
   std::size_t base_quads = 0;
   std::size_t extraordinary = 0;                         // of the base domain
