@@ -238,9 +238,8 @@ double parse_number(const std::string& name, const std::string& text) {
   }
 }
 
-int cmd_simplify(const Args& a) {
-  if (a.positional.size() != 1) throw UsageError("simplify needs exactly one input file");
-  const std::string out = need_output(a, "simplify");
+// Simplification options shared by `simplify` and `map`.
+qmap::SimplifyOptions simplify_options(const Args& a) {
   qmap::SimplifyOptions opt;
   if (auto s = a.get("--base-quads")) opt.base_quads = parse_count("--base-quads", *s);
   if (auto s = a.get("--max-extraordinary"))
@@ -250,26 +249,50 @@ int cmd_simplify(const Args& a) {
   if (auto s = a.get("--keyframe-distance"))
     opt.keyframe_distance = parse_number("--keyframe-distance", *s);
   if (auto s = a.get("--feature-angle")) opt.feature_angle = parse_number("--feature-angle", *s);
+  return opt;
+}
+
+// A progress bar on stderr with --progress, or by default when stderr is a
+// terminal (so pipelines and logs stay clean); one line per stage.
+class ProgressBar {
+ public:
+  explicit ProgressBar(const Args& a)
+      : show_(a.has("--progress") || (!a.has("--no-progress") && isatty(2))) {}
+  ~ProgressBar() {
+    if (show_ && !stage_.empty()) std::fputc('\n', stderr);
+  }
+  qmap::ProgressFn fn() {
+    return [this](std::string_view stage, double fraction) {
+      const int pct = int(fraction * 100.0 + 0.5);
+      if (!show_ || (pct == last_ && stage == stage_)) return;
+      if (!stage_.empty() && stage != stage_) std::fputc('\n', stderr);
+      last_ = pct;
+      stage_ = std::string(stage);
+      const int filled = pct * 30 / 100;
+      std::fprintf(stderr, "\r%-9.*s [%-30s] %3d%%", int(stage.size()), stage.data(),
+                   std::string(std::size_t(filled), '#').c_str(), pct);
+      std::fflush(stderr);
+    };
+  }
+
+ private:
+  bool show_;
+  int last_ = -1;
+  std::string stage_;
+};
+
+int cmd_simplify(const Args& a) {
+  if (a.positional.size() != 1) throw UsageError("simplify needs exactly one input file");
+  const std::string out = need_output(a, "simplify");
+  qmap::SimplifyOptions opt = simplify_options(a);
   const auto dir = a.get("--keyframes-dir");
   opt.keep_keyframes = dir.has_value();
   const Loaded l = load(a.positional[0]);
   print_repairs(l.repairs);
   const auto t0 = std::chrono::steady_clock::now();
   const qmap::PolyMesh m = qmap::catmull_clark_split(l.read.mesh);
-  // A progress bar on stderr with --progress, or by default when stderr is a
-  // terminal (so pipelines and logs stay clean).
-  const bool show = a.has("--progress") || (!a.has("--no-progress") && isatty(2));
-  int last = -1;
-  const qmap::ProgressFn progress = [&](std::string_view stage, double fraction) {
-    const int pct = int(fraction * 100.0 + 0.5);
-    if (!show || pct == last) return;
-    last = pct;
-    const int filled = pct * 30 / 100;
-    std::fprintf(stderr, "\r%.*s [%-30s] %3d%%", int(stage.size()), stage.data(),
-                 std::string(std::size_t(filled), '#').c_str(), pct);
-    if (pct >= 100) std::fputc('\n', stderr);
-    std::fflush(stderr);
-  };
+  ProgressBar bar(a);
+  const qmap::ProgressFn progress = bar.fn();
   const qmap::SimplifyResult r = qmap::simplify_to_base_domain(m, opt, progress);
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -297,15 +320,7 @@ int cmd_simplify(const Args& a) {
 int cmd_map(const Args& a) {
   if (a.positional.size() != 1) throw UsageError("map needs exactly one input file");
   const std::string out = need_output(a, "map");
-  qmap::SimplifyOptions opt;
-  if (auto s = a.get("--base-quads")) opt.base_quads = parse_count("--base-quads", *s);
-  if (auto s = a.get("--max-extraordinary"))
-    opt.max_extraordinary = long(parse_count("--max-extraordinary", *s));
-  if (a.has("--base-quads") && a.has("--max-extraordinary"))
-    throw UsageError("give --base-quads or --max-extraordinary, not both");
-  if (auto s = a.get("--keyframe-distance"))
-    opt.keyframe_distance = parse_number("--keyframe-distance", *s);
-  if (auto s = a.get("--feature-angle")) opt.feature_angle = parse_number("--feature-angle", *s);
+  const qmap::SimplifyOptions opt = simplify_options(a);
   const Loaded l = load(a.positional[0]);
   print_repairs(l.repairs);
   const auto t0 = std::chrono::steady_clock::now();
@@ -373,22 +388,10 @@ int cmd_remesh(const Args& a) {
   qmap::validate(opt);
   const qmap::ReadResult in = qmap::read_mesh_file(a.positional[0]);
   for (const std::string& w : in.warnings) std::cerr << "qmap: warning: " << w << "\n";
-  const bool show = a.has("--progress") || (!a.has("--no-progress") && isatty(2));
-  std::string last_stage;
-  int last = -1;
-  const qmap::ProgressFn progress = [&](std::string_view stage, double fraction) {
-    const int pct = int(fraction * 100.0 + 0.5);
-    if (!show || (pct == last && stage == last_stage)) return;
-    if (!last_stage.empty() && stage != last_stage) std::fputc('\n', stderr);
-    last = pct;
-    last_stage = std::string(stage);
-    const int filled = pct * 30 / 100;
-    std::fprintf(stderr, "\r%-9.*s [%-30s] %3d%%", int(stage.size()), stage.data(),
-                 std::string(std::size_t(filled), '#').c_str(), pct);
-    std::fflush(stderr);
-  };
+  std::optional<ProgressBar> bar(a);
+  const qmap::ProgressFn progress = bar->fn();
   const qmap::RemeshResult r = qmap::remesh(in.mesh, opt, progress);
-  if (show) std::fputc('\n', stderr);
+  bar.reset();  // ends the bar's line before the warnings
   for (const std::string& w : r.warnings) std::cerr << "qmap: warning: " << w << "\n";
   qmap::write_mesh_file(r.remesh, out);
   if (auto base = a.get("--base")) qmap::write_mesh_file(r.base, *base);

@@ -144,11 +144,11 @@ class CliTest(unittest.TestCase):
         model = os.path.join(DATA, "decimated-knight.off")
         r = run("simplify", model, "-o", self.path("b.obj"), "--progress")
         self.assertEqual(r.returncode, 0, r.stderr)
-        self.assertIn("simplify [", r.stderr)
+        self.assertRegex(r.stderr, r"simplify +\[")
         self.assertIn("100%", r.stderr)
         json.loads(r.stdout)  # the summary stays clean JSON on stdout
         r = run("simplify", model, "-o", self.path("b.obj"))
-        self.assertNotIn("simplify [", r.stderr)  # not a terminal: no bar
+        self.assertNotRegex(r.stderr, r"simplify +\[")  # not a terminal: no bar
 
     def test_simplify_bad_options(self):
         model = os.path.join(DATA, "decimated-knight.off")
