@@ -175,3 +175,20 @@ def client_env(url, api_key=None):
         env["QMAP_API_KEY"] = api_key
     env["PYTHONPATH"] = PACKAGE_DIR + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     return env
+
+
+def start_module(prefix):
+    """The shared fixture of a test module: a temporary folder with the small
+    models and a started server. Returns (server, models, tmp)."""
+    require_server()
+    tmp = tempfile.mkdtemp(prefix=prefix)
+    models = make_models(os.path.join(tmp, "models"))
+    return Server().start(), models, tmp
+
+
+def stop_module(server, tmp):
+    """Undoes start_module (either argument may be None)."""
+    if server:
+        server.close()
+    if tmp:
+        shutil.rmtree(tmp, ignore_errors=True)

@@ -11,7 +11,8 @@ import unittest
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import qmap_client  # noqa: E402
-from tests.qmap_test_server import DATA_DIR, Server, make_models, require_server  # noqa: E402
+from tests.qmap_test_server import (DATA_DIR, Server, # noqa: E402
+                                    start_module, stop_module)
 
 FAST = {"target_vertices": 300}
 server = None
@@ -21,17 +22,11 @@ tmp = None
 
 def setUpModule():
     global server, models, tmp
-    require_server()
-    tmp = tempfile.mkdtemp(prefix="qmap-api-test-")
-    models = make_models(os.path.join(tmp, "models"))
-    server = Server().start()
+    server, models, tmp = start_module("qmap-api-test-")
 
 
 def tearDownModule():
-    if server:
-        server.close()
-    if tmp:
-        shutil.rmtree(tmp, ignore_errors=True)
+    stop_module(server, tmp)
 
 
 def obj_stats(data):

@@ -8,7 +8,6 @@ import select
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 import unittest
 
@@ -16,7 +15,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import qmap_client  # noqa: E402
 from tests.qmap_test_server import (DATA_DIR, PACKAGE_DIR, Server, client_env, free_port,  # noqa: E402
-                                    make_models, require_server)
+                                    start_module, stop_module)
 
 server = None
 models = {}
@@ -25,17 +24,11 @@ tmp = None
 
 def setUpModule():
     global server, models, tmp
-    require_server()
-    tmp = tempfile.mkdtemp(prefix="qmap-cli-test-")
-    models = make_models(os.path.join(tmp, "models"))
-    server = Server().start()
+    server, models, tmp = start_module("qmap-cli-test-")
 
 
 def tearDownModule():
-    if server:
-        server.close()
-    if tmp:
-        shutil.rmtree(tmp, ignore_errors=True)
+    stop_module(server, tmp)
 
 
 def run(*args, env=None, timeout=120):

@@ -6,13 +6,12 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from tests.qmap_test_server import (CURL_DIR, DATA_DIR, Server, client_env, make_models,  # noqa: E402
-                                    require_server)
+from tests.qmap_test_server import (CURL_DIR, DATA_DIR, Server, client_env, # noqa: E402
+                                    require_server, start_module, stop_module)
 
 server = None
 models = {}
@@ -24,16 +23,11 @@ def setUpModule():
     require_server()
     if not shutil.which("curl"):
         raise unittest.SkipTest("curl is not installed (docker/install-deps.sh installs it)")
-    tmp = tempfile.mkdtemp(prefix="qmap-curl-test-")
-    models = make_models(os.path.join(tmp, "models"))
-    server = Server().start()
+    server, models, tmp = start_module("qmap-curl-test-")
 
 
 def tearDownModule():
-    if server:
-        server.close()
-    if tmp:
-        shutil.rmtree(tmp, ignore_errors=True)
+    stop_module(server, tmp)
 
 
 def sh(script, *args, env=None):
