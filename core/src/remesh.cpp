@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <string>
 
 #include "qmap/backproject.h"
@@ -14,6 +15,7 @@
 #include "qmap/quad_quality.h"
 #include "qmap/quad_split.h"
 #include "qmap/raycast/embree_scene.h"
+#include "qmap/surface_relax.h"
 #include "qmap/uv_atlas.h"
 
 namespace qmap {
@@ -108,53 +110,125 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     throw OptionError("bad_option", "the requested level gives more than " +
                                         std::to_string(kMaxOutputVertices) +
                                         " vertices on this base domain; choose a lower level");
-  BaseGrid grid = refine_base_domain(r.base, n);
-  std::size_t outside = 0;
-  {
-    const std::size_t nv = quads.num_vertices(), nf = quads.num_faces();
-    std::vector<Vec3> node_pos(quads.positions);
-    std::vector<BasePoint> node_base(nv + nf);
-    std::vector<std::array<Index, 3>> tris;
-    tris.reserve(4 * nf);
-    for (std::size_t f = 0; f < nf; ++f) {
-      const Index* q = quads.face_vertices(f);
-      node_pos.push_back((quads.positions[q[0]] + quads.positions[q[1]] + quads.positions[q[2]] +
-                          quads.positions[q[3]]) *
-                         0.25);
-      for (int k = 0; k < 4; ++k) tris.push_back({q[k], q[(k + 1) % 4], Index(nv + f)});
-    }
-    for (std::size_t i = 0; i < s.point_map.size(); ++i) {
-      const SimplifyResult::BaseLocation& l = s.point_map[i];
-      if (l.face == kInvalidIndex) continue;
-      const Vec2 uv = subtriangle_uv(l.k, l.w0, l.w1, 1 - l.w0 - l.w1);
-      node_base[i] = {l.face, std::clamp(uv.u, 0.0, 1.0), std::clamp(uv.v, 0.0, 1.0)};
-    }
-    const BaseCharts base_charts(r.base);
-    const BaseLocator locator(r.base, base_charts, std::move(node_pos), node_base, tris);
-    report("resample", 0.3);
-    for (std::size_t v = 0; v < grid.mesh.num_vertices(); ++v) {
-      if (v % 4096 == 0) check_cancel(cancel);
-      const BaseLocator::Hit h = locator.locate(grid.point[v]);
-      grid.mesh.positions[v] = h.position;
-      outside += !h.inside;
-    }
+  // Grid sizes from coarse to fine: the relaxation moves vertices far on a
+  // coarse grid cheaply, each finer grid starts from the relaxed one before
+  // (section 3.5 interleaves relaxation with refinement the same way).
+  std::vector<std::size_t> sizes{n};
+  while (sizes.back() >= 4) sizes.push_back((sizes.back() + 1) / 2);
+  std::reverse(sizes.begin(), sizes.end());
+
+  std::size_t outside = 0, reprojection_fallbacks = 0;
+  const std::size_t nv = quads.num_vertices(), nf = quads.num_faces();
+  std::vector<Vec3> node_pos(quads.positions);
+  std::vector<BasePoint> node_base(nv + nf);
+  std::vector<std::array<Index, 3>> tris;
+  tris.reserve(4 * nf);
+  for (std::size_t f = 0; f < nf; ++f) {
+    const Index* q = quads.face_vertices(f);
+    node_pos.push_back((quads.positions[q[0]] + quads.positions[q[1]] + quads.positions[q[2]] +
+                        quads.positions[q[3]]) *
+                       0.25);
+    for (int k = 0; k < 4; ++k) tris.push_back({q[k], q[(k + 1) % 4], Index(nv + f)});
   }
-  r.approximate = true;
-  r.warnings.push_back(
-      "approximate remesh: the input is mapped onto the base domain through every simplification "
-      "step and the grid is placed on the input exactly through that map, but the resampling is "
-      "a uniform grid per base quad: the area-weighted relaxation of section 3.5 is not built, so "
-      "very coarse base domains give stretched and some inverted quads (see scaled_jacobian)");
+  for (std::size_t i = 0; i < s.point_map.size(); ++i) {
+    const SimplifyResult::BaseLocation& l = s.point_map[i];
+    if (l.face == kInvalidIndex) continue;
+    const Vec2 uv = subtriangle_uv(l.k, l.w0, l.w1, 1 - l.w0 - l.w1);
+    node_base[i] = {l.face, std::clamp(uv.u, 0.0, 1.0), std::clamp(uv.v, 0.0, 1.0)};
+  }
+  const BaseCharts base_charts(r.base);
+  const BaseLocator locator(r.base, base_charts, std::move(node_pos), node_base, tris);
+  const SurfaceProjector surface(original, options.feature_angle);
+  const BoundingBox box = bounding_box(original);
+  const double diagonal = norm(box.max - box.min);
+  std::vector<std::array<Index, 2>> base_curves = s.base_feature_edges;
+  BaseGrid grid;
+  std::vector<Index> hosts;  // of the previous grid's vertices
+  for (std::size_t li = 0; li < sizes.size(); ++li) {
+    BaseGrid g = refine_base_domain(r.base, sizes[li]);
+    for (std::size_t v = 0; v < g.mesh.num_vertices(); ++v) {
+      if (v % 4096 == 0) check_cancel(cancel);
+      if (li == 0) {
+        const BaseLocator::Hit h = locator.locate(g.point[v]);
+        g.mesh.positions[v] = h.position;
+        outside += !h.inside;
+        continue;
+      }
+      // Bilinear in the relaxed coarser grid, then onto the surface.
+      const BasePoint& bp = g.point[v];
+      const std::size_t nc = grid.n;
+      const double x = bp.u * double(nc), y = bp.v * double(nc);
+      const std::size_t i = std::min<std::size_t>(std::size_t(std::max(0.0, x)), nc - 1);
+      const std::size_t j = std::min<std::size_t>(std::size_t(std::max(0.0, y)), nc - 1);
+      const double a = x - double(i), b = y - double(j);
+      const Index* c = grid.mesh.face_vertices(bp.quad * nc * nc + j * nc + i);
+      const Vec3* P = grid.mesh.positions.data();
+      const Vec3 want = P[c[0]] * ((1 - a) * (1 - b)) + P[c[1]] * (a * (1 - b)) +
+                        P[c[2]] * (a * b) + P[c[3]] * ((1 - a) * b);
+      const Vec3 cell_normal = cross(P[c[2]] - P[c[0]], P[c[3]] - P[c[1]]);
+      // Start from the surface triangle of the cell's nearest corner.
+      const Index corner = c[(a < 0.5 ? (b < 0.5 ? 0 : 3) : (b < 0.5 ? 1 : 2))];
+      const SurfaceProjector::Hit h =
+          surface.near(want, hosts[corner], 2 * norm(P[c[2]] - P[c[0]]));
+      if (h.found() && dot(h.normal, cell_normal) > 0) {
+        g.mesh.positions[v] = h.point;
+      } else {
+        g.mesh.positions[v] = locator.locate(bp).position;
+        ++reprojection_fallbacks;
+      }
+    }
+    if (li == 0)
+      for (std::size_t e = 0; e < g.base_edges.size(); ++e)
+        if (g.base_edge_on_boundary[e]) base_curves.push_back(g.base_edges[e]);
+    std::vector<char> pinned(g.mesh.num_vertices(), 0);
+    const std::vector<std::array<Index, 2>> curve_edges = grid_edges_along(g, base_curves);
+    for (const auto& e : base_curves) pinned[e[0]] = pinned[e[1]] = 1;
+    SurfaceRelaxer relaxer(g.mesh, surface, curve_edges, pinned);
+    SurfaceRelaxOptions ro;
+    ro.iterations = li == 0 ? 40 : 15;
+    ro.area_weighted = true;
+    relaxer.relax(ro, cancel);
+    {
+      // Cover: points of the input farther from this grid than a quarter of
+      // its mean edge (at least 0.5% of d_B) pull the nearest vertex onto them.
+      double edge_sum = 0;
+      std::size_t edge_count = 0;
+      for (std::size_t f = 0; f < g.mesh.num_faces(); ++f) {
+        const Index* q = g.mesh.face_vertices(f);
+        for (int k = 0; k < 4; ++k)
+          edge_sum += norm(g.mesh.positions[q[k]] - g.mesh.positions[q[(k + 1) % 4]]);
+        edge_count += 4;
+      }
+      const double tol = std::max(0.005 * diagonal,
+                                  0.25 * edge_sum / double(std::max<std::size_t>(1, edge_count)));
+      for (int round = 0; round < 6; ++round) {
+        const std::size_t moved = relaxer.cover(original.positions, tol, cancel);
+        if (moved == 0) break;
+        ro.iterations = 8;
+        relaxer.relax(ro, cancel);
+      }
+    }
+    ro.area_weighted = false;
+    ro.iterations = 10;
+    relaxer.relax(ro, cancel);
+    hosts = relaxer.host_triangles();
+    report("resample", 0.3 + 0.6 * double(li + 1) / double(sizes.size()));
+    grid = std::move(g);
+  }
   if (outside > 0)
     r.warnings.push_back(std::to_string(outside) + " of " +
                          std::to_string(grid.mesh.num_vertices()) +
                          " grid vertices fell outside the image of the input on the base domain "
-                         "(a fold of the map) and were put on the nearest triangle");
+                         "(a fold of the map) and started on the nearest triangle");
   if (s.tracked_fallbacks > 0)
     r.warnings.push_back(std::to_string(s.tracked_fallbacks) + " of " +
                          std::to_string(s.tracked_transfers) +
                          " simplification steps were mapped by closest point (their region did "
                          "not flatten); the map may fold there");
+  if (reprojection_fallbacks > 0)
+    r.warnings.push_back(std::to_string(reprojection_fallbacks) +
+                         " refined grid vertices could not be projected from the coarser grid "
+                         "and were placed through the map instead");
   r.seconds.resample = seconds_since(t);
 
   // UV atlas: one chart per base quad.
@@ -186,6 +260,13 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   mo.threads = options.threads;
   r.metrics = compute_metrics(original, r.remesh, mo, cancel);
   r.seconds.metrics = seconds_since(t);
+  if (r.metrics.quality.inverted > 0) {
+    r.approximate = true;
+    r.warnings.push_back(std::to_string(r.metrics.quality.inverted) + " of " +
+                         std::to_string(r.metrics.quality.faces) +
+                         " quads are inverted (scaled Jacobian <= 0): the relaxation could not "
+                         "untangle them (usually around thin parts or where the map folded)");
+  }
   r.seconds.total = seconds_since(t_start);
   report("done", 1);
   return r;

@@ -181,12 +181,14 @@ class CliTest(unittest.TestCase):
         self.assertEqual(m["options"]["target_vertices"], 2000)
         # Default stopping rule: the base domain stays within base_tolerance.
         self.assertIn("deviates from the input", m["base_domain"]["stop_reason"])
-        self.assertLess(m["hausdorff_over_diag"], 0.1)
-        self.assertLess(m["scaled_jacobian"]["inverted"], 0.2 * m["faces"])
+        self.assertLess(m["hausdorff_over_diag"], 0.06)
+        self.assertLess(m["scaled_jacobian"]["inverted"], 0.01 * m["faces"])
+        self.assertGreater(m["scaled_jacobian"]["median"], 0.8)
         self.assertGreater(m["stage_seconds"]["total"], 0)
-        # Until the keyframe map is wired in, the result says it is approximate.
-        self.assertTrue(m["approximate"])
-        self.assertTrue(any("approximate" in w for w in m["warnings"]))
+        # Inverted quads left over make the result approximate, and say so.
+        inverted = m["scaled_jacobian"]["inverted"]
+        self.assertEqual(m["approximate"], inverted > 0)
+        self.assertEqual(any("are inverted" in w for w in m["warnings"]), inverted > 0)
         with open(out) as f:
             lines = f.read().splitlines()
         faces = [l for l in lines if l.startswith("f ")]

@@ -10,6 +10,7 @@
 // triangles (c_k, c_k+1, centroid), the centroid at (1/2, 1/2): the same
 // virtual split the mapping stage uses (section 3.3).
 
+#include <array>
 #include <cstddef>
 #include <vector>
 
@@ -31,7 +32,17 @@ struct BaseGrid {
   // Per corner: (u, v) of the corner's vertex in the face's own base quad
   // (a vertex on a base edge has different coordinates in the two quads).
   std::vector<Vec2> corner_uv;
+  // The base domain's edges (low, high vertex) in the order of the vertex
+  // numbering, and which of them are boundary edges.
+  std::vector<std::array<Index, 2>> base_edges;  // sorted
+  std::size_t base_vertices = 0;
+  std::vector<char> base_edge_on_boundary;
 };
+
+// The grid edges along the given base edges (vertex pairs of the base, in
+// either order; pairs that are not base edges are ignored), as grid vertex pairs.
+std::vector<std::array<Index, 2>> grid_edges_along(const BaseGrid& grid,
+                                                   const std::vector<std::array<Index, 2>>& edges);
 
 // Throws InvalidMeshError("not_quad_only") when the base is not quad-only and
 // TopologyError("non_manifold_edge") when two base quads share an edge twice

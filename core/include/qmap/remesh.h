@@ -27,7 +27,7 @@ struct RemeshOptions {
   // input by more than base_tolerance (relative to d_B) or cannot go further.
   std::size_t base_quads = 0;
   long max_extraordinary = -1;
-  double base_tolerance = 0.05;
+  double base_tolerance = 0.1;
   // Output density: about target_vertices vertices, or, when level > 0, every
   // base quad split into a 2^level x 2^level grid.
   std::size_t target_vertices = 10000;
@@ -72,10 +72,9 @@ struct RemeshResult {
   UvReport uv;
   StageTimes seconds;
   std::string simplify_stop_reason;
-  // True while the remesh is placed by the interim closest-point projection
-  // instead of the keyframe map (see warnings): its distance to the input and
-  // its folded quads are then what the metrics say, not what the method
-  // guarantees.
+  // True when the remesh misses a guarantee of the method (see warnings):
+  // some quads are inverted (scaled Jacobian <= 0) because the relaxation
+  // could not untangle them.
   bool approximate = false;
   std::vector<std::string> warnings;
 };

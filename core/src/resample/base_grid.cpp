@@ -125,7 +125,31 @@ BaseGrid refine_base_domain(const PolyMesh& base, std::size_t n) {
       }
   }
   for (std::size_t v = 0; v < total; ++v) g.mesh.positions[v] = base_position(base, g.point[v]);
+  g.base_edges = edges.edge_vertices;
+  g.base_vertices = nv;
+  g.base_edge_on_boundary.resize(ne);
+  for (std::size_t e = 0; e < ne; ++e) g.base_edge_on_boundary[e] = edges.face_count(e) == 1;
   return g;
+}
+
+std::vector<std::array<Index, 2>> grid_edges_along(const BaseGrid& g,
+                                                   const std::vector<std::array<Index, 2>>& edges) {
+  std::vector<std::array<Index, 2>> out;
+  const std::size_t n = g.n;
+  for (auto e : edges) {
+    if (e[0] > e[1]) std::swap(e[0], e[1]);
+    const auto it = std::lower_bound(g.base_edges.begin(), g.base_edges.end(), e);
+    if (it == g.base_edges.end() || *it != e) continue;
+    const std::size_t k = std::size_t(it - g.base_edges.begin());
+    Index prev = e[0];
+    for (std::size_t t = 1; t < n; ++t) {
+      const Index cur = Index(g.base_vertices + k * (n - 1) + (t - 1));
+      out.push_back({prev, cur});
+      prev = cur;
+    }
+    out.push_back({prev, e[1]});
+  }
+  return out;
 }
 
 }  // namespace qmap

@@ -1,0 +1,127 @@
+#pragma once
+// The quality phase of the resampling (section 3.5): relaxation of a quad
+// mesh whose vertices lie on a reference surface, keeping its connectivity
+// (so its extraordinary vertices stay where they are in the layout) while
+// moving every vertex toward the mean of its edge neighbours, tangentially,
+// and back onto the surface. The paper pulls its vertices back with an
+// inverse-distance estimate; here every accepted position is an exact
+// closest point of the surface, so the result lies on it.
+//
+// Constraints: vertices on a curve (the surface's boundary, or its feature
+// edges) slide along that curve, found by walking the curve from where the
+// vertex was, so they never jump to another curve; pinned vertices do not
+// move. A move is taken only when no quad around the vertex becomes worse
+// than `min_quality` (or than it was, if it was worse already), with
+// quality the scaled Jacobian and a quad facing away from the surface
+// counting as folded: the relaxation never folds a quad.
+
+#include <array>
+#include <atomic>
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "qmap/mesh.h"
+#include "qmap/raycast/embree_scene.h"
+
+namespace qmap {
+
+// The reference surface: closest points on it and on its curves.
+class SurfaceProjector {
+ public:
+  // Curves: boundary edges, and with feature_angle_deg > 0 the edges whose
+  // dihedral angle (between the face normals) is above it.
+  SurfaceProjector(const PolyMesh& surface, double feature_angle_deg);
+
+  struct Hit {
+    Vec3 point;
+    Vec3 normal;  // unit normal of the triangle hit
+    Index triangle = kInvalidIndex;
+    bool found() const { return triangle != kInvalidIndex; }
+  };
+  Hit on_surface(const Vec3& p, double max_dist = std::numeric_limits<double>::infinity()) const;
+
+  // The closest point to `p` among the triangles connected to `start`
+  // through triangles within `radius` of `p` (so it does not jump to
+  // another sheet of a thin part the way the global closest point can);
+  // falls back to the global search when the patch grows past a bound.
+  // Not thread-safe (it keeps a visit stamp per triangle).
+  Hit near(const Vec3& p, Index start, double radius) const;
+
+  std::size_t num_segments() const { return segments_.size(); }
+  // The nearest curve segment (any curve).
+  Index nearest_segment(const Vec3& p) const;
+  // The closest point of the curve through `segment`, found by walking the
+  // curve from it; `segment` is updated to the segment holding the answer.
+  Vec3 on_curve(const Vec3& p, Index& segment) const;
+
+ private:
+  TriangleBvh surface_;
+  std::vector<Vec3> normals_;         // per triangle
+  std::vector<Vec3> points_;          // surface positions
+  std::vector<Index> vt_start_, vt_;  // vertex -> triangles
+  mutable std::vector<unsigned> stamp_;
+  mutable unsigned generation_ = 0;
+  std::vector<std::array<Index, 2>> segments_;  // curve edges (vertex pairs)
+  std::vector<std::vector<Index>> vertex_segments_;
+  std::unique_ptr<TriangleBvh> segment_bvh_;  // segments as degenerate triangles
+};
+
+struct SurfaceRelaxOptions {
+  int iterations = 20;
+  double step = 0.5;         // fraction of the way to the neighbours' mean
+  double min_quality = 0.3;  // see the header comment
+  // Free vertices move toward the area-weighted mean of their quads'
+  // centroids (evens out the density) instead of their neighbours' mean
+  // (evens out the shapes).
+  bool area_weighted = false;
+};
+
+struct SurfaceRelaxStats {
+  std::size_t moves = 0;     // accepted
+  std::size_t rejected = 0;  // refused by the quality or surface checks
+};
+
+// Relaxation of one quad mesh on the surface. `curve_edges`: edges of
+// `mesh` that must follow the surface's curves (a vertex on exactly two of
+// them slides; on one, or more than two, it is pinned). `pinned`: empty, or
+// per vertex, true = never moves. The mesh is modified in place and must
+// outlive the relaxer. Long calls throw CancelledError when `cancel` is set.
+class SurfaceRelaxer {
+ public:
+  SurfaceRelaxer(PolyMesh& mesh, const SurfaceProjector& surface,
+                 const std::vector<std::array<Index, 2>>& curve_edges,
+                 const std::vector<char>& pinned);
+
+  SurfaceRelaxStats relax(const SurfaceRelaxOptions& options,
+                          const std::atomic<bool>* cancel = nullptr);
+
+  // The "ballooning" of section 3.5, exact: for each of `points` (on the
+  // surface) farther than `tolerance` from the mesh, farthest first, the
+  // nearest free corner of the closest face moves onto it (when that folds
+  // no quad) and is pinned there. Smoothing pulls vertices off tips and
+  // thin protrusions; this puts them back. Returns the vertices moved.
+  std::size_t cover(const std::vector<Vec3>& points, double tolerance,
+                    const std::atomic<bool>* cancel = nullptr);
+
+  // The surface triangle each vertex lies on.
+  const std::vector<Index>& host_triangles() const { return host_; }
+
+ private:
+  enum Role : std::uint8_t { kFree, kCurve, kFixed };
+  double quality(Index f, Index v, const Vec3& p, const Vec3& n) const;
+  double ring_quality(Index v, const Vec3& p, const Vec3& n, double stop_below) const;
+  bool acceptable(Index v, const Vec3& p, const Vec3& n, double min_quality) const;
+
+  PolyMesh& mesh_;
+  const SurfaceProjector& surface_;
+  std::vector<Index> vf_start_, vf_;
+  std::vector<std::vector<Index>> nbr_, curve_nbr_;
+  std::vector<std::uint8_t> role_;
+  std::vector<Index> segment_;
+  std::vector<Vec3> normal_;
+  std::vector<Index> host_;
+};
+
+}  // namespace qmap

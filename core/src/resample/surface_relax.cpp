@@ -1,0 +1,358 @@
+#include "qmap/surface_relax.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include "../edge_index.h"
+#include "qmap/progress.h"
+#include "qmap/quad_quality.h"
+
+namespace qmap {
+
+namespace {
+
+double sq_distance_to_segment(const Vec3& p, const Vec3& a, const Vec3& b, Vec3* closest) {
+  const Vec3 ab = b - a;
+  const double l = sqr_norm(ab);
+  double t = l > 0 ? dot(p - a, ab) / l : 0.0;
+  t = std::clamp(t, 0.0, 1.0);
+  const Vec3 c = a + ab * t;
+  if (closest) *closest = c;
+  return sqr_norm(p - c);
+}
+
+}  // namespace
+
+SurfaceProjector::SurfaceProjector(const PolyMesh& surface, double feature_angle_deg)
+    : surface_(surface), points_(surface.positions) {
+  normals_.resize(surface_.num_triangles());
+  for (std::size_t t = 0; t < normals_.size(); ++t) {
+    const auto& tri = surface_.triangle(t);
+    normals_[t] =
+        normalized(cross(points_[tri[1]] - points_[tri[0]], points_[tri[2]] - points_[tri[0]]));
+  }
+  vt_start_.assign(points_.size() + 1, 0);
+  for (std::size_t t = 0; t < surface_.num_triangles(); ++t)
+    for (Index v : surface_.triangle(t)) ++vt_start_[v + 1];
+  for (std::size_t v = 0; v < points_.size(); ++v) vt_start_[v + 1] += vt_start_[v];
+  vt_.resize(vt_start_.back());
+  {
+    std::vector<Index> fill(vt_start_.begin(), vt_start_.end() - 1);
+    for (std::size_t t = 0; t < surface_.num_triangles(); ++t)
+      for (Index v : surface_.triangle(t)) vt_[fill[v]++] = Index(t);
+  }
+  stamp_.assign(surface_.num_triangles(), 0);
+  const detail::EdgeIndex edges = detail::build_edge_index(surface);
+  const double cos_feature =
+      feature_angle_deg > 0 ? std::cos(feature_angle_deg * std::numbers::pi / 180.0) : -2.0;
+  for (std::size_t e = 0; e < edges.num_edges(); ++e) {
+    bool curve = edges.face_count(e) != 2;
+    if (!curve && feature_angle_deg > 0) {
+      const Index* c = edges.corners(e);
+      const Vec3 n0 = normalized(face_vector_area(surface, edges.corner_face[c[0]]));
+      const Vec3 n1 = normalized(face_vector_area(surface, edges.corner_face[c[1]]));
+      curve = dot(n0, n1) < cos_feature;
+    }
+    if (curve) segments_.push_back(edges.edge_vertices[e]);
+  }
+  vertex_segments_.resize(points_.size());
+  for (std::size_t s = 0; s < segments_.size(); ++s)
+    for (Index v : segments_[s]) vertex_segments_[v].push_back(Index(s));
+  if (!segments_.empty()) {
+    std::vector<std::array<Index, 3>> tris;
+    tris.reserve(segments_.size());
+    for (const auto& s : segments_) tris.push_back({s[0], s[1], s[1]});
+    segment_bvh_ = std::make_unique<TriangleBvh>(points_, std::move(tris));
+  }
+}
+
+SurfaceProjector::Hit SurfaceProjector::on_surface(const Vec3& p, double max_dist) const {
+  const ClosestHit h = surface_.closest_point(p, max_dist);
+  Hit r;
+  if (!h.found()) return r;
+  r.point = h.point;
+  r.triangle = h.triangle;
+  r.normal = normals_[h.triangle];
+  return r;
+}
+
+SurfaceProjector::Hit SurfaceProjector::near(const Vec3& p, Index start, double radius) const {
+  if (start == kInvalidIndex || start >= stamp_.size()) return on_surface(p);
+  if (++generation_ == 0) {  // wrapped: clear the stamps
+    std::fill(stamp_.begin(), stamp_.end(), 0);
+    generation_ = 1;
+  }
+  const double r2 = radius * radius;
+  Hit best;
+  double best_d2 = std::numeric_limits<double>::infinity();
+  std::vector<Index> queue{start};
+  stamp_[start] = generation_;
+  for (std::size_t head = 0; head < queue.size(); ++head) {
+    if (queue.size() > 20000) return on_surface(p);
+    const Index t = queue[head];
+    const auto& tri = surface_.triangle(t);
+    const TrianglePoint c =
+        closest_point_on_triangle(p, points_[tri[0]], points_[tri[1]], points_[tri[2]]);
+    if (c.sq_distance < best_d2) {
+      best_d2 = c.sq_distance;
+      best.point = c.point;
+      best.triangle = t;
+      best.normal = normals_[t];
+    }
+    if (c.sq_distance > r2 && head > 0) continue;
+    for (Index v : tri)
+      for (Index k = vt_start_[v]; k < vt_start_[v + 1]; ++k) {
+        const Index u = vt_[k];
+        if (stamp_[u] == generation_) continue;
+        stamp_[u] = generation_;
+        queue.push_back(u);
+      }
+  }
+  return best;
+}
+
+Index SurfaceProjector::nearest_segment(const Vec3& p) const {
+  if (!segment_bvh_) return kInvalidIndex;
+  return segment_bvh_->closest_point(p).triangle;
+}
+
+Vec3 SurfaceProjector::on_curve(const Vec3& p, Index& segment) const {
+  Vec3 best_point;
+  double best = sq_distance_to_segment(p, points_[segments_[segment][0]],
+                                       points_[segments_[segment][1]], &best_point);
+  // Walk to a neighbouring segment while that brings the point closer; the
+  // walk stays on the curve the vertex is on.
+  for (int step = 0; step < 4096; ++step) {
+    Index next = kInvalidIndex;
+    Vec3 next_point;
+    for (Index end : segments_[segment])
+      for (Index s : vertex_segments_[end]) {
+        if (s == segment) continue;
+        Vec3 c;
+        const double d =
+            sq_distance_to_segment(p, points_[segments_[s][0]], points_[segments_[s][1]], &c);
+        if (d < best * (1 - 1e-12) - 1e-300) {
+          best = d;
+          next = s;
+          next_point = c;
+        }
+      }
+    if (next == kInvalidIndex) break;
+    segment = next;
+    best_point = next_point;
+  }
+  return best_point;
+}
+
+SurfaceRelaxer::SurfaceRelaxer(PolyMesh& mesh, const SurfaceProjector& surface,
+                               const std::vector<std::array<Index, 2>>& curve_edges,
+                               const std::vector<char>& pinned)
+    : mesh_(mesh), surface_(surface) {
+  const std::size_t nv = mesh.num_vertices(), nf = mesh.num_faces();
+  // Vertex -> faces and vertex -> edge neighbours.
+  vf_start_.assign(nv + 1, 0);
+  for (Index v : mesh.corner_vertex) ++vf_start_[v + 1];
+  for (std::size_t v = 0; v < nv; ++v) vf_start_[v + 1] += vf_start_[v];
+  vf_.resize(mesh.num_corners());
+  {
+    std::vector<Index> fill(vf_start_.begin(), vf_start_.end() - 1);
+    for (std::size_t f = 0; f < nf; ++f)
+      for (Index c = mesh.face_start[f]; c < mesh.face_start[f + 1]; ++c)
+        vf_[fill[mesh.corner_vertex[c]]++] = Index(f);
+  }
+  nbr_.resize(nv);
+  curve_nbr_.resize(nv);
+  for (std::size_t f = 0; f < nf; ++f) {
+    const Index* q = mesh.face_vertices(f);
+    const Index n = mesh.face_size(f);
+    for (Index i = 0; i < n; ++i) {
+      nbr_[q[i]].push_back(q[(i + 1) % n]);
+      nbr_[q[(i + 1) % n]].push_back(q[i]);
+    }
+  }
+  for (auto& l : nbr_) {
+    std::sort(l.begin(), l.end());
+    l.erase(std::unique(l.begin(), l.end()), l.end());
+  }
+  for (const auto& e : curve_edges) {
+    curve_nbr_[e[0]].push_back(e[1]);
+    curve_nbr_[e[1]].push_back(e[0]);
+  }
+  role_.assign(nv, kFree);
+  segment_.assign(nv, kInvalidIndex);
+  normal_.resize(nv);
+  host_.assign(nv, kInvalidIndex);
+  for (std::size_t v = 0; v < nv; ++v) {
+    if (!curve_nbr_[v].empty())
+      role_[v] = curve_nbr_[v].size() == 2 && surface.num_segments() > 0 ? kCurve : kFixed;
+    if (!pinned.empty() && pinned[v]) role_[v] = kFixed;
+    if (vf_start_[v] == vf_start_[v + 1]) role_[v] = kFixed;  // isolated
+    const SurfaceProjector::Hit h = surface.on_surface(mesh.positions[v]);
+    normal_[v] = h.found() ? h.normal : Vec3{};
+    host_[v] = h.triangle;
+    if (role_[v] == kCurve) segment_[v] = surface.nearest_segment(mesh.positions[v]);
+  }
+}
+
+double SurfaceRelaxer::quality(Index f, Index v, const Vec3& p, const Vec3& n) const {
+  const Index* q = mesh_.face_vertices(f);
+  if (mesh_.face_size(f) != 4) return 1.0;
+  Vec3 P[4], N{};
+  for (int k = 0; k < 4; ++k) {
+    P[k] = q[k] == v ? p : mesh_.positions[q[k]];
+    N = N + (q[k] == v ? n : normal_[q[k]]);
+  }
+  const Vec3 a = cross((P[1] - P[0]) + (P[2] - P[3]), (P[2] - P[1]) + (P[3] - P[0]));
+  if (dot(a, N) <= 0) return -1.0;
+  return quad_scaled_jacobian(P[0], P[1], P[2], P[3]);
+}
+
+double SurfaceRelaxer::ring_quality(Index v, const Vec3& p, const Vec3& n,
+                                    double stop_below) const {
+  double worst = 1;
+  for (Index c = vf_start_[v]; c < vf_start_[v + 1] && worst >= stop_below; ++c)
+    worst = std::min(worst, quality(vf_[c], v, p, n));
+  return worst;
+}
+
+bool SurfaceRelaxer::acceptable(Index v, const Vec3& p, const Vec3& n, double min_quality) const {
+  // The worst quad around v may not end below min_quality, or below the
+  // worst before if that was worse already (a move never worsens a bad ring
+  // nor folds a good one), and no more quads of the ring may be folded.
+  double worst_before = 1, worst_after = 1;
+  int folded_before = 0, folded_after = 0;
+  for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) {
+    const Index f = vf_[c];
+    const double before = quality(f, v, mesh_.positions[v], normal_[v]);
+    const double after = quality(f, v, p, n);
+    worst_before = std::min(worst_before, before);
+    worst_after = std::min(worst_after, after);
+    folded_before += before <= 0;
+    folded_after += after <= 0;
+  }
+  return worst_after >= std::min(worst_before, min_quality) && folded_after <= folded_before;
+}
+
+SurfaceRelaxStats SurfaceRelaxer::relax(const SurfaceRelaxOptions& options,
+                                        const std::atomic<bool>* cancel) {
+  SurfaceRelaxStats stats;
+  const std::size_t nv = mesh_.num_vertices();
+  for (int it = 0; it < options.iterations; ++it) {
+    check_cancel(cancel);
+    for (std::size_t vi = 0; vi < nv; ++vi) {
+      if ((vi & 4095) == 0) check_cancel(cancel);
+      const Index v = Index(vi);
+      if (role_[v] == kFixed) continue;
+      const auto& ring = role_[v] == kCurve ? curve_nbr_[v] : nbr_[v];
+      if (ring.empty()) continue;
+      Vec3 target{};
+      if (role_[v] == kFree && options.area_weighted) {
+        // The area-weighted mean of the quads' centroids: a vertex moves
+        // toward its larger quads, which evens the sampling density out.
+        double wsum = 0;
+        for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) {
+          const Index f = vf_[c];
+          const Index* q = mesh_.face_vertices(f);
+          const Index m = mesh_.face_size(f);
+          Vec3 centroid{};
+          for (Index k = 0; k < m; ++k) centroid = centroid + mesh_.positions[q[k]];
+          centroid = centroid * (1.0 / double(m));
+          const double w = norm(face_vector_area(mesh_, f));
+          target = target + centroid * w;
+          wsum += w;
+        }
+        if (!(wsum > 0)) continue;
+        target = target * (1.0 / wsum);
+      } else {
+        for (Index w : ring) target = target + mesh_.positions[w];
+        target = target * (1.0 / double(ring.size()));
+      }
+      const Vec3 p = mesh_.positions[v];
+      Vec3 d = target - p;
+      if (role_[v] == kFree) d = d - normal_[v] * dot(d, normal_[v]);
+      const double len = norm(d);
+      if (!(len > 0)) continue;
+
+      bool moved = false;
+      double step = options.step;
+      for (int attempt = 0; attempt < 3 && !moved; ++attempt, step *= 0.5) {
+        const Vec3 want = p + d * step;
+        Vec3 cand, cand_normal;
+        Index cand_segment = segment_[v], cand_host = host_[v];
+        if (role_[v] == kCurve) {
+          cand = surface_.on_curve(want, cand_segment);
+          const SurfaceProjector::Hit h = surface_.on_surface(cand);
+          if (!h.found()) continue;
+          cand_normal = h.normal;
+          cand_host = h.triangle;
+        } else {
+          const SurfaceProjector::Hit h = surface_.near(want, host_[v], 2 * len * step);
+          // The closest point may be on another sheet of the surface (thin
+          // parts): refuse a move that lands facing the other way or far.
+          if (!h.found() || dot(h.normal, normal_[v]) <= 0) continue;
+          cand = h.point;
+          cand_normal = h.normal;
+          cand_host = h.triangle;
+        }
+        if (!acceptable(v, cand, cand_normal, options.min_quality)) continue;
+        mesh_.positions[v] = cand;
+        normal_[v] = cand_normal;
+        segment_[v] = cand_segment;
+        host_[v] = cand_host;
+        moved = true;
+      }
+      if (moved)
+        ++stats.moves;
+      else
+        ++stats.rejected;
+    }
+  }
+  return stats;
+}
+
+std::size_t SurfaceRelaxer::cover(const std::vector<Vec3>& points, double tolerance,
+                                  const std::atomic<bool>* cancel) {
+  check_cancel(cancel);
+  const TriangleBvh bvh(mesh_);
+  std::vector<std::pair<double, Index>> far;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if ((i & 4095) == 0) check_cancel(cancel);
+    const ClosestHit h = bvh.closest_point(points[i]);
+    if (h.found() && h.distance() > tolerance) far.push_back({h.distance(), Index(i)});
+  }
+  std::sort(far.begin(), far.end(), [](const auto& a, const auto& b) {
+    return a.first != b.first ? a.first > b.first : a.second < b.second;
+  });
+  std::size_t pinned = 0;
+  std::vector<char> touched(mesh_.num_vertices(), 0);
+  for (const auto& [dist, i] : far) {
+    const Vec3& target = points[i];
+    const ClosestHit h = bvh.closest_point(target);
+    const SurfaceProjector::Hit sh = surface_.on_surface(target);
+    if (!sh.found()) continue;
+    // The nearest free corner of the face closest to the point, if moving
+    // it there folds nothing; a corner moved this round is not moved again.
+    const Index* q = mesh_.face_vertices(h.face);
+    const Index m = mesh_.face_size(h.face);
+    std::vector<std::pair<double, Index>> corners;
+    for (Index k = 0; k < m; ++k)
+      corners.push_back({sqr_norm(mesh_.positions[q[k]] - target), q[k]});
+    std::sort(corners.begin(), corners.end());
+    for (const auto& [d2, v] : corners) {
+      if (role_[v] != kFree || touched[v]) continue;
+      if (ring_quality(v, sh.point, sh.normal, 0.05) < 0.05) continue;
+      mesh_.positions[v] = sh.point;
+      normal_[v] = sh.normal;
+      host_[v] = sh.triangle;
+      role_[v] = kFixed;
+      touched[v] = 1;
+      for (Index w : nbr_[v]) touched[w] = 1;
+      ++pinned;
+      break;
+    }
+  }
+  return pinned;
+}
+
+}  // namespace qmap

@@ -1,0 +1,120 @@
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include "mesh_builders.h"
+#include "qmap/quad_quality.h"
+#include "qmap/surface_relax.h"
+
+using namespace qmap;
+
+namespace {
+
+// A unit-spaced n x n grid scaled to [0, size]^2 in the plane z = 0.
+PolyMesh plane(int n, double size) {
+  PolyMesh m = test::grid(n);
+  for (Vec3& p : m.positions) p = p * (size / n);
+  return m;
+}
+
+std::vector<std::array<Index, 2>> boundary_edges(const PolyMesh& m) {
+  std::vector<std::array<Index, 2>> all, out;
+  for (std::size_t f = 0; f < m.num_faces(); ++f) {
+    const Index* q = m.face_vertices(f);
+    for (int k = 0; k < 4; ++k)
+      all.push_back({std::min(q[k], q[(k + 1) % 4]), std::max(q[k], q[(k + 1) % 4])});
+  }
+  std::sort(all.begin(), all.end());
+  for (std::size_t i = 0; i < all.size(); ++i)
+    if ((i == 0 || all[i] != all[i - 1]) && (i + 1 == all.size() || all[i] != all[i + 1]))
+      out.push_back(all[i]);
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("relaxation on a plane regularises a distorted grid without folding it", "[relax]") {
+  const PolyMesh surface = plane(20, 10.0);
+  const SurfaceProjector projector(surface, 0.0);
+  PolyMesh m = plane(8, 10.0);
+  // Squeeze the interior toward one corner and slide boundary vertices along
+  // their sides: a valid but badly graded grid.
+  for (Vec3& p : m.positions) {
+    const bool bx = p.x == 0 || p.x == 10, by = p.y == 0 || p.y == 10;
+    const double bump = std::sin(M_PI * p.x / 10) * std::sin(M_PI * p.y / 10);
+    if (!bx) p.x = 10 * std::pow(p.x / 10, 2.0);
+    if (!by) p.y = 10 * std::pow(p.y / 10, 2.0) + 1.2 * bump;
+  }
+  const MeshQuality before = mesh_quality(m);
+  REQUIRE(before.inverted == 0);
+  std::vector<char> pinned(m.num_vertices(), 0);
+  pinned[0] = pinned[8] = pinned[72] = pinned[80] = 1;  // the square's corners
+  SurfaceRelaxer relaxer(m, projector, boundary_edges(m), pinned);
+  SurfaceRelaxOptions o;
+  o.iterations = 200;
+  const SurfaceRelaxStats s = relaxer.relax(o);
+  CHECK(s.moves > 0);
+  const MeshQuality after = mesh_quality(m);
+  CHECK(after.inverted == 0);
+  CHECK(after.scaled_jacobian.min > before.scaled_jacobian.min);
+  CHECK(after.scaled_jacobian.min > 0.95);
+  for (std::size_t v = 0; v < m.num_vertices(); ++v) {
+    const Vec3& p = m.positions[v];
+    CHECK(p.z == Approx(0).margin(1e-12));  // on the surface
+    const bool was_boundary = v % 9 == 0 || v % 9 == 8 || v < 9 || v >= 72;
+    if (was_boundary)  // slid along the boundary, never off it
+      CHECK(std::min({p.x, p.y, 10 - p.x, 10 - p.y}) == Approx(0).margin(1e-9));
+  }
+  // Regular spacing: the middle vertex is back in the middle.
+  CHECK(m.positions[40].x == Approx(5).margin(0.05));
+  CHECK(m.positions[40].y == Approx(5).margin(0.05));
+}
+
+TEST_CASE("near() stays on the sheet it starts from; the global closest point does not",
+          "[relax]") {
+  // Two parallel sheets 0.01 apart, facing each other (a thin part).
+  PolyMesh surface = plane(4, 1.0);
+  const std::size_t nv = surface.num_vertices(), nf = surface.num_faces();
+  for (std::size_t v = 0; v < nv; ++v)
+    surface.positions.push_back(surface.positions[v] + Vec3{0, 0, 0.01});
+  for (std::size_t f = 0; f < nf; ++f) {
+    const Index* q = surface.face_vertices(f);
+    const std::vector<Index> flipped{Index(q[3] + nv), Index(q[2] + nv), Index(q[1] + nv),
+                                     Index(q[0] + nv)};
+    surface.add_face(flipped);
+  }
+  const SurfaceProjector projector(surface, 0.0);
+  const Vec3 p{0.5, 0.5, 0.007};  // closer to the upper sheet
+  const SurfaceProjector::Hit global = projector.on_surface(p);
+  REQUIRE(global.found());
+  CHECK(global.point.z == Approx(0.01));
+  const SurfaceProjector::Hit lower = projector.on_surface({0.5, 0.5, -0.1});
+  const SurfaceProjector::Hit local = projector.near(p, lower.triangle, 0.05);
+  REQUIRE(local.found());
+  CHECK(local.point.z == Approx(0).margin(1e-12));
+  CHECK(local.normal.z > 0);
+}
+
+TEST_CASE("on_curve walks along the curve it is on", "[relax]") {
+  const PolyMesh surface = plane(10, 10.0);
+  const SurfaceProjector projector(surface, 0.0);
+  REQUIRE(projector.num_segments() == 40);
+  Index seg = projector.nearest_segment({0.5, -1, 0});
+  const Vec3 q = projector.on_curve({9.5, 3, 0}, seg);  // far along the boundary
+  CHECK(q.x == Approx(10));
+  CHECK(q.y == Approx(3));
+}
+
+TEST_CASE("cover puts a vertex on a spike the mesh cut off", "[relax]") {
+  PolyMesh surface = plane(10, 10.0);
+  surface.positions[5 * 11 + 5].z = 3;  // a spike at (5, 5)
+  const SurfaceProjector projector(surface, 0.0);
+  // A 2 x 2 quad grid on the surface whose middle vertex is off the spike.
+  PolyMesh m = plane(2, 10.0);
+  m.positions[4] = {4, 4, 0};
+  SurfaceRelaxer relaxer(m, projector, boundary_edges(m), {});
+  const std::size_t moved = relaxer.cover(surface.positions, 0.5);
+  CHECK(moved == 1);
+  CHECK(norm(m.positions[4] - Vec3{5, 5, 3}) == Approx(0).margin(1e-12));
+  CHECK(mesh_quality(m).inverted == 0);
+  CHECK(relaxer.cover(surface.positions, 0.5) == 0);  // nothing farther than 0.5 is left
+}
