@@ -5,7 +5,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
-#include <cstdlib>
 #include <string>
 
 #include "qmap/backproject.h"
@@ -211,6 +210,12 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     ro.area_weighted = false;
     ro.iterations = 10;
     relaxer.relax(ro, cancel);
+    // Tangles left: re-place them in growing patches.
+    for (int rings : {1, 2, 4}) {
+      if (relaxer.untangle(rings, 30, cancel) == 0) break;
+      ro.iterations = 5;
+      relaxer.relax(ro, cancel);
+    }
     hosts = relaxer.host_triangles();
     report("resample", 0.3 + 0.6 * double(li + 1) / double(sizes.size()));
     grid = std::move(g);

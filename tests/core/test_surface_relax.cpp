@@ -118,3 +118,16 @@ TEST_CASE("cover puts a vertex on a spike the mesh cut off", "[relax]") {
   CHECK(mesh_quality(m).inverted == 0);
   CHECK(relaxer.cover(surface.positions, 0.5) == 0);  // nothing farther than 0.5 is left
 }
+
+TEST_CASE("untangle re-places a folded patch and keeps it on the surface", "[relax]") {
+  const PolyMesh surface = plane(20, 10.0);
+  const SurfaceProjector projector(surface, 0.0);
+  PolyMesh m = plane(6, 10.0);
+  // Swap two interior vertices' positions: their quads fold.
+  std::swap(m.positions[2 * 7 + 2], m.positions[3 * 7 + 3]);
+  REQUIRE(mesh_quality(m).inverted > 0);
+  SurfaceRelaxer relaxer(m, projector, boundary_edges(m), {});
+  CHECK(relaxer.untangle(1, 50) == 0);
+  CHECK(mesh_quality(m).inverted == 0);
+  for (const Vec3& p : m.positions) CHECK(p.z == Approx(0).margin(1e-12));
+}

@@ -105,6 +105,14 @@ class SurfaceRelaxer {
   std::size_t cover(const std::vector<Vec3>& points, double tolerance,
                     const std::atomic<bool>* cancel = nullptr);
 
+  // Tangles the guarded moves cannot undo (folded quads among bunched
+  // vertices): the folded quads and `rings` rings of quads around them are
+  // re-placed as a whole by unguarded Laplacian smoothing on the surface
+  // with the patch's outline held, and the new placement is kept only when
+  // the patch has fewer folded quads than before. Returns the folded quads
+  // left in the mesh.
+  std::size_t untangle(int rings, int iterations, const std::atomic<bool>* cancel = nullptr);
+
   // The surface triangle each vertex lies on.
   const std::vector<Index>& host_triangles() const { return host_; }
 

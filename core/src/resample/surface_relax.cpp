@@ -311,6 +311,113 @@ SurfaceRelaxStats SurfaceRelaxer::relax(const SurfaceRelaxOptions& options,
   return stats;
 }
 
+std::size_t SurfaceRelaxer::untangle(int rings, int iterations, const std::atomic<bool>* cancel) {
+  const std::size_t nv = mesh_.num_vertices(), nf = mesh_.num_faces();
+  auto folded = [&](Index f) {
+    const Index v = mesh_.face_vertices(f)[0];
+    return quality(f, v, mesh_.positions[v], normal_[v]) <= 0;
+  };
+  // Patch vertices: corners of folded quads, grown by `rings` rings.
+  std::vector<char> in(nv, 0);
+  std::size_t folded_total = 0;
+  for (std::size_t f = 0; f < nf; ++f)
+    if (folded(Index(f))) {
+      ++folded_total;
+      const Index* q = mesh_.face_vertices(f);
+      for (Index k = 0; k < mesh_.face_size(f); ++k) in[q[k]] = 1;
+    }
+  if (folded_total == 0) return 0;
+  for (int r = 0; r < rings; ++r) {
+    std::vector<char> grown = in;
+    for (std::size_t v = 0; v < nv; ++v)
+      if (in[v])
+        for (Index w : nbr_[v]) grown[w] = 1;
+    in.swap(grown);
+  }
+  // Connected patches (over edges between patch vertices).
+  std::vector<Index> patch(nv, kInvalidIndex);
+  std::vector<std::vector<Index>> patches;
+  for (std::size_t s = 0; s < nv; ++s) {
+    if (!in[s] || patch[s] != kInvalidIndex) continue;
+    const Index id = Index(patches.size());
+    patches.emplace_back();
+    std::vector<Index> stack{Index(s)};
+    patch[s] = id;
+    while (!stack.empty()) {
+      const Index v = stack.back();
+      stack.pop_back();
+      patches[id].push_back(v);
+      for (Index w : nbr_[v])
+        if (in[w] && patch[w] == kInvalidIndex) {
+          patch[w] = id;
+          stack.push_back(w);
+        }
+    }
+  }
+  std::size_t left = folded_total;
+  for (const std::vector<Index>& verts : patches) {
+    check_cancel(cancel);
+    // Faces of the patch: every face with a patch vertex. Free vertices:
+    // patch vertices free to move whose neighbours are all in the patch.
+    std::vector<Index> faces, free;
+    for (Index v : verts) {
+      for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) faces.push_back(vf_[c]);
+      if (role_[v] != kFree) continue;
+      bool inner = true;
+      for (Index w : nbr_[v]) inner = inner && in[w];
+      if (inner) free.push_back(v);
+    }
+    std::sort(faces.begin(), faces.end());
+    faces.erase(std::unique(faces.begin(), faces.end()), faces.end());
+    if (free.empty()) continue;
+    auto count = [&] {
+      std::size_t k = 0;
+      for (Index f : faces) k += folded(f);
+      return k;
+    };
+    const std::size_t before = count();
+    if (before == 0) continue;
+    std::vector<Vec3> saved_pos;
+    std::vector<Vec3> saved_normal;
+    std::vector<Index> saved_host;
+    for (Index v : free) {
+      saved_pos.push_back(mesh_.positions[v]);
+      saved_normal.push_back(normal_[v]);
+      saved_host.push_back(host_[v]);
+    }
+    std::vector<Vec3> next(free.size());
+    for (int it = 0; it < iterations; ++it) {
+      for (std::size_t i = 0; i < free.size(); ++i) {
+        const Index v = free[i];
+        Vec3 target{};
+        for (Index w : nbr_[v]) target = target + mesh_.positions[w];
+        next[i] = target * (1.0 / double(nbr_[v].size()));
+      }
+      for (std::size_t i = 0; i < free.size(); ++i) {
+        const Index v = free[i];
+        const Vec3 p = mesh_.positions[v];
+        const Vec3 d = next[i] - p;
+        const SurfaceProjector::Hit h = surface_.near(p + d, host_[v], 2 * norm(d));
+        if (!h.found()) continue;
+        mesh_.positions[v] = h.point;
+        normal_[v] = h.normal;
+        host_[v] = h.triangle;
+      }
+    }
+    const std::size_t after = count();
+    if (after < before) {
+      left -= before - after;
+    } else {
+      for (std::size_t i = 0; i < free.size(); ++i) {
+        mesh_.positions[free[i]] = saved_pos[i];
+        normal_[free[i]] = saved_normal[i];
+        host_[free[i]] = saved_host[i];
+      }
+    }
+  }
+  return left;
+}
+
 std::size_t SurfaceRelaxer::cover(const std::vector<Vec3>& points, double tolerance,
                                   const std::atomic<bool>* cancel) {
   check_cancel(cancel);
