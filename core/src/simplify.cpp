@@ -1172,9 +1172,15 @@ class Simplifier {
   }
 
   template <class OldPos>
-  void transfer_points(const std::vector<Index>& before, const OldPos& old_pos,
-                       const std::vector<Index>& after) {
+  void transfer_points(const std::vector<Index>& before_in, const OldPos& old_pos,
+                       const std::vector<Index>& after_in) {
     if (tp_host_.size() < quads_.size()) tp_host_.resize(quads_.size());
+    // Sorted copies: the flattened quads are looked up by binary search.
+    std::vector<Index> before = before_in, after = after_in;
+    std::sort(before.begin(), before.end());
+    before.erase(std::unique(before.begin(), before.end()), before.end());
+    std::sort(after.begin(), after.end());
+    after.erase(std::unique(after.begin(), after.end()), after.end());
     std::vector<Index> pts;
     for (Index q : before) pts.insert(pts.end(), tp_host_[q].begin(), tp_host_[q].end());
     for (Index q : before) tp_host_[q].clear();
@@ -1187,6 +1193,10 @@ class Simplifier {
       return;
     }
     ++track_transfers_;
+    auto slot = [](const std::vector<Index>& list, Index q) -> std::ptrdiff_t {
+      const auto it = std::lower_bound(list.begin(), list.end(), q);
+      return it != list.end() && *it == q ? it - list.begin() : -1;
+    };
     // Sub-triangle corners (3D) of both sides.
     auto corners = [&](Index q, bool old_side, Vec3 c[5]) {
       for (int i = 0; i < 4; ++i) c[i] = old_side ? old_pos(quads_[q][i]) : pos_[quads_[q][i]];
@@ -1211,7 +1221,8 @@ class Simplifier {
     auto area2 = [](const Vec2& a, const Vec2& b, const Vec2& c) {
       return (b.u - a.u) * (c.v - a.v) - (b.v - a.v) * (c.u - a.u);
     };
-    std::unordered_map<Index, std::array<Vec2, 5>> s2, t2;
+    // Flattened sub-triangle corners, aligned with `before` and `after`.
+    std::vector<std::array<Vec2, 5>> s2(before.size()), t2(after.size());
     bool valid = false;
     for (const Vec3& candidate : {n_before, n_after, n_before + n_after}) {
       const Vec3 normal = normalized(candidate);
@@ -1219,22 +1230,27 @@ class Simplifier {
       const Vec3 helper = std::fabs(normal.x) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
       const Vec3 e1 = normalized(cross(normal, helper)), e2 = cross(normal, e1);
       auto flat = [&](const Vec3& x) { return Vec2{dot(x - origin, e1), dot(x - origin, e2)}; };
-      s2.clear();
-      t2.clear();
       valid = true;
-      for (int side = 0; side < 2 && valid; ++side)
-        for (Index q : side == 0 ? before : after) {
+      for (int side = 0; side < 2 && valid; ++side) {
+        const std::vector<Index>& list = side == 0 ? before : after;
+        for (std::size_t j = 0; j < list.size() && valid; ++j) {
           Vec3 c[5];
-          corners(q, side == 0, c);
-          std::array<Vec2, 5> f;
+          corners(list[j], side == 0, c);
+          std::array<Vec2, 5>& f = (side == 0 ? s2 : t2)[j];
           for (int i = 0; i < 5; ++i) f[i] = flat(c[i]);
           for (int k = 0; k < 4 && valid; ++k) valid = area2(f[k], f[(k + 1) % 4], f[4]) > 0;
-          (side == 0 ? s2 : t2)[q] = f;
-          if (!valid) break;
         }
+      }
       if (valid) break;
     }
-    if (!valid) valid = circle_embedding(before, old_pos, after, s2, t2);
+    if (!valid) {
+      std::unordered_map<Index, std::array<Vec2, 5>> ms, mt;
+      valid = circle_embedding(before, old_pos, after, ms, mt);
+      if (valid) {
+        for (std::size_t j = 0; j < before.size(); ++j) s2[j] = ms.at(before[j]);
+        for (std::size_t j = 0; j < after.size(); ++j) t2[j] = mt.at(after[j]);
+      }
+    }
     if (!valid) ++track_fallbacks_;
     for (Index i : pts) {
       Tracked& t = tp_[i];
@@ -1242,24 +1258,31 @@ class Simplifier {
       Tracked best{after.front(), 0, 1, 0};
       double score = -HUGE_VAL;
       if (valid) {
-        const auto& f = s2.at(t.quad);
+        const auto& f = s2[std::size_t(slot(before, t.quad))];
         const Vec2 a = f[t.k], b = f[(t.k + 1) % 4], c = f[4];
         const Vec2 x{t.w0 * a.u + t.w1 * b.u + wc * c.u, t.w0 * a.v + t.w1 * b.v + wc * c.v};
-        for (Index q : after) {
-          const auto& g = t2.at(q);
-          for (int k = 0; k < 4; ++k) {
-            const Vec2 p0 = g[k], p1 = g[(k + 1) % 4], p2 = g[4];
-            const double d = area2(p0, p1, p2);
-            const double l0 = area2(x, p1, p2) / d, l1 = area2(p0, x, p2) / d, l2 = 1 - l0 - l1;
-            const double m = std::min({l0, l1, l2});
-            if (m > score) {
-              score = m;
-              double u0 = std::max(0.0, l0), u1 = std::max(0.0, l1), u2 = std::max(0.0, l2);
-              const double sum = u0 + u1 + u2;
-              best = {q, k, u0 / sum, u1 / sum};
-            }
+        auto test = [&](std::size_t j, int k) {
+          const auto& g = t2[j];
+          const Vec2 p0 = g[k], p1 = g[(k + 1) % 4], p2 = g[4];
+          const double d = area2(p0, p1, p2);
+          const double l0 = area2(x, p1, p2) / d, l1 = area2(p0, x, p2) / d, l2 = 1 - l0 - l1;
+          const double m = std::min({l0, l1, l2});
+          if (m > score) {
+            score = m;
+            double u0 = std::max(0.0, l0), u1 = std::max(0.0, l1), u2 = std::max(0.0, l2);
+            const double sum = u0 + u1 + u2;
+            best = {after[j], k, u0 / sum, u1 / sum};
           }
-        }
+        };
+        // Most points stay in their quad (a smoothing move, a polychord's
+        // survivors): try its sub-triangles first, and search every quad
+        // of the new side only when the point is in none of them.
+        const std::ptrdiff_t same = slot(after, t.quad);
+        if (same >= 0)
+          for (int dk = 0; dk < 4 && score < 0; ++dk) test(std::size_t(same), (t.k + dk) % 4);
+        if (score < 0)
+          for (std::size_t j = 0; j < after.size(); ++j)
+            for (int k = 0; k < 4; ++k) test(j, k);
       } else {
         Vec3 c[5];
         corners(t.quad, true, c);

@@ -1,32 +1,33 @@
 // qmap_bench: the figures the issues ask for, as medians over repeated runs.
-//   qmap_bench [--repeats N] [--data DIR]
+//   qmap_bench [--repeats N] [--data DIR] [--table1]
 // Prints, for tests/data/stanford-bunny.obj: read time, repair time, quad
-// split time, metrics (against its own quad split) time; and per model: the
-// counts after repair and the split. Machines are shared and noisy: read the
-// medians, and compare ratios within one run.
+// split time, metrics (against its own quad split) time; per model: the
+// counts after repair and the split, the simplification to the coarsest
+// domain, and the paper's Table 1 for a remesh at default options (--table1:
+// only that). Machines are shared and noisy: read the medians, and compare
+// ratios within one run.
 
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <array>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
 #include <functional>
+#include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
-#include "qmap/backproject.h"
-#include "qmap/base_charts.h"
-#include "qmap/base_grid.h"
 #include "qmap/io/read_mesh.h"
 #include "qmap/io/write_mesh.h"
 #include "qmap/mesh_repair.h"
 #include "qmap/metrics.h"
 #include "qmap/quad_quality.h"
 #include "qmap/quad_split.h"
+#include "qmap/remesh.h"
 #include "qmap/simplify.h"
 #include "qmap/topology.h"
 
@@ -43,75 +44,96 @@ double median_seconds(int repeats, const std::function<void()>& fn) {
   return t[t.size() / 2];
 }
 
-}  // namespace
-
-// Work in progress (issue 4/5): M's points tracked through the simplification,
-// a uniform grid of about 10,000 vertices on the base domain located in M's
-// image (exact backward projection). Prints what that remesh would measure.
-void bench_tracked_map(const std::string& data) {
-  std::printf(
-      "\ntracked map + backward projection, uniform grid (work in progress; not what remesh "
-      "uses)\n%-22s %6s %6s %9s %9s %8s %8s %8s\n",
-      "model", "base", "grid", "simp_s", "locate_s", "H/d_B", "SJ_med", "inverted");
-  for (const char* name : {"decimated-knight.off", "suzanne.obj", "spot.obj", "cow.obj"}) {
-    qmap::PolyMesh original = qmap::read_mesh_file(data + "/" + name).mesh;
-    qmap::repair_mesh(original);
-    const qmap::PolyMesh m = qmap::catmull_clark_split(original);
-    for (std::size_t target : {std::size_t(300), std::size_t(0)}) {
-      qmap::SimplifyOptions so;
-      so.keep_keyframes = false;
-      so.track_points = true;
-      so.base_quads = target;
-      const auto t0 = std::chrono::steady_clock::now();
-      const qmap::SimplifyResult s = qmap::simplify_to_base_domain(m, so);
-      const auto t1 = std::chrono::steady_clock::now();
-      const std::size_t nv = m.num_vertices(), nf = m.num_faces();
-      std::vector<qmap::Vec3> node_pos(m.positions);
-      std::vector<qmap::BasePoint> node_base(nv + nf);
-      std::vector<std::array<qmap::Index, 3>> tris;
-      for (std::size_t f = 0; f < nf; ++f) {
-        const qmap::Index* q = m.face_vertices(f);
-        node_pos.push_back(
-            (m.positions[q[0]] + m.positions[q[1]] + m.positions[q[2]] + m.positions[q[3]]) * 0.25);
-        for (int k = 0; k < 4; ++k) tris.push_back({q[k], q[(k + 1) % 4], qmap::Index(nv + f)});
-      }
-      for (std::size_t i = 0; i < node_base.size(); ++i) {
-        const auto& l = s.point_map[i];
-        if (l.face == qmap::kInvalidIndex) continue;
-        const qmap::Vec2 uv = qmap::subtriangle_uv(l.k, l.w0, l.w1, 1 - l.w0 - l.w1);
-        node_base[i] = {l.face, std::clamp(uv.u, 0.0, 1.0), std::clamp(uv.v, 0.0, 1.0)};
-      }
-      const qmap::BaseCharts charts(s.base);
-      const qmap::BaseLocator locator(s.base, charts, node_pos, node_base, tris);
-      const std::size_t n = qmap::grid_size_for_vertices(s.base_quads, 10000);
-      qmap::BaseGrid g = qmap::refine_base_domain(s.base, n);
-      for (std::size_t v = 0; v < g.mesh.num_vertices(); ++v)
-        g.mesh.positions[v] = locator.locate(g.point[v]).position;
-      const auto t2 = std::chrono::steady_clock::now();
-      const qmap::RemeshMetrics r = qmap::compute_metrics(original, g.mesh);
-      std::printf("%-22s %6zu %6zu %9.3f %9.3f %8.4f %8.3f %8zu\n", name, s.base_quads, n,
-                  std::chrono::duration<double>(t1 - t0).count(),
-                  std::chrono::duration<double>(t2 - t1).count(), r.hausdorff_over_diag,
-                  r.quality.scaled_jacobian.median, r.quality.inverted);
-      std::fflush(stdout);
+// Runs `fn` in a child process (so that its peak memory, the max RSS from
+// wait4, is its own) and returns the line it printed and that peak in MB.
+std::pair<std::string, double> run_forked(const std::function<std::string()>& fn) {
+  int fds[2];
+  if (pipe(fds) != 0) throw std::runtime_error("pipe failed");
+  const pid_t pid = fork();
+  if (pid < 0) throw std::runtime_error("fork failed");
+  if (pid == 0) {
+    close(fds[0]);
+    std::string out;
+    int code = 0;
+    try {
+      out = fn();
+    } catch (const std::exception& e) {
+      out = std::string("failed: ") + e.what();
+      code = 1;
     }
+    if (write(fds[1], out.data(), out.size()) < 0) _exit(3);
+    _exit(code);
+  }
+  close(fds[1]);
+  std::string got;
+  char buf[256];
+  for (ssize_t n; (n = read(fds[0], buf, sizeof buf)) > 0;) got.append(buf, std::size_t(n));
+  close(fds[0]);
+  int status = 0;
+  struct rusage ru {};
+  wait4(pid, &status, 0, &ru);
+  return {got, double(ru.ru_maxrss) / 1024.0};
+}
+
+// The paper's Table 1 for every model: qmap::remesh at default options (what
+// `qmap remesh IN -o OUT` and a server job do), stage times I (simplify, with
+// the map built inside it), II (map: 0, see README "Mapping"), III
+// (resample), T (total, including repair, split and metrics), and the quality.
+void bench_table1(const std::string& data, const std::vector<const char*>& models) {
+  std::printf(
+      "\nTable 1: remesh at default options (base_tolerance 0.1, 10,000 target vertices); "
+      "seconds I simplify+map, III resample, T total; peak = max RSS of the process\n");
+  std::printf("%-22s %7s %6s %6s %6s %7s %7s %7s %7s %8s %8s %6s %6s %6s %7s\n", "model", "in_F",
+              "base", "extra", "out_V", "I_s", "III_s", "T_s", "H/d_B", "mean/d_B", "SJ_med",
+              "SJ_min", "inv", "uvbad", "peak_MB");
+  std::fflush(stdout);
+  for (const char* name : models) {
+    const auto [line, peak] = run_forked([&] {
+      const qmap::PolyMesh mesh = qmap::read_mesh_file(data + "/" + name).mesh;
+      const qmap::RemeshResult r = qmap::remesh(mesh);
+      char buf[512];
+      std::snprintf(buf, sizeof buf,
+                    "%7zu %6zu %6zu %6zu %7.2f %7.2f %7.2f %7.4f %8.5f %8.3f %6.2f %6zu %6zu",
+                    mesh.num_faces(), r.base_quads, r.base_extraordinary, r.remesh.num_vertices(),
+                    r.seconds.simplify, r.seconds.resample, r.seconds.total,
+                    r.metrics.hausdorff_over_diag, r.metrics.mean_distance_over_diag,
+                    r.metrics.quality.scaled_jacobian.median, r.metrics.quality.scaled_jacobian.min,
+                    r.metrics.quality.inverted, r.uv.flipped_faces + r.uv.overlapping_faces);
+      return std::string(buf);
+    });
+    std::printf("%-22s %s %7.1f\n", name, line.c_str(), peak);
+    std::fflush(stdout);
   }
 }
+
+}  // namespace
 
 int main(int argc, char** argv) {
   int repeats = 7;
   std::string data = QMAP_TEST_DATA_DIR;
+  bool table1_only = false;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--repeats") && i + 1 < argc)
       repeats = std::max(1, std::atoi(argv[++i]));
     else if (!std::strcmp(argv[i], "--data") && i + 1 < argc)
       data = argv[++i];
+    else if (!std::strcmp(argv[i], "--table1"))
+      table1_only = true;
     else {
-      std::fprintf(stderr, "usage: qmap_bench [--repeats N] [--data DIR]\n");
+      std::fprintf(stderr, "usage: qmap_bench [--repeats N] [--data DIR] [--table1]\n");
       return 2;
     }
   }
+  const char* models[] = {"stanford-bunny.obj", "fertility.off",
+                          "3holes.off",         "fandisk.obj",
+                          "camelhead.off",      "cow.obj",
+                          "spot.obj",           "horse_quad.obj",
+                          "suzanne.obj",        "decimated-knight.off"};
   try {
+    if (table1_only) {
+      bench_table1(data, std::vector<const char*>(std::begin(models), std::end(models)));
+      return 0;
+    }
     const std::string bunny_path = data + "/stanford-bunny.obj";
     qmap::ReadResult bunny;
     const double t_read =
@@ -153,11 +175,6 @@ int main(int argc, char** argv) {
         " target: under 2 s)\n",
         t_metrics_cmd);
 
-    const char* models[] = {"stanford-bunny.obj", "fertility.off",
-                            "3holes.off",         "fandisk.obj",
-                            "camelhead.off",      "cow.obj",
-                            "spot.obj",           "horse_quad.obj",
-                            "suzanne.obj",        "decimated-knight.off"};
     std::printf("\n%-22s %8s %8s %6s %6s %6s %7s %8s %8s\n", "model", "verts", "faces", "comps",
                 "loops", "genus", "repairs", "quads", "load_s");
     for (const char* name : models) {
@@ -181,49 +198,27 @@ int main(int argc, char** argv) {
                 "seconds", "peak_MB", "inverted");
     std::fflush(stdout);
     for (const char* name : models) {
-      int fds[2];
-      if (pipe(fds) != 0) throw std::runtime_error("pipe failed");
-      const pid_t pid = fork();
-      if (pid == 0) {
-        close(fds[0]);
+      const auto [got, peak] = run_forked([&] {
+        qmap::PolyMesh mesh = qmap::read_mesh_file(data + "/" + name).mesh;
+        qmap::repair_mesh(mesh);
+        const qmap::PolyMesh quads = qmap::catmull_clark_split(mesh);
+        const auto t0 = std::chrono::steady_clock::now();
+        const qmap::SimplifyResult r = qmap::simplify_to_base_domain(quads);
+        const double t =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         char line[256];
-        try {
-          qmap::PolyMesh mesh = qmap::read_mesh_file(data + "/" + name).mesh;
-          qmap::repair_mesh(mesh);
-          const qmap::PolyMesh quads = qmap::catmull_clark_split(mesh);
-          const auto t0 = std::chrono::steady_clock::now();
-          const qmap::SimplifyResult r = qmap::simplify_to_base_domain(quads);
-          const double t =
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-          std::snprintf(line, sizeof line, "%8zu %6zu %6zu %6zu %9.3f", r.input_quads, r.base_quads,
-                        r.extraordinary, r.keyframes.size(), t);
-          std::string out = line;
-          std::snprintf(line, sizeof line, " %zu", qmap::mesh_quality(r.base).inverted);
-          out += line;
-          if (write(fds[1], out.data(), out.size()) < 0) _exit(3);
-          _exit(0);
-        } catch (const std::exception& e) {
-          std::snprintf(line, sizeof line, "failed: %s", e.what());
-          if (write(fds[1], line, std::strlen(line)) < 0) _exit(3);
-          _exit(1);
-        }
-      }
-      close(fds[1]);
-      std::string got;
-      char buf[256];
-      for (ssize_t n; (n = read(fds[0], buf, sizeof buf)) > 0;) got.append(buf, std::size_t(n));
-      close(fds[0]);
-      int status = 0;
-      struct rusage ru {};
-      wait4(pid, &status, 0, &ru);
+        std::snprintf(line, sizeof line, "%8zu %6zu %6zu %6zu %9.3f %zu", r.input_quads,
+                      r.base_quads, r.extraordinary, r.keyframes.size(), t,
+                      qmap::mesh_quality(r.base).inverted);
+        return std::string(line);
+      });
       // Split off the trailing inverted count to print peak memory before it.
       const auto sp = got.rfind(' ');
-      std::printf("%-22s %s %8.1f %8s\n", name, got.substr(0, sp).c_str(),
-                  double(ru.ru_maxrss) / 1024.0,
+      std::printf("%-22s %s %8.1f %8s\n", name, got.substr(0, sp).c_str(), peak,
                   sp == std::string::npos ? "" : got.substr(sp + 1).c_str());
       std::fflush(stdout);
     }
-    bench_tracked_map(data);
+    bench_table1(data, std::vector<const char*>(std::begin(models), std::end(models)));
   } catch (const std::exception& e) {
     std::fprintf(stderr, "qmap_bench: %s\n", e.what());
     return 1;
