@@ -141,6 +141,42 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   const BoundingBox box = bounding_box(original);
   const double diagonal = norm(box.max - box.min);
   std::vector<std::array<Index, 2>> base_curves = s.base_feature_edges;
+  // Samples of the input for the Lloyd iterations: triangle centroids,
+  // normals and areas.
+  std::vector<Vec3> samples, sample_normals;
+  std::vector<double> sample_weights;
+  {
+    const FanTriangulation tri = fan_triangulate(original);
+    double total = 0;
+    for (const auto& t : tri.triangles)
+      total += norm(cross(original.positions[t[1]] - original.positions[t[0]],
+                          original.positions[t[2]] - original.positions[t[0]]));
+    // About 200,000 samples spread by area: each triangle split into m x m
+    // similar sub-triangles, one sample at each one's centroid.
+    const double per_area = 200000.0 / std::max(total, 1e-300);
+    for (const auto& t : tri.triangles) {
+      const Vec3 &a = original.positions[t[0]], &b = original.positions[t[1]],
+                 &c = original.positions[t[2]];
+      const Vec3 n = cross(b - a, c - a);
+      const double area = norm(n);
+      if (!(area > 0)) continue;
+      const int m = std::clamp(int(std::ceil(std::sqrt(area * per_area))), 1, 64);
+      const Vec3 unit = n * (1.0 / area);
+      const double w = area / double(m * m);
+      for (int i = 0; i < m; ++i)
+        for (int j = 0; i + j < m; ++j) {
+          // Upward sub-triangle (i, j) and, when it exists, the downward one.
+          for (int down = 0; down < 2; ++down) {
+            if (down && i + j + 1 >= m) continue;
+            const double u = (double(i) + (down ? 2.0 : 1.0) / 3.0) / double(m);
+            const double v = (double(j) + (down ? 2.0 : 1.0) / 3.0) / double(m);
+            samples.push_back(a + (b - a) * u + (c - a) * v);
+            sample_normals.push_back(unit);
+            sample_weights.push_back(w);
+          }
+        }
+    }
+  }
   BaseGrid grid;
   std::vector<Index> hosts;  // of the previous grid's vertices
   for (std::size_t li = 0; li < sizes.size(); ++li) {
@@ -184,9 +220,14 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     for (const auto& e : base_curves) pinned[e[0]] = pinned[e[1]] = 1;
     SurfaceRelaxer relaxer(g.mesh, surface, curve_edges, pinned);
     SurfaceRelaxOptions ro;
+    ro.threads = unsigned(options.threads);
     ro.iterations = li == 0 ? 40 : 15;
     ro.area_weighted = true;
     relaxer.relax(ro, cancel);
+    // Lloyd: pull vertices into what the coarse placement undersampled.
+    ro.area_weighted = false;
+    relaxer.lloyd(samples, sample_normals, sample_weights, 10, ro, cancel);
+    ro.area_weighted = true;
     {
       // Cover: points of the input farther from this grid than a quarter of
       // its mean edge (at least 0.5% of d_B) pull the nearest vertex onto them.
@@ -211,7 +252,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     ro.iterations = 10;
     relaxer.relax(ro, cancel);
     // Tangles left: re-place them in growing patches.
-    for (int rings : {1, 2, 4}) {
+    for (int rings : {1, 2, 4, 8}) {
       if (relaxer.untangle(rings, 30, cancel) == 0) break;
       ro.iterations = 5;
       relaxer.relax(ro, cancel);

@@ -131,3 +131,45 @@ TEST_CASE("untangle re-places a folded patch and keeps it on the surface", "[rel
   CHECK(mesh_quality(m).inverted == 0);
   for (const Vec3& p : m.positions) CHECK(p.z == Approx(0).margin(1e-12));
 }
+
+TEST_CASE("Lloyd iterations spread a squeezed grid over the surface", "[relax]") {
+  const PolyMesh surface = plane(20, 10.0);
+  const SurfaceProjector projector(surface, 0.0);
+  PolyMesh m = plane(8, 10.0);
+  for (Vec3& p : m.positions) {  // interior squeezed toward the corner (0, 0)
+    if (p.x > 0 && p.x < 10) p.x = 10 * std::pow(p.x / 10, 2.5);
+    if (p.y > 0 && p.y < 10) p.y = 10 * std::pow(p.y / 10, 2.5);
+  }
+  auto area_ratio = [&] {
+    double lo = 1e300, hi = 0;
+    for (std::size_t f = 0; f < m.num_faces(); ++f) {
+      const double a = norm(face_vector_area(m, f));
+      lo = std::min(lo, a);
+      hi = std::max(hi, a);
+    }
+    return hi / lo;
+  };
+  const double before = area_ratio();
+  std::vector<Vec3> samples, normals;
+  std::vector<double> weights;
+  for (int j = 0; j < 200; ++j)
+    for (int i = 0; i < 200; ++i) {
+      samples.push_back({(i + 0.5) / 20, (j + 0.5) / 20, 0});
+      normals.push_back({0, 0, 1});
+      weights.push_back(1);
+    }
+  std::vector<char> pinned(m.num_vertices(), 0);
+  pinned[0] = pinned[8] = pinned[72] = pinned[80] = 1;
+  SurfaceRelaxer relaxer(m, projector, boundary_edges(m), pinned);
+  SurfaceRelaxOptions o;
+  const SurfaceRelaxStats s = relaxer.lloyd(samples, normals, weights, 30, o);
+  CHECK(s.moves > 0);
+  // Boundary vertices are not Lloyd's to move (they slide in relax()), and
+  // Lloyd spreads slowly; the interior moves out of the squeezed corner.
+  const double start = 10 * std::pow(0.5, 2.5);
+  CHECK(area_ratio() < before);
+  CHECK(m.positions[40].x > start + 0.2);
+  CHECK(m.positions[40].y > start + 0.2);
+  CHECK(mesh_quality(m).inverted == 0);
+  for (const Vec3& p : m.positions) CHECK(p.z == Approx(0).margin(1e-12));
+}

@@ -76,6 +76,7 @@ struct SurfaceRelaxOptions {
   // centroids (evens out the density) instead of their neighbours' mean
   // (evens out the shapes).
   bool area_weighted = false;
+  unsigned threads = 0;  // for the Lloyd iterations' queries; 0 = all cores
 };
 
 struct SurfaceRelaxStats {
@@ -95,6 +96,17 @@ class SurfaceRelaxer {
                  const std::vector<char>& pinned);
 
   SurfaceRelaxStats relax(const SurfaceRelaxOptions& options,
+                          const std::atomic<bool>* cancel = nullptr);
+
+  // Lloyd iterations toward a centroidal Voronoi tessellation of the
+  // surface: every sample (a point of the surface with its normal and area)
+  // goes to its nearest vertex, and each free vertex moves (guarded, as in
+  // relax) toward the weighted centroid of its samples. Unlike the local
+  // smoothing, this pulls vertices into parts of the surface the mesh
+  // undersamples (protrusions a coarse placement squeezed).
+  SurfaceRelaxStats lloyd(const std::vector<Vec3>& samples, const std::vector<Vec3>& sample_normals,
+                          const std::vector<double>& weights, int iterations,
+                          const SurfaceRelaxOptions& options,
                           const std::atomic<bool>* cancel = nullptr);
 
   // The "ballooning" of section 3.5, exact: for each of `points` (on the
@@ -121,6 +133,9 @@ class SurfaceRelaxer {
   double quality(Index f, Index v, const Vec3& p, const Vec3& n) const;
   double ring_quality(Index v, const Vec3& p, const Vec3& n, double stop_below) const;
   bool acceptable(Index v, const Vec3& p, const Vec3& n, double min_quality) const;
+  // Moves v toward `target` (tangentially, then onto the surface or its
+  // curve), trying step, step/2, step/4; false when every try is refused.
+  bool try_move(Index v, const Vec3& target, double step, double min_quality);
 
   PolyMesh& mesh_;
   const SurfaceProjector& surface_;

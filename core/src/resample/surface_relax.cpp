@@ -5,6 +5,7 @@
 #include <numbers>
 
 #include "../edge_index.h"
+#include "../parallel.h"
 #include "qmap/progress.h"
 #include "qmap/quad_quality.h"
 
@@ -234,6 +235,41 @@ bool SurfaceRelaxer::acceptable(Index v, const Vec3& p, const Vec3& n, double mi
   return worst_after >= std::min(worst_before, min_quality) && folded_after <= folded_before;
 }
 
+bool SurfaceRelaxer::try_move(Index v, const Vec3& target, double step, double min_quality) {
+  const Vec3 p = mesh_.positions[v];
+  Vec3 d = target - p;
+  if (role_[v] == kFree) d = d - normal_[v] * dot(d, normal_[v]);
+  const double len = norm(d);
+  if (!(len > 0)) return false;
+  for (int attempt = 0; attempt < 3; ++attempt, step *= 0.5) {
+    const Vec3 want = p + d * step;
+    Vec3 cand, cand_normal;
+    Index cand_segment = segment_[v], cand_host = host_[v];
+    if (role_[v] == kCurve) {
+      cand = surface_.on_curve(want, cand_segment);
+      const SurfaceProjector::Hit h = surface_.on_surface(cand);
+      if (!h.found()) continue;
+      cand_normal = h.normal;
+      cand_host = h.triangle;
+    } else {
+      const SurfaceProjector::Hit h = surface_.near(want, host_[v], 2 * len * step);
+      // The closest point may be on another sheet of the surface (thin
+      // parts): refuse a move that lands facing the other way.
+      if (!h.found() || dot(h.normal, normal_[v]) <= 0) continue;
+      cand = h.point;
+      cand_normal = h.normal;
+      cand_host = h.triangle;
+    }
+    if (!acceptable(v, cand, cand_normal, min_quality)) continue;
+    mesh_.positions[v] = cand;
+    normal_[v] = cand_normal;
+    segment_[v] = cand_segment;
+    host_[v] = cand_host;
+    return true;
+  }
+  return false;
+}
+
 SurfaceRelaxStats SurfaceRelaxer::relax(const SurfaceRelaxOptions& options,
                                         const std::atomic<bool>* cancel) {
   SurfaceRelaxStats stats;
@@ -268,41 +304,59 @@ SurfaceRelaxStats SurfaceRelaxer::relax(const SurfaceRelaxOptions& options,
         for (Index w : ring) target = target + mesh_.positions[w];
         target = target * (1.0 / double(ring.size()));
       }
-      const Vec3 p = mesh_.positions[v];
-      Vec3 d = target - p;
-      if (role_[v] == kFree) d = d - normal_[v] * dot(d, normal_[v]);
-      const double len = norm(d);
-      if (!(len > 0)) continue;
+      if (try_move(v, target, options.step, options.min_quality))
+        ++stats.moves;
+      else
+        ++stats.rejected;
+    }
+  }
+  return stats;
+}
 
-      bool moved = false;
-      double step = options.step;
-      for (int attempt = 0; attempt < 3 && !moved; ++attempt, step *= 0.5) {
-        const Vec3 want = p + d * step;
-        Vec3 cand, cand_normal;
-        Index cand_segment = segment_[v], cand_host = host_[v];
-        if (role_[v] == kCurve) {
-          cand = surface_.on_curve(want, cand_segment);
-          const SurfaceProjector::Hit h = surface_.on_surface(cand);
-          if (!h.found()) continue;
-          cand_normal = h.normal;
-          cand_host = h.triangle;
-        } else {
-          const SurfaceProjector::Hit h = surface_.near(want, host_[v], 2 * len * step);
-          // The closest point may be on another sheet of the surface (thin
-          // parts): refuse a move that lands facing the other way or far.
-          if (!h.found() || dot(h.normal, normal_[v]) <= 0) continue;
-          cand = h.point;
-          cand_normal = h.normal;
-          cand_host = h.triangle;
-        }
-        if (!acceptable(v, cand, cand_normal, options.min_quality)) continue;
-        mesh_.positions[v] = cand;
-        normal_[v] = cand_normal;
-        segment_[v] = cand_segment;
-        host_[v] = cand_host;
-        moved = true;
+SurfaceRelaxStats SurfaceRelaxer::lloyd(const std::vector<Vec3>& samples,
+                                        const std::vector<Vec3>& sample_normals,
+                                        const std::vector<double>& weights, int iterations,
+                                        const SurfaceRelaxOptions& options,
+                                        const std::atomic<bool>* cancel) {
+  SurfaceRelaxStats stats;
+  const std::size_t nv = mesh_.num_vertices();
+  std::vector<std::array<Index, 3>> points(nv);
+  for (std::size_t v = 0; v < nv; ++v) points[v] = {Index(v), Index(v), Index(v)};
+  std::vector<Vec3> sum(nv);
+  std::vector<double> wsum(nv);
+  for (int it = 0; it < iterations; ++it) {
+    check_cancel(cancel);
+    // Each sample goes to its nearest vertex facing the same way (a sample
+    // on the far side of a thin part is left out).
+    const TriangleBvh bvh(mesh_.positions, points);
+    std::fill(sum.begin(), sum.end(), Vec3{});
+    std::fill(wsum.begin(), wsum.end(), 0.0);
+    // About 20 samples per vertex are enough for its centroid: a coarse
+    // mesh takes every stride-th sample.
+    const std::size_t stride =
+        std::max<std::size_t>(1, samples.size() / (20 * std::max<std::size_t>(nv, 1)));
+    const std::size_t count = (samples.size() + stride - 1) / stride;
+    std::vector<Index> owner(count, kInvalidIndex);
+    detail::parallel_chunks(count, 4096, options.threads, [&](std::size_t b, std::size_t e) {
+      check_cancel(cancel);
+      for (std::size_t k = b; k < e; ++k) {
+        const std::size_t i = k * stride;
+        const ClosestHit h = bvh.closest_point(samples[i]);
+        if (!h.found()) continue;
+        const Index v = bvh.triangle(h.triangle)[0];
+        if (dot(normal_[v], sample_normals[i]) > 0) owner[k] = v;
       }
-      if (moved)
+    });
+    for (std::size_t k = 0; k < count; ++k) {
+      const Index v = owner[k];
+      if (v == kInvalidIndex) continue;
+      sum[v] = sum[v] + samples[k * stride] * weights[k * stride];
+      wsum[v] += weights[k * stride];
+    }
+    for (std::size_t vi = 0; vi < nv; ++vi) {
+      const Index v = Index(vi);
+      if (role_[v] != kFree || !(wsum[v] > 0)) continue;
+      if (try_move(v, sum[v] * (1.0 / wsum[v]), options.step, options.min_quality))
         ++stats.moves;
       else
         ++stats.rejected;
