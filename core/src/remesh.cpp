@@ -217,7 +217,25 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
         if (g.base_edge_on_boundary[e]) base_curves.push_back(g.base_edges[e]);
     std::vector<char> pinned(g.mesh.num_vertices(), 0);
     const std::vector<std::array<Index, 2>> curve_edges = grid_edges_along(g, base_curves);
-    for (const auto& e : base_curves) pinned[e[0]] = pinned[e[1]] = 1;
+    // Base vertices where curves meet or turn stay; the others slide along
+    // their curve like any grid vertex on it.
+    {
+      std::vector<std::vector<Index>> curve_nbr(r.base.num_vertices());
+      for (const auto& e : base_curves) {
+        curve_nbr[e[0]].push_back(e[1]);
+        curve_nbr[e[1]].push_back(e[0]);
+      }
+      for (std::size_t v = 0; v < curve_nbr.size(); ++v) {
+        if (curve_nbr[v].empty()) continue;
+        bool pin = curve_nbr[v].size() != 2;
+        if (!pin) {
+          const Vec3 a = normalized(r.base.positions[curve_nbr[v][0]] - r.base.positions[v]);
+          const Vec3 b = normalized(r.base.positions[curve_nbr[v][1]] - r.base.positions[v]);
+          pin = dot(a, b) > -0.866;  // turns by more than 30 degrees
+        }
+        pinned[v] = pin;
+      }
+    }
     SurfaceRelaxer relaxer(g.mesh, surface, curve_edges, pinned);
     SurfaceRelaxOptions ro;
     ro.threads = unsigned(options.threads);
