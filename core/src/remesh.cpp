@@ -11,10 +11,12 @@
 #include "qmap/base_charts.h"
 #include "qmap/base_grid.h"
 #include "qmap/errors.h"
+#include "qmap/map_untangle.h"
 #include "qmap/quad_quality.h"
 #include "qmap/quad_split.h"
 #include "qmap/raycast/embree_scene.h"
 #include "qmap/surface_relax.h"
+#include "qmap/topology.h"
 #include "qmap/uv_atlas.h"
 
 namespace qmap {
@@ -136,6 +138,16 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     node_base[i] = {l.face, std::clamp(uv.u, 0.0, 1.0), std::clamp(uv.v, 0.0, 1.0)};
   }
   const BaseCharts base_charts(r.base);
+  // Straight triangles between tracked images fold where the map squeezes
+  // M hard; relax those nodes in the base charts (M's boundary stays).
+  {
+    std::vector<char> fixed(node_base.size(), 0);
+    const VertexValences val = vertex_valences(quads);
+    for (std::size_t v = 0; v < nv; ++v) fixed[v] = val.on_boundary[v];
+    const MapUntangleStats ms = untangle_map(base_charts, tris, node_base, fixed, 300, cancel);
+    r.map_flips_before = ms.before.flipped;
+    r.map_flips_after = ms.after.flipped;
+  }
   const BaseLocator locator(r.base, base_charts, std::move(node_pos), node_base, tris);
   const SurfaceProjector surface(original, options.feature_angle);
   const BoundingBox box = bounding_box(original);

@@ -243,6 +243,8 @@ json remesh_metrics_json(const RemeshResult& r, const RemeshOptions& options) {
   j["uv"] = {{"charts", r.uv.charts},
              {"flipped_faces", r.uv.flipped_faces},
              {"overlapping_faces", r.uv.overlapping_faces}};
+  j["map"] = {{"folded_triangles_before_relaxation", r.map_flips_before},
+              {"folded_triangles", r.map_flips_after}};
   j["options"] = remesh_options_json(options);
   j["input"] = topology_json(r.input_topology);
   j["repairs"] = repairs_json(r.repairs);

@@ -6,6 +6,7 @@
 #include "qmap/base_grid.h"
 #include "qmap/errors.h"
 #include "qmap/keyframe_map.h"
+#include "qmap/map_untangle.h"
 #include "qmap/topology.h"
 #include "qmap/uv_atlas.h"
 
@@ -259,5 +260,38 @@ TEST_CASE("backward projection locates base points in the image of M", "[backpro
         const BaseLocator::Hit h = locator.locate(p);
         CHECK(h.inside);
         CHECK(norm(h.position - base_position(base, p)) < 1e-9);
+      }
+}
+
+TEST_CASE("untangle_map removes the folds of a map in the base charts", "[map_untangle]") {
+  const PolyMesh base = test::grid(2);
+  const BaseCharts charts(base);
+  // A 5 x 5 lattice of nodes over base quad 0, two triangles per cell.
+  std::vector<BasePoint> nodes;
+  std::vector<char> fixed;
+  for (int j = 0; j <= 4; ++j)
+    for (int i = 0; i <= 4; ++i) {
+      nodes.push_back({0, i / 4.0, j / 4.0});
+      fixed.push_back(i == 0 || j == 0 || i == 4 || j == 4);
+    }
+  std::vector<std::array<Index, 3>> tris;
+  auto id = [](int i, int j) { return Index(j * 5 + i); };
+  for (int j = 0; j < 4; ++j)
+    for (int i = 0; i < 4; ++i) {
+      tris.push_back({id(i, j), id(i + 1, j), id(i + 1, j + 1)});
+      tris.push_back({id(i, j), id(i + 1, j + 1), id(i, j + 1)});
+    }
+  REQUIRE(count_map_flips(charts, tris, nodes).flipped == 0);
+  nodes[id(2, 2)] = {0, 0.9, 0.85};  // past its neighbours: a fold
+  REQUIRE(count_map_flips(charts, tris, nodes).flipped > 0);
+  const MapUntangleStats s = untangle_map(charts, tris, nodes, fixed);
+  CHECK(s.before.flipped > 0);
+  CHECK(s.after.flipped == 0);
+  CHECK(count_map_flips(charts, tris, nodes).flipped == 0);
+  for (int j = 0; j <= 4; ++j)  // the fixed outline did not move
+    for (int i = 0; i <= 4; ++i)
+      if (fixed[id(i, j)]) {
+        CHECK(nodes[id(i, j)].u == Approx(i / 4.0));
+        CHECK(nodes[id(i, j)].v == Approx(j / 4.0));
       }
 }

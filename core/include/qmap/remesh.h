@@ -72,6 +72,9 @@ struct RemeshResult {
   UvReport uv;
   StageTimes seconds;
   std::string simplify_stop_reason;
+  // Sub-triangles of M whose image on the base domain is folded, before and
+  // after the map's relaxation (map_untangle.h).
+  std::size_t map_flips_before = 0, map_flips_after = 0;
   // True when the remesh misses a guarantee of the method (see warnings):
   // some quads are inverted (scaled Jacobian <= 0) because the relaxation
   // could not untangle them.

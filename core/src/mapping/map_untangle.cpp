@@ -1,0 +1,161 @@
+#include "qmap/map_untangle.h"
+
+#include <algorithm>
+#include <optional>
+
+#include "qmap/progress.h"
+
+namespace qmap {
+
+namespace {
+
+double signed_area2(const Vec2& a, const Vec2& b, const Vec2& c) {
+  return (b.u - a.u) * (c.v - a.v) - (b.v - a.v) * (c.u - a.u);
+}
+
+// Signed area of triangle t in the chart of quad `a`, node `moved` at `at`
+// (a's frame); nullopt when a node is not in a chart next to a.
+std::optional<double> area_in(const BaseCharts& charts, const std::array<Index, 3>& t,
+                              const std::vector<BasePoint>& nb, Index a, Index moved,
+                              const Vec2& at) {
+  Vec2 p[3];
+  for (int k = 0; k < 3; ++k) {
+    if (t[k] == moved) {
+      p[k] = at;
+      continue;
+    }
+    const std::optional<Vec2> c = charts.to_chart(a, nb[t[k]]);
+    if (!c) return std::nullopt;
+    p[k] = *c;
+  }
+  return signed_area2(p[0], p[1], p[2]);
+}
+
+}  // namespace
+
+MapFlips count_map_flips(const BaseCharts& charts, const std::vector<std::array<Index, 3>>& tris,
+                         const std::vector<BasePoint>& node_base) {
+  MapFlips f;
+  for (const auto& t : tris) {
+    const Index a = node_base[t[0]].quad;
+    if (a == kInvalidIndex) {
+      ++f.unchecked;
+      continue;
+    }
+    const std::optional<double> s = area_in(charts, t, node_base, a, kInvalidIndex, Vec2{0, 0});
+    if (!s)
+      ++f.unchecked;
+    else
+      f.flipped += *s < 0;
+  }
+  return f;
+}
+
+MapUntangleStats untangle_map(const BaseCharts& charts,
+                              const std::vector<std::array<Index, 3>>& tris,
+                              std::vector<BasePoint>& node_base, const std::vector<char>& fixed,
+                              int max_sweeps, const std::atomic<bool>* cancel) {
+  MapUntangleStats st;
+  st.before = count_map_flips(charts, tris, node_base);
+  st.after = st.before;
+  if (st.before.flipped == 0) return st;
+  const std::size_t n = node_base.size();
+  // Node -> triangles (CSR) and node -> neighbours.
+  std::vector<Index> start(n + 1, 0), items;
+  for (const auto& t : tris)
+    for (Index v : t) ++start[v + 1];
+  for (std::size_t v = 0; v < n; ++v) start[v + 1] += start[v];
+  items.resize(start.back());
+  {
+    std::vector<Index> fill(start.begin(), start.end() - 1);
+    for (std::size_t i = 0; i < tris.size(); ++i)
+      for (Index v : tris[i]) items[fill[v]++] = Index(i);
+  }
+  auto fan_state = [&](Index v, Index a, const Vec2& at, double& worst) -> std::optional<int> {
+    int flipped = 0;
+    worst = 1e300;
+    for (Index k = start[v]; k < start[v + 1]; ++k) {
+      const std::optional<double> s = area_in(charts, tris[items[k]], node_base, a, v, at);
+      if (!s) return std::nullopt;
+      flipped += *s < 0;
+      worst = std::min(worst, *s);
+    }
+    return flipped;
+  };
+
+  std::size_t best_flipped = st.before.flipped;
+  int stalled = 0;
+  std::vector<char> near(n, 0);
+  for (int sweep = 0; sweep < max_sweeps; ++sweep) {
+    check_cancel(cancel);
+    // Nodes of flipped triangles, and after a few sweeps without progress
+    // their neighbours too (a fold may need its surroundings to give way).
+    std::fill(near.begin(), near.end(), 0);
+    for (const auto& t : tris) {
+      const Index a = node_base[t[0]].quad;
+      if (a == kInvalidIndex) continue;
+      const std::optional<double> s = area_in(charts, t, node_base, a, kInvalidIndex, Vec2{0, 0});
+      if (s && *s < 0)
+        for (Index v : t) near[v] = 1;
+    }
+    for (int ring = 0; ring < stalled / 2; ++ring) {
+      std::vector<char> grown = near;
+      for (std::size_t v = 0; v < n; ++v)
+        if (near[v])
+          for (Index k = start[v]; k < start[v + 1]; ++k)
+            for (Index w : tris[items[k]]) grown[w] = 1;
+      near.swap(grown);
+    }
+    for (std::size_t vi = 0; vi < n; ++vi) {
+      if (!near[vi] || (!fixed.empty() && fixed[vi])) continue;
+      const Index v = Index(vi);
+      const Index a = node_base[v].quad;
+      if (a == kInvalidIndex) continue;
+      // The mean of the neighbours in v's chart.
+      Vec2 target{0, 0};
+      std::size_t count = 0;
+      bool ok = true;
+      for (Index k = start[v]; k < start[v + 1] && ok; ++k)
+        for (Index w : tris[items[k]]) {
+          if (w == v) continue;
+          const std::optional<Vec2> c = charts.to_chart(a, node_base[w]);
+          if (!c) {
+            ok = false;
+            break;
+          }
+          target.u += c->u;
+          target.v += c->v;
+          ++count;
+        }
+      if (!ok || count == 0) continue;
+      target = {target.u / double(count), target.v / double(count)};
+      const Vec2 here{node_base[v].u, node_base[v].v};
+      double worst_before = 0;
+      const std::optional<int> before = fan_state(v, a, here, worst_before);
+      if (!before) continue;
+      for (double step : {1.0, 0.5, 0.25}) {
+        const Vec2 at{here.u + step * (target.u - here.u), here.v + step * (target.v - here.v)};
+        double worst_after = 0;
+        const std::optional<int> after = fan_state(v, a, at, worst_after);
+        if (!after) continue;
+        if (*after < *before || (*after == *before && worst_after > worst_before)) {
+          node_base[v] = charts.from_chart(a, at);
+          ++st.moves;
+          break;
+        }
+      }
+    }
+    st.sweeps = sweep + 1;
+    st.after = count_map_flips(charts, tris, node_base);
+    if (st.after.flipped == 0) break;
+    if (st.after.flipped < best_flipped) {
+      best_flipped = st.after.flipped;
+      stalled = 0;
+    } else if (++stalled >= 16) {
+      break;
+    }
+  }
+  return st;
+}
+
+}  // namespace qmap
