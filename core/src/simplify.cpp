@@ -456,7 +456,7 @@ class Simplifier {
       log->touched = touched_;
     }
     if (opt_.track_points)
-      for (Index v : p.moved) group_old_.emplace(v, pos_[v]);
+      for (Index v : p.moved) remember_old_position(v);
     for (Index q : p.removed) remove_quad(q);
     for (std::size_t i = 0; i < p.moved.size(); ++i) {
       pos_[p.moved[i]] = p.moved_pos[i];
@@ -472,7 +472,7 @@ class Simplifier {
 
   // Restores the state before apply(p, &log) (quads come back under new ids).
   void revert(const Applied& log) {
-    for (Index v : log.moved) group_old_.erase(v);
+    for (Index v : log.moved) forget_old_position(v);
     for (Index q : log.added_ids) remove_quad(q);
     for (std::size_t i = 0; i < log.moved.size(); ++i) {
       pos_[log.moved[i]] = log.old_pos[i];
@@ -991,36 +991,75 @@ class Simplifier {
     int k;
     double w0, w1;
   };
+  // A point as its host quad's list keeps it. The location lives in the list
+  // rather than in a table indexed by point: a transfer then reads and writes
+  // the points of a region contiguously instead of scattered over the table.
+  struct Hosted {
+    Index id;
+    int k;
+    double w0, w1;
+  };
 
  public:
-  const std::vector<Tracked>& tracked() const { return tp_; }
+  // Where every tracked point is now (kInvalidIndex quad: not tracked).
+  std::vector<Tracked> tracked() const {
+    std::vector<Tracked> out = tp_lost_;
+    for (std::size_t q = 0; q < tp_host_.size(); ++q)
+      for (const Hosted& h : tp_host_[q]) out[h.id] = {Index(q), h.k, h.w0, h.w1};
+    return out;
+  }
   std::size_t tracked_transfers() const { return track_transfers_; }
   std::size_t tracked_fallbacks() const { return track_fallbacks_; }
 
  private:
   void init_tracking(const PolyMesh& m) {
     surface_vertices_ = m.num_vertices();
-    tp_.assign(m.num_vertices() + m.num_faces(), Tracked{kInvalidIndex, 0, 0, 0});
+    tp_lost_.assign(m.num_vertices() + m.num_faces(), Tracked{kInvalidIndex, 0, 0, 0});
     tp_host_.assign(quads_.size(), {});
     for (std::size_t v = 0; v < m.num_vertices(); ++v) {
       if (vq_[v].empty()) continue;
       const Index q = vq_[v].front();
       int k = 0;
       while (quads_[q][k] != v) ++k;
-      tp_[v] = {q, k, 1, 0};
-      tp_host_[q].push_back(Index(v));
+      tp_host_[q].push_back({Index(v), k, 1, 0});
     }
-    for (std::size_t f = 0; f < m.num_faces(); ++f) {
-      tp_[m.num_vertices() + f] = {Index(f), 0, 0, 0};
-      tp_host_[f].push_back(Index(m.num_vertices() + f));
+    for (std::size_t f = 0; f < m.num_faces(); ++f)
+      tp_host_[f].push_back({Index(m.num_vertices() + f), 0, 0, 0});
+  }
+
+  // The position a vertex had before the current group of operations, kept
+  // on its first move only. A slot per vertex instead of a hash map: the
+  // lookups run for every corner of every quad a group touches.
+  void remember_old_position(Index v) {
+    if (group_old_slot_.size() < pos_.size()) group_old_slot_.resize(pos_.size(), -1);
+    if (group_old_slot_[v] >= 0) return;
+    group_old_slot_[v] = std::int32_t(group_old_.size());
+    group_old_.push_back({v, pos_[v]});
+  }
+  void forget_old_position(Index v) {
+    if (v >= group_old_slot_.size() || group_old_slot_[v] < 0) return;
+    const std::int32_t s = group_old_slot_[v];
+    group_old_slot_[v] = -1;
+    if (std::size_t(s) + 1 != group_old_.size()) {
+      group_old_[s] = group_old_.back();
+      group_old_slot_[group_old_[s].first] = s;
     }
+    group_old_.pop_back();
   }
 
   void track_group(const std::vector<Index>& removed, const std::vector<Index>& added) {
-    std::vector<Index> before, after;
+    std::vector<Index>& before = track_before_;
+    std::vector<Index>& after = track_after_;
+    std::vector<Index>& added_sorted = track_added_;
+    before.clear();
+    after.clear();
+    added_sorted.assign(added.begin(), added.end());
+    std::sort(added_sorted.begin(), added_sorted.end());
+    const auto was_added = [&](Index q) {
+      return std::binary_search(added_sorted.begin(), added_sorted.end(), q);
+    };
     for (Index q : removed)
-      if (!qalive_[q] && std::find(added.begin(), added.end(), q) == added.end())
-        before.push_back(q);
+      if (!qalive_[q] && !was_added(q)) before.push_back(q);
     for (Index q : added)
       if (qalive_[q]) after.push_back(q);
     // Quads that stayed but have a corner that moved (a polychord's
@@ -1029,27 +1068,28 @@ class Simplifier {
       (void)unused;
       if (!valive_[v]) continue;
       for (Index q : vq_[v])
-        if (std::find(added.begin(), added.end(), q) == added.end()) {
+        if (!was_added(q)) {
           before.push_back(q);
           after.push_back(q);
         }
     }
-    std::sort(before.begin(), before.end());
-    before.erase(std::unique(before.begin(), before.end()), before.end());
-    std::sort(after.begin(), after.end());
-    after.erase(std::unique(after.begin(), after.end()), after.end());
     const auto old_pos = [&](Index v) {
-      const auto it = group_old_.find(v);
-      return it != group_old_.end() ? it->second : pos_[v];
+      const std::int32_t s = v < group_old_slot_.size() ? group_old_slot_[v] : -1;
+      return s >= 0 ? group_old_[s].second : pos_[v];
     };
-    transfer_points(before, old_pos, after);
+    transfer_points(old_pos);
+    for (const auto& [v, unused] : group_old_) {
+      (void)unused;
+      group_old_slot_[v] = -1;
+    }
     group_old_.clear();
   }
 
   void track_move(Index v, const Vec3& old_p) {
-    const std::vector<Index> fan = vq_[v];
+    track_before_.assign(vq_[v].begin(), vq_[v].end());
+    track_after_.assign(vq_[v].begin(), vq_[v].end());
     const auto old_pos = [&](Index w) { return w == v ? old_p : pos_[w]; };
-    transfer_points(fan, old_pos, fan);
+    transfer_points(old_pos);
   }
 
   // Both sides over the unit disk: the rim (the same vertices on both sides)
@@ -1171,32 +1211,41 @@ class Simplifier {
     return embed(before, true, s2) && embed(after, false, t2);
   }
 
+  // Moves the points hosted by the quads in track_before_ (old positions
+  // from `old_pos`) onto the quads in track_after_ (current positions). Both
+  // lists are sorted here; the buffers are members so that the millions of
+  // small transfers allocate nothing.
   template <class OldPos>
-  void transfer_points(const std::vector<Index>& before_in, const OldPos& old_pos,
-                       const std::vector<Index>& after_in) {
+  void transfer_points(const OldPos& old_pos) {
     if (tp_host_.size() < quads_.size()) tp_host_.resize(quads_.size());
-    // Sorted copies: the flattened quads are looked up by binary search.
-    std::vector<Index> before = before_in, after = after_in;
+    // Sorted: the flattened quads are looked up by binary search.
+    std::vector<Index>& before = track_before_;
+    std::vector<Index>& after = track_after_;
     std::sort(before.begin(), before.end());
     before.erase(std::unique(before.begin(), before.end()), before.end());
     std::sort(after.begin(), after.end());
     after.erase(std::unique(after.begin(), after.end()), after.end());
-    std::vector<Index> pts;
-    for (Index q : before) pts.insert(pts.end(), tp_host_[q].begin(), tp_host_[q].end());
-    for (Index q : before) tp_host_[q].clear();
-    if (pts.empty() || after.empty()) {
-      if (!after.empty())
-        for (Index i : pts) {
-          tp_[i] = {after.front(), 0, 0, 0};
-          tp_host_[after.front()].push_back(i);
-        }
-      return;
-    }
-    ++track_transfers_;
     auto slot = [](const std::vector<Index>& list, Index q) -> std::ptrdiff_t {
       const auto it = std::lower_bound(list.begin(), list.end(), q);
       return it != list.end() && *it == q ? it - list.begin() : -1;
     };
+    // The points, each with the slot of its quad in `before`.
+    std::vector<std::pair<std::uint32_t, Hosted>>& pts = track_points_;
+    pts.clear();
+    for (std::size_t j = 0; j < before.size(); ++j) {
+      for (const Hosted& h : tp_host_[before[j]]) pts.push_back({std::uint32_t(j), h});
+      tp_host_[before[j]].clear();
+    }
+    if (pts.empty() || after.empty()) {
+      // No quad to go to: the points stay where they were, out of the lists.
+      for (const auto& [j, h] : pts) tp_lost_[h.id] = {before[j], h.k, h.w0, h.w1};
+      return;
+    }
+    ++track_transfers_;
+    // Each old quad's slot in `after` (a quad on both sides), or -1.
+    std::vector<std::ptrdiff_t>& same_slot = track_same_;
+    same_slot.resize(before.size());
+    for (std::size_t j = 0; j < before.size(); ++j) same_slot[j] = slot(after, before[j]);
     // Sub-triangle corners (3D) of both sides.
     auto corners = [&](Index q, bool old_side, Vec3 c[5]) {
       for (int i = 0; i < 4; ++i) c[i] = old_side ? old_pos(quads_[q][i]) : pos_[quads_[q][i]];
@@ -1222,7 +1271,10 @@ class Simplifier {
       return (b.u - a.u) * (c.v - a.v) - (b.v - a.v) * (c.u - a.u);
     };
     // Flattened sub-triangle corners, aligned with `before` and `after`.
-    std::vector<std::array<Vec2, 5>> s2(before.size()), t2(after.size());
+    std::vector<std::array<Vec2, 5>>& s2 = track_s2_;
+    std::vector<std::array<Vec2, 5>>& t2 = track_t2_;
+    s2.resize(before.size());
+    t2.resize(after.size());
     bool valid = false;
     for (const Vec3& candidate : {n_before, n_after, n_before + n_after}) {
       const Vec3 normal = normalized(candidate);
@@ -1251,14 +1303,27 @@ class Simplifier {
         for (std::size_t j = 0; j < after.size(); ++j) t2[j] = mt.at(after[j]);
       }
     }
-    if (!valid) ++track_fallbacks_;
-    for (Index i : pts) {
-      Tracked& t = tp_[i];
+    if (!valid) {
+      ++track_fallbacks_;
+      // The closest-point fallback maps whole regions (a closed polychord's
+      // ring holds tens of thousands of points): the new side's sub-triangle
+      // corners are computed once, with a bounding sphere per quad.
+      track_corners_.resize(after.size());
+      track_spheres_.resize(after.size());
+      for (std::size_t j = 0; j < after.size(); ++j) {
+        corners(after[j], false, track_corners_[j].data());
+        double r = 0;
+        for (int i = 0; i < 4; ++i)
+          r = std::max(r, norm(track_corners_[j][i] - track_corners_[j][4]));
+        track_spheres_[j] = r;
+      }
+    }
+    for (const auto& [slot_before, t] : pts) {
       const double wc = 1 - t.w0 - t.w1;
       Tracked best{after.front(), 0, 1, 0};
       double score = -HUGE_VAL;
       if (valid) {
-        const auto& f = s2[std::size_t(slot(before, t.quad))];
+        const auto& f = s2[slot_before];
         const Vec2 a = f[t.k], b = f[(t.k + 1) % 4], c = f[4];
         const Vec2 x{t.w0 * a.u + t.w1 * b.u + wc * c.u, t.w0 * a.v + t.w1 * b.v + wc * c.v};
         auto test = [&](std::size_t j, int k) {
@@ -1277,7 +1342,7 @@ class Simplifier {
         // Most points stay in their quad (a smoothing move, a polychord's
         // survivors): try its sub-triangles first, and search every quad
         // of the new side only when the point is in none of them.
-        const std::ptrdiff_t same = slot(after, t.quad);
+        const std::ptrdiff_t same = same_slot[slot_before];
         if (same >= 0)
           for (int dk = 0; dk < 4 && score < 0; ++dk) test(std::size_t(same), (t.k + dk) % 4);
         if (score < 0)
@@ -1285,35 +1350,66 @@ class Simplifier {
             for (int k = 0; k < 4; ++k) test(j, k);
       } else {
         Vec3 c[5];
-        corners(t.quad, true, c);
+        corners(before[slot_before], true, c);
         const Vec3 x = c[t.k] * t.w0 + c[(t.k + 1) % 4] * t.w1 + c[4] * wc;
-        for (Index q : after) {
-          Vec3 d[5];
-          corners(q, false, d);
+        // The answer is the first sub-triangle, in `after` order, at the least
+        // distance. A quad whose sphere lies farther than some sub-triangle
+        // already measured cannot hold it, so it is skipped; the quad with
+        // the nearest centre is measured first to make that bound tight.
+        std::size_t nearest = 0;
+        double nearest_d2 = HUGE_VAL;
+        for (std::size_t j = 0; j < after.size(); ++j) {
+          const double d2 = sqr_norm(x - track_corners_[j][4]);
+          if (d2 < nearest_d2) {
+            nearest_d2 = d2;
+            nearest = j;
+          }
+        }
+        double bound = HUGE_VAL;
+        {
+          const auto& d = track_corners_[nearest];
+          for (int k = 0; k < 4; ++k)
+            bound = std::min(bound,
+                             closest_point_on_triangle(x, d[k], d[(k + 1) % 4], d[4]).sq_distance);
+        }
+        bound = std::sqrt(bound) * (1 + 1e-9) + 1e-12 * diag_;
+        for (std::size_t j = 0; j < after.size(); ++j) {
+          const auto& d = track_corners_[j];
+          if (norm(x - d[4]) - track_spheres_[j] > bound) continue;
           for (int k = 0; k < 4; ++k) {
             const TrianglePoint h = closest_point_on_triangle(x, d[k], d[(k + 1) % 4], d[4]);
             if (-h.sq_distance > score) {
               score = -h.sq_distance;
-              best = {q, k, h.barycentric[0], h.barycentric[1]};
+              best = {after[j], k, h.barycentric[0], h.barycentric[1]};
             }
           }
         }
       }
-      t = best;
-      tp_host_[best.quad].push_back(i);
+      tp_host_[best.quad].push_back({t.id, best.k, best.w0, best.w1});
     }
   }
 
   // Largest distance from a vertex of M to its tracked point, over d_B.
   double tracked_deviation() const {
     double worst = 0;
-    for (std::size_t v = 0; v < tp_.size() && v < surface_vertices_; ++v) {
-      const Tracked& t = tp_[v];
-      if (t.quad == kInvalidIndex) continue;
-      const Quad& Q = quads_[t.quad];
+    const auto deviation = [&](const Quad& Q, int k, double w0, double w1, Index v) {
       const Vec3 c = (pos_[Q[0]] + pos_[Q[1]] + pos_[Q[2]] + pos_[Q[3]]) * 0.25;
-      const Vec3 x = pos_[Q[t.k]] * t.w0 + pos_[Q[(t.k + 1) % 4]] * t.w1 + c * (1 - t.w0 - t.w1);
+      const Vec3 x = pos_[Q[k]] * w0 + pos_[Q[(k + 1) % 4]] * w1 + c * (1 - w0 - w1);
       worst = std::max(worst, sqr_norm(x - surface_.positions()[v]));
+    };
+    for (std::size_t q = 0; q < tp_host_.size(); ++q) {
+      if (!qalive_[q] || tp_host_[q].empty()) continue;
+      const Quad& Q = quads_[q];
+      const Vec3 c = (pos_[Q[0]] + pos_[Q[1]] + pos_[Q[2]] + pos_[Q[3]]) * 0.25;
+      for (const Hosted& h : tp_host_[q]) {
+        if (h.id >= surface_vertices_) continue;
+        const Vec3 x = pos_[Q[h.k]] * h.w0 + pos_[Q[(h.k + 1) % 4]] * h.w1 + c * (1 - h.w0 - h.w1);
+        worst = std::max(worst, sqr_norm(x - surface_.positions()[h.id]));
+      }
+    }
+    for (std::size_t v = 0; v < surface_vertices_; ++v) {
+      const Tracked& t = tp_lost_[v];
+      if (t.quad != kInvalidIndex) deviation(quads_[t.quad], t.k, t.w0, t.w1, Index(v));
     }
     return std::sqrt(worst) / diag_;
   }
@@ -1325,9 +1421,16 @@ class Simplifier {
   bool stopped_by_distance_ = false;
   double tracked_distance_ = 0;
   std::size_t surface_vertices_ = 0;
-  std::vector<Tracked> tp_;
-  std::vector<std::vector<Index>> tp_host_;
-  std::unordered_map<Index, Vec3> group_old_;
+  std::vector<Tracked> tp_lost_;  // points no quad took (normally none)
+  std::vector<std::vector<Hosted>> tp_host_;
+  std::vector<std::ptrdiff_t> track_same_;
+  std::vector<std::pair<Index, Vec3>> group_old_;  // (vertex, position before the group)
+  std::vector<std::int32_t> group_old_slot_;       // vertex -> its entry, or -1
+  std::vector<Index> track_before_, track_after_, track_added_;
+  std::vector<std::pair<std::uint32_t, Hosted>> track_points_;
+  std::vector<std::array<Vec2, 5>> track_s2_, track_t2_;
+  std::vector<std::array<Vec3, 5>> track_corners_;
+  std::vector<double> track_spheres_;
   std::size_t track_transfers_ = 0, track_fallbacks_ = 0;
 
   // --- Keyframes (section 3.2) -------------------------------------------
