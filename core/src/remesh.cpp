@@ -152,7 +152,6 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   const SurfaceProjector surface(original, options.feature_angle);
   const BoundingBox box = bounding_box(original);
   const double diagonal = norm(box.max - box.min);
-  std::vector<std::array<Index, 2>> base_curves = s.base_feature_edges;
   // Samples of the input for the Lloyd iterations: triangle centroids,
   // normals and areas.
   std::vector<Vec3> samples, sample_normals;
@@ -189,6 +188,32 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
         }
     }
   }
+  // Curves of the base domain (its boundary and feature edges); base
+  // vertices where curves meet or turn stay where the simplifier left them
+  // (on the input, exactly at those corners), the others slide along their
+  // curve like any grid vertex on it.
+  std::vector<std::array<Index, 2>> base_curves = s.base_feature_edges;
+  std::vector<char> base_pinned(r.base.num_vertices(), 0);
+  {
+    const BaseGrid edges = refine_base_domain(r.base, 1);
+    for (std::size_t e = 0; e < edges.base_edges.size(); ++e)
+      if (edges.base_edge_on_boundary[e]) base_curves.push_back(edges.base_edges[e]);
+    std::vector<std::vector<Index>> curve_nbr(r.base.num_vertices());
+    for (const auto& e : base_curves) {
+      curve_nbr[e[0]].push_back(e[1]);
+      curve_nbr[e[1]].push_back(e[0]);
+    }
+    for (std::size_t v = 0; v < curve_nbr.size(); ++v) {
+      if (curve_nbr[v].empty()) continue;
+      bool pin = curve_nbr[v].size() != 2;
+      if (!pin) {
+        const Vec3 a = normalized(r.base.positions[curve_nbr[v][0]] - r.base.positions[v]);
+        const Vec3 b = normalized(r.base.positions[curve_nbr[v][1]] - r.base.positions[v]);
+        pin = dot(a, b) > -0.866;  // turns by more than 30 degrees
+      }
+      base_pinned[v] = pin;
+    }
+  }
   BaseGrid grid;
   std::vector<Index> hosts;  // of the previous grid's vertices
   for (std::size_t li = 0; li < sizes.size(); ++li) {
@@ -196,9 +221,20 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     for (std::size_t v = 0; v < g.mesh.num_vertices(); ++v) {
       if (v % 4096 == 0) check_cancel(cancel);
       if (li == 0) {
+        // Pinned base vertices where the simplifier left them; the rest
+        // through the map.
+        if (v < r.base.num_vertices() && base_pinned[v]) {
+          g.mesh.positions[v] = r.base.positions[v];
+          continue;
+        }
         const BaseLocator::Hit h = locator.locate(g.point[v]);
         g.mesh.positions[v] = h.position;
         outside += !h.inside;
+        continue;
+      }
+      // Base vertices stay where the coarser grid has them.
+      if (v < r.base.num_vertices()) {
+        g.mesh.positions[v] = grid.mesh.positions[v];
         continue;
       }
       // Bilinear in the relaxed coarser grid, then onto the surface.
@@ -217,37 +253,18 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
       const Index corner = c[(a < 0.5 ? (b < 0.5 ? 0 : 3) : (b < 0.5 ? 1 : 2))];
       const SurfaceProjector::Hit h =
           surface.near(want, hosts[corner], 2 * norm(P[c[2]] - P[c[0]]));
-      if (h.found() && dot(h.normal, cell_normal) > 0) {
+      // Refuse only a point on a sheet facing away (a thin part's other
+      // side); across a crease the normals may differ by 90 degrees.
+      if (h.found() && dot(h.normal, normalized(cell_normal)) > -0.1) {
         g.mesh.positions[v] = h.point;
       } else {
         g.mesh.positions[v] = locator.locate(bp).position;
         ++reprojection_fallbacks;
       }
     }
-    if (li == 0)
-      for (std::size_t e = 0; e < g.base_edges.size(); ++e)
-        if (g.base_edge_on_boundary[e]) base_curves.push_back(g.base_edges[e]);
     std::vector<char> pinned(g.mesh.num_vertices(), 0);
+    std::copy(base_pinned.begin(), base_pinned.end(), pinned.begin());
     const std::vector<std::array<Index, 2>> curve_edges = grid_edges_along(g, base_curves);
-    // Base vertices where curves meet or turn stay; the others slide along
-    // their curve like any grid vertex on it.
-    {
-      std::vector<std::vector<Index>> curve_nbr(r.base.num_vertices());
-      for (const auto& e : base_curves) {
-        curve_nbr[e[0]].push_back(e[1]);
-        curve_nbr[e[1]].push_back(e[0]);
-      }
-      for (std::size_t v = 0; v < curve_nbr.size(); ++v) {
-        if (curve_nbr[v].empty()) continue;
-        bool pin = curve_nbr[v].size() != 2;
-        if (!pin) {
-          const Vec3 a = normalized(r.base.positions[curve_nbr[v][0]] - r.base.positions[v]);
-          const Vec3 b = normalized(r.base.positions[curve_nbr[v][1]] - r.base.positions[v]);
-          pin = dot(a, b) > -0.866;  // turns by more than 30 degrees
-        }
-        pinned[v] = pin;
-      }
-    }
     SurfaceRelaxer relaxer(g.mesh, surface, curve_edges, pinned);
     SurfaceRelaxOptions ro;
     ro.threads = unsigned(options.threads);

@@ -158,13 +158,16 @@ TEST_CASE("Lloyd iterations spread a squeezed grid over the surface", "[relax]")
       normals.push_back({0, 0, 1});
       weights.push_back(1);
     }
+  // The boundary held (pinned: not the subject here).
   std::vector<char> pinned(m.num_vertices(), 0);
-  pinned[0] = pinned[8] = pinned[72] = pinned[80] = 1;
-  SurfaceRelaxer relaxer(m, projector, boundary_edges(m), pinned);
+  for (std::size_t v = 0; v < m.num_vertices(); ++v) {
+    const Vec3& p = m.positions[v];
+    pinned[v] = p.x == 0 || p.y == 0 || p.x == 10 || p.y == 10;
+  }
+  SurfaceRelaxer relaxer(m, projector, {}, pinned);
   SurfaceRelaxOptions o;
   const SurfaceRelaxStats s = relaxer.lloyd(samples, normals, weights, 30, o);
   CHECK(s.moves > 0);
-  // Boundary vertices are not Lloyd's to move (they slide in relax()), and
   // Lloyd spreads slowly; the interior moves out of the squeezed corner.
   const double start = 10 * std::pow(0.5, 2.5);
   CHECK(area_ratio() < before);

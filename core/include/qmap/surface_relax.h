@@ -52,8 +52,22 @@ class SurfaceProjector {
   std::size_t num_segments() const { return segments_.size(); }
   // The nearest curve segment (any curve).
   Index nearest_segment(const Vec3& p) const;
-  // The closest point of the curve through `segment`, found by walking the
-  // curve from it; `segment` is updated to the segment holding the answer.
+  // Curves are split into polylines at junctions (surface vertices where
+  // three or more curve edges meet, or one ends).
+  Index polyline_of(Index segment) const { return polyline_[segment]; }
+  Index nearest_segment_on(const Vec3& p, Index polyline) const;
+  // Arc length along a polyline (from the end it is listed from) of the
+  // closest point to p; the point at arc length t (wrapped on a closed
+  // polyline, clamped on an open one) and its segment.
+  double curve_parameter(Index polyline, const Vec3& p) const;
+  double curve_length(Index polyline) const;
+  bool curve_closed(Index polyline) const;
+  Vec3 curve_point(Index polyline, double t, Index& segment) const;
+  // The polylines passing within `tol` of p (several at a junction).
+  std::vector<Index> polylines_at(const Vec3& p, double tol) const;
+  // The closest point of the polyline through `segment`, found by walking
+  // it from there (never past a junction); `segment` is updated to the
+  // segment holding the answer.
   Vec3 on_curve(const Vec3& p, Index& segment) const;
 
  private:
@@ -65,6 +79,15 @@ class SurfaceProjector {
   mutable unsigned generation_ = 0;
   std::vector<std::array<Index, 2>> segments_;  // curve edges (vertex pairs)
   std::vector<std::vector<Index>> vertex_segments_;
+  std::vector<Index> polyline_;  // per segment
+  std::vector<std::vector<Index>> polyline_segments_;
+  struct PolylinePath {
+    std::vector<Index> vertices;  // in order; a closed one repeats its first
+    std::vector<Index> segments;  // segments[k] joins vertices k and k+1
+    std::vector<double> length;   // arc length at each vertex
+    bool closed = false;
+  };
+  std::vector<PolylinePath> polyline_path_;
   std::unique_ptr<TriangleBvh> segment_bvh_;  // segments as degenerate triangles
 };
 

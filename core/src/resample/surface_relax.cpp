@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <numbers>
 
 #include "../edge_index.h"
@@ -60,6 +61,61 @@ SurfaceProjector::SurfaceProjector(const PolyMesh& surface, double feature_angle
   vertex_segments_.resize(points_.size());
   for (std::size_t s = 0; s < segments_.size(); ++s)
     for (Index v : segments_[s]) vertex_segments_[v].push_back(Index(s));
+  // Polylines: segments joined at vertices where exactly two meet (a
+  // junction, where three or more meet, or an end ends a polyline).
+  polyline_.assign(segments_.size(), kInvalidIndex);
+  for (std::size_t seed = 0; seed < segments_.size(); ++seed) {
+    if (polyline_[seed] != kInvalidIndex) continue;
+    const Index id = Index(polyline_segments_.size());
+    polyline_segments_.emplace_back();
+    std::vector<Index> stack{Index(seed)};
+    polyline_[seed] = id;
+    while (!stack.empty()) {
+      const Index sg = stack.back();
+      stack.pop_back();
+      polyline_segments_[id].push_back(sg);
+      for (Index end : segments_[sg]) {
+        if (vertex_segments_[end].size() != 2) continue;
+        for (Index o : vertex_segments_[end])
+          if (polyline_[o] == kInvalidIndex) {
+            polyline_[o] = id;
+            stack.push_back(o);
+          }
+      }
+    }
+  }
+  // Each polyline in order: its vertices from one end (any vertex for a
+  // closed one), the segment after each, and the arc length at each.
+  polyline_path_.resize(polyline_segments_.size());
+  for (std::size_t id = 0; id < polyline_segments_.size(); ++id) {
+    PolylinePath& path = polyline_path_[id];
+    const std::vector<Index>& segs = polyline_segments_[id];
+    Index start = segments_[segs[0]][0];
+    for (Index sg : segs)
+      for (Index end : segments_[sg])
+        if (vertex_segments_[end].size() != 2) start = end;
+    Index v = start, prev_seg = kInvalidIndex;
+    path.vertices.push_back(v);
+    path.length.push_back(0);
+    for (std::size_t step = 0; step < segs.size(); ++step) {
+      Index next_seg = kInvalidIndex;
+      for (Index o : vertex_segments_[v])
+        if (o != prev_seg && polyline_[o] == id) {
+          next_seg = o;
+          break;
+        }
+      if (next_seg == kInvalidIndex) break;
+      const Index w = segments_[next_seg][0] == v ? segments_[next_seg][1] : segments_[next_seg][0];
+      path.segments.push_back(next_seg);
+      path.length.push_back(path.length.back() + norm(points_[w] - points_[v]));
+      path.vertices.push_back(w);
+      prev_seg = next_seg;
+      v = w;
+      if (v == start) break;
+    }
+    path.closed = path.vertices.size() > 1 && path.vertices.back() == start &&
+                  vertex_segments_[start].size() == 2;
+  }
   if (!segments_.empty()) {
     std::vector<std::array<Index, 3>> tris;
     tris.reserve(segments_.size());
@@ -118,6 +174,78 @@ Index SurfaceProjector::nearest_segment(const Vec3& p) const {
   return segment_bvh_->closest_point(p).triangle;
 }
 
+std::vector<Index> SurfaceProjector::polylines_at(const Vec3& p, double tol) const {
+  std::vector<Index> out;
+  const Index sg = nearest_segment(p);
+  if (sg == kInvalidIndex) return out;
+  const Vec3 &a = points_[segments_[sg][0]], &b = points_[segments_[sg][1]];
+  if (sq_distance_to_segment(p, a, b, nullptr) > tol * tol) return out;
+  for (int k = 0; k < 2; ++k) {
+    const Index end = segments_[sg][k];
+    if (sqr_norm(points_[end] - p) <= tol * tol)
+      for (Index o : vertex_segments_[end]) out.push_back(polyline_[o]);
+  }
+  out.push_back(polyline_[sg]);
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+double SurfaceProjector::curve_parameter(Index polyline, const Vec3& p) const {
+  const PolylinePath& path = polyline_path_[polyline];
+  double best = std::numeric_limits<double>::infinity(), t = 0;
+  for (std::size_t k = 0; k < path.segments.size(); ++k) {
+    const Vec3 &a = points_[path.vertices[k]], &b = points_[path.vertices[k + 1]];
+    Vec3 c;
+    const double d = sq_distance_to_segment(p, a, b, &c);
+    if (d < best) {
+      best = d;
+      t = path.length[k] + norm(c - a);
+    }
+  }
+  return t;
+}
+
+double SurfaceProjector::curve_length(Index polyline) const {
+  return polyline_path_[polyline].length.back();
+}
+
+bool SurfaceProjector::curve_closed(Index polyline) const {
+  return polyline_path_[polyline].closed;
+}
+
+Vec3 SurfaceProjector::curve_point(Index polyline, double t, Index& segment) const {
+  const PolylinePath& path = polyline_path_[polyline];
+  const double total = path.length.back();
+  if (path.segments.empty()) {
+    segment = polyline_segments_[polyline][0];
+    return points_[path.vertices[0]];
+  }
+  if (path.closed && total > 0) t -= std::floor(t / total) * total;
+  t = std::clamp(t, 0.0, total);
+  std::size_t k = std::size_t(std::upper_bound(path.length.begin(), path.length.end(), t) -
+                              path.length.begin());
+  k = std::clamp<std::size_t>(k, 1, path.segments.size()) - 1;
+  segment = path.segments[k];
+  const double l = path.length[k + 1] - path.length[k];
+  const double f = l > 0 ? (t - path.length[k]) / l : 0.0;
+  return points_[path.vertices[k]] * (1 - f) + points_[path.vertices[k + 1]] * f;
+}
+
+Index SurfaceProjector::nearest_segment_on(const Vec3& p, Index polyline) const {
+  Index best = kInvalidIndex;
+  double best_d = std::numeric_limits<double>::infinity();
+  for (Index sg : polyline_segments_[polyline]) {
+    const double d =
+        sq_distance_to_segment(p, points_[segments_[sg][0]], points_[segments_[sg][1]], nullptr);
+    if (d < best_d) {
+      best_d = d;
+      best = sg;
+    }
+  }
+  return best;
+}
+
 Vec3 SurfaceProjector::on_curve(const Vec3& p, Index& segment) const {
   Vec3 best_point;
   double best = sq_distance_to_segment(p, points_[segments_[segment][0]],
@@ -127,7 +255,8 @@ Vec3 SurfaceProjector::on_curve(const Vec3& p, Index& segment) const {
   for (int step = 0; step < 4096; ++step) {
     Index next = kInvalidIndex;
     Vec3 next_point;
-    for (Index end : segments_[segment])
+    for (Index end : segments_[segment]) {
+      if (vertex_segments_[end].size() != 2) continue;  // never past a junction
       for (Index s : vertex_segments_[end]) {
         if (s == segment) continue;
         Vec3 c;
@@ -139,6 +268,7 @@ Vec3 SurfaceProjector::on_curve(const Vec3& p, Index& segment) const {
           next_point = c;
         }
       }
+    }
     if (next == kInvalidIndex) break;
     segment = next;
     best_point = next_point;
@@ -189,10 +319,107 @@ SurfaceRelaxer::SurfaceRelaxer(PolyMesh& mesh, const SurfaceProjector& surface,
       role_[v] = curve_nbr_[v].size() == 2 && surface.num_segments() > 0 ? kCurve : kFixed;
     if (!pinned.empty() && pinned[v]) role_[v] = kFixed;
     if (vf_start_[v] == vf_start_[v + 1]) role_[v] = kFixed;  // isolated
+  }
+  // Each chain of sliding vertices (between pinned ones) follows one
+  // polyline of the surface: the one nearest the chain's middle vertex. Its
+  // vertices start on it, at their closest points.
+  double scale = 0;
+  {
+    const BoundingBox box = bounding_box(mesh);
+    scale = norm(box.max - box.min);
+  }
+  std::vector<char> seen(nv, 0);
+  std::vector<Index> chain_of(nv, kInvalidIndex);
+  for (std::size_t s = 0; s < nv; ++s) {
+    if (role_[s] != kCurve || seen[s]) continue;
+    std::vector<Index> chain{Index(s)};
+    seen[s] = 1;
+    for (std::size_t h = 0; h < chain.size(); ++h)
+      for (Index w : curve_nbr_[chain[h]])
+        if (role_[w] == kCurve && !seen[w]) {
+          seen[w] = 1;
+          chain.push_back(w);
+        }
+    for (Index v : chain) chain_of[v] = Index(s);
+    // The polyline through both pinned ends of the chain (they sit on the
+    // surface's curves: the simplifier keeps feature and boundary vertices
+    // in place); without such ends, the one nearest the chain's middle.
+    std::vector<Index> ends;
+    for (Index v : chain)
+      for (Index w : curve_nbr_[v])
+        if (role_[w] == kFixed) ends.push_back(w);
+    Index line = kInvalidIndex;
+    if (!ends.empty()) {
+      const double tol = 1e-7 * scale;
+      std::vector<Index> common = surface.polylines_at(mesh.positions[ends[0]], tol);
+      for (std::size_t k = 1; k < ends.size(); ++k) {
+        const std::vector<Index> other = surface.polylines_at(mesh.positions[ends[k]], tol);
+        std::vector<Index> both;
+        std::set_intersection(common.begin(), common.end(), other.begin(), other.end(),
+                              std::back_inserter(both));
+        common.swap(both);
+      }
+      if (!common.empty()) line = common.front();
+    }
+    if (line == kInvalidIndex) {
+      const Index first = surface.nearest_segment(mesh.positions[chain[chain.size() / 2]]);
+      if (first == kInvalidIndex) continue;
+      line = surface.polyline_of(first);
+    }
+    if (ends.size() == 2) {
+      // Spread the chain evenly by arc length between its ends, in order:
+      // the map may have put its vertices anywhere near the curve.
+      std::vector<Index> ordered;
+      Index prev = ends[0], cur = kInvalidIndex;
+      for (Index w : curve_nbr_[prev])
+        if (role_[w] == kCurve && chain_of[w] == Index(s)) cur = w;
+      while (cur != kInvalidIndex && ordered.size() < chain.size()) {
+        ordered.push_back(cur);
+        Index next = kInvalidIndex;
+        for (Index w : curve_nbr_[cur])
+          if (w != prev && role_[w] == kCurve && chain_of[w] == Index(s)) next = w;
+        prev = cur;
+        cur = next;
+      }
+      if (ordered.size() == chain.size()) {
+        const double ta = surface.curve_parameter(line, mesh.positions[ends[0]]);
+        double tb = surface.curve_parameter(line, mesh.positions[ends[1]]);
+        if (surface.curve_closed(line) && surface.curve_length(line) > 0) {
+          // Of the two ways round, the one through the chain's middle.
+          const double total = surface.curve_length(line);
+          const double tm =
+              surface.curve_parameter(line, mesh.positions[ordered[ordered.size() / 2]]);
+          auto inside = [&](double a, double b, double x) {  // x on the way a -> b (b > a)
+            while (x < a) x += total;
+            return x <= b;
+          };
+          double b1 = tb;
+          while (b1 < ta) b1 += total;  // forward
+          if (!inside(ta, b1, tm))
+            tb = b1 - total;  // backward
+          else
+            tb = b1;
+        }
+        for (std::size_t k = 0; k < ordered.size(); ++k) {
+          const double t = ta + (tb - ta) * double(k + 1) / double(ordered.size() + 1);
+          mesh.positions[ordered[k]] = surface.curve_point(line, t, segment_[ordered[k]]);
+        }
+        continue;
+      }
+    }
+    for (Index v : chain) {
+      segment_[v] = surface.nearest_segment_on(mesh.positions[v], line);
+      mesh.positions[v] = surface.on_curve(mesh.positions[v], segment_[v]);
+    }
+  }
+  for (std::size_t v = 0; v < nv; ++v) {
+    if (role_[v] == kCurve && segment_[v] == kInvalidIndex) {
+      segment_[v] = surface.nearest_segment(mesh.positions[v]);
+      if (segment_[v] == kInvalidIndex) role_[v] = kFixed;
+    }
     const SurfaceProjector::Hit h = surface.on_surface(mesh.positions[v]);
     normal_[v] = h.found() ? h.normal : Vec3{};
     host_[v] = h.triangle;
-    if (role_[v] == kCurve) segment_[v] = surface.nearest_segment(mesh.positions[v]);
   }
 }
 

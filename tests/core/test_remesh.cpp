@@ -1,0 +1,92 @@
+// The whole pipeline (qmap::remesh) on real models: the guarantees that hold
+// by construction, and floors under the quality figures so that a change that
+// makes them worse shows up. The targets (median scaled Jacobian
+// >= 0.95, no inverted quad, Hausdorff/d_B <= 1%, at most 100 extraordinary
+// vertices) are not all met yet; README "Benchmark" has the figures.
+#include <catch2/catch.hpp>
+#include <cstring>
+#include <string>
+
+#include "mesh_builders.h"
+#include "qmap/io/read_mesh.h"
+#include "qmap/mesh_repair.h"
+#include "qmap/raycast/embree_scene.h"
+#include "qmap/remesh.h"
+#include "qmap/topology.h"
+
+using namespace qmap;
+
+namespace {
+
+void check_guarantees(const PolyMesh& input, const RemeshResult& r) {
+  PolyMesh original = input;
+  repair_mesh(original);
+  const TopologyReport a = analyze_topology(original), b = analyze_topology(r.remesh);
+  CHECK(r.remesh.is_quad_only());
+  CHECK(b.manifold());
+  CHECK(b.consistently_oriented());
+  CHECK(b.genus == a.genus);
+  CHECK(b.boundary_loops == a.boundary_loops);
+  CHECK(b.components == a.components);
+  // Every extraordinary vertex of the remesh is a base-domain vertex.
+  CHECK(r.metrics.quality.extraordinary.total() == r.base_extraordinary);
+  CHECK(r.uv.flipped_faces == 0);
+  CHECK(r.uv.overlapping_faces == 0);
+  CHECK(r.uv.charts == r.base_quads);
+  CHECK(r.remesh.corner_uv.size() == r.remesh.num_corners());
+  // Exact backward projection: every vertex lies on the input surface.
+  const TriangleBvh surface(original);
+  double worst = 0;
+  for (const Vec3& p : r.remesh.positions)
+    worst = std::max(worst, surface.closest_point(p).distance());
+  CHECK(worst <= 1e-9 * r.metrics.diagonal);
+  // approximate means inverted quads are left, and a warning says so.
+  CHECK(r.approximate == (r.metrics.quality.inverted > 0));
+}
+
+}  // namespace
+
+TEST_CASE("remesh: a cube with its edges as features becomes a grid on its faces", "[remesh]") {
+  const PolyMesh cube = test::cube(1.0);
+  RemeshOptions o;
+  o.target_vertices = 600;
+  o.feature_angle = 40;
+  const RemeshResult r = remesh(cube, o);
+  check_guarantees(cube, r);
+  // The base domain is the cube, its corners the 8 extraordinary vertices;
+  // grid vertices on its edges slide along them, so the remesh is the cube.
+  CHECK(r.base_quads == 6);
+  CHECK(r.base_extraordinary == 8);
+  CHECK(r.metrics.quality.inverted == 0);
+  CHECK(r.metrics.quality.scaled_jacobian.min > 0.99);
+  CHECK(r.metrics.hausdorff_over_diag < 1e-6);
+  CHECK(r.remesh.num_vertices() > 300);
+  CHECK(r.remesh.num_vertices() < 1200);
+}
+
+TEST_CASE("remesh: every model at default options keeps its guarantees", "[remesh][slow]") {
+  struct Floor {
+    const char* file;
+    double sj_median;  // current figures less a margin: a regression guard
+  };
+  // camelhead's base domain stays fine and irregular along its long boundary
+  // (hundreds of extraordinary vertices), which skews its quads.
+  const Floor models[] = {
+      {"stanford-bunny.obj", 0.9}, {"fertility.off", 0.9},
+      {"3holes.off", 0.9},         {"fandisk.obj", 0.9},
+      {"camelhead.off", 0.55},     {"cow.obj", 0.85},
+      {"spot.obj", 0.9},           {"horse_quad.obj", 0.85},
+      {"suzanne.obj", 0.9},        {"decimated-knight.off", 0.9},
+  };
+  for (const Floor& m : models) {
+    INFO(m.file);
+    const PolyMesh input = read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/" + m.file).mesh;
+    const RemeshResult r = remesh(input);
+    check_guarantees(input, r);
+    CHECK(r.metrics.quality.scaled_jacobian.median >= m.sj_median);
+    CHECK(double(r.metrics.quality.inverted) <= 0.015 * double(r.remesh.num_faces()));
+    CHECK(r.metrics.hausdorff_over_diag <= 0.06);
+    CHECK(r.remesh.num_vertices() >= 6000);
+    CHECK(r.remesh.num_vertices() <= 14000);
+  }
+}
