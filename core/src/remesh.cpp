@@ -223,13 +223,18 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
       if (li == 0) {
         // Pinned base vertices where the simplifier left them; the rest
         // through the map.
+        // Both lie on M, which leaves the input where it has non-planar
+        // faces (M's face centroids): onto the input itself.
+        Vec3 p;
         if (v < r.base.num_vertices() && base_pinned[v]) {
-          g.mesh.positions[v] = r.base.positions[v];
-          continue;
+          p = r.base.positions[v];
+        } else {
+          const BaseLocator::Hit h = locator.locate(g.point[v]);
+          p = h.position;
+          outside += !h.inside;
         }
-        const BaseLocator::Hit h = locator.locate(g.point[v]);
-        g.mesh.positions[v] = h.position;
-        outside += !h.inside;
+        const SurfaceProjector::Hit h = surface.on_surface(p);
+        g.mesh.positions[v] = h.found() ? h.point : p;
         continue;
       }
       // Base vertices stay where the coarser grid has them.
