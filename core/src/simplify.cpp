@@ -5,7 +5,6 @@
 #include <cassert>
 #include <cmath>
 #include <cstdio>
-#include <queue>
 #include <unordered_map>
 #include <unordered_set>
 #include <utility>
@@ -124,15 +123,62 @@ double quad_quality(const Vec3 (&p)[4], const Vec3& n, bool corners_against_surf
   return worst;
 }
 
+// 16 bytes: the queue holds hundreds of thousands of entries and every pop
+// walks a root-to-leaf path through them.
 struct HeapEntry {
   double cost;
   Index quad;
-  std::uint32_t version;
-  std::uint8_t diagonal;  // 0: corners 0-2, 1: corners 1-3
-  bool operator<(const HeapEntry& o) const {
-    if (cost != o.cost) return cost > o.cost;  // min-heap on cost
-    return quad > o.quad;                      // deterministic ties
+  std::uint32_t version_diagonal;  // version << 1 | diagonal (0: corners 0-2, 1: corners 1-3)
+  std::uint32_t version() const { return version_diagonal >> 1; }
+  std::uint8_t diagonal() const { return std::uint8_t(version_diagonal & 1); }
+  // Lower cost first, ties by quad: a total order on the entries that count
+  // (a quad has at most one entry with its current version), so the order in
+  // which operations are tried does not depend on the heap's layout.
+  bool before(const HeapEntry& o) const {
+    if (cost != o.cost) return cost < o.cost;
+    return quad < o.quad;
   }
+};
+
+// A 4-ary min-heap: half the depth of a binary heap, and a node's children
+// share a cache line.
+class QuadHeap {
+ public:
+  bool empty() const { return v_.empty(); }
+  const HeapEntry& top() const { return v_.front(); }
+  void push(const HeapEntry& e) {
+    std::size_t i = v_.size();
+    v_.push_back(e);
+    while (i > 0) {
+      const std::size_t parent = (i - 1) / 4;
+      if (!e.before(v_[parent])) break;
+      v_[i] = v_[parent];
+      i = parent;
+    }
+    v_[i] = e;
+  }
+  void pop() {
+    const HeapEntry last = v_.back();
+    v_.pop_back();
+    const std::size_t n = v_.size();
+    if (n == 0) return;
+    std::size_t i = 0;
+    for (;;) {
+      const std::size_t first = 4 * i + 1;
+      if (first >= n) break;
+      std::size_t best = first;
+      const std::size_t end = std::min(first + 4, n);
+      for (std::size_t c = first + 1; c < end; ++c)
+        if (v_[c].before(v_[best])) best = c;
+      if (!v_[best].before(last)) break;
+      v_[i] = v_[best];
+      i = best;
+    }
+    v_[i] = last;
+  }
+
+ private:
+  std::vector<HeapEntry> v_;
 };
 
 class Simplifier {
@@ -251,13 +297,13 @@ class Simplifier {
       }
       const HeapEntry e = heap_.top();
       heap_.pop();
-      if (!qalive_[e.quad] || qversion_[e.quad] != e.version) continue;
+      if (!qalive_[e.quad] || (qversion_[e.quad] & 0x7fffffffu) != e.version()) continue;
       if ((++ops & 255) == 0) {
         check_cancel(cancel_);
         if (progress)
           progress("simplify", 1.0 - std::log(double(alive_quads_)) / std::log(double(start)));
       }
-      if (try_collapse(e.quad, e.diagonal) || try_collapse(e.quad, e.diagonal ^ 1)) {
+      if (try_collapse(e.quad, e.diagonal()) || try_collapse(e.quad, e.diagonal() ^ 1)) {
         ++applied_since_refill;
         maybe_commit_keyframe();
         // Diagonal collapses coarsen the interior only: every time the mesh
@@ -338,7 +384,7 @@ class Simplifier {
     // that one first, then the other).
     const Quad& Q = quads_[q];
     const double d0 = sqr_norm(pos_[Q[0]] - pos_[Q[2]]), d1 = sqr_norm(pos_[Q[1]] - pos_[Q[3]]);
-    heap_.push({std::min(d0, d1), q, qversion_[q], std::uint8_t(d1 < d0 ? 1 : 0)});
+    heap_.push({std::min(d0, d1), q, (qversion_[q] << 1) | (d1 < d0 ? 1u : 0u)});
   }
 
   // Position/normal of vertex v as the proposal leaves it.
@@ -1758,7 +1804,7 @@ class Simplifier {
   std::size_t input_features_ = 0;
   double min_quality_ = 0;
   bool corners_against_surface_ = true;
-  std::priority_queue<HeapEntry> heap_;
+  QuadHeap heap_;
   SimplifyStats stats_;
   Proposal proposal_;
   Applied collapse_log_, doublet_log_[2], rotate_log_;
