@@ -83,21 +83,34 @@ MapUntangleStats untangle_map(const BaseCharts& charts,
     return flipped;
   };
 
-  std::size_t best_flipped = st.before.flipped;
+  // Folded flags per triangle, kept up to date as nodes move (a full
+  // recount per sweep costs more than the sweep).
+  std::vector<char> folded(tris.size(), 0);
+  std::size_t folded_count = 0;
+  auto refresh = [&](std::size_t t) {
+    const Index a = node_base[tris[t][0]].quad;
+    bool f = false;
+    if (a != kInvalidIndex) {
+      const std::optional<double> s =
+          area_in(charts, tris[t], node_base, a, kInvalidIndex, Vec2{0, 0});
+      f = s && *s < 0;
+    }
+    folded_count += std::size_t(f) - std::size_t(folded[t]);
+    folded[t] = f;
+  };
+  for (std::size_t t = 0; t < tris.size(); ++t) refresh(t);
+
+  std::size_t best_flipped = folded_count;
   int stalled = 0;
   std::vector<char> near(n, 0);
-  for (int sweep = 0; sweep < max_sweeps; ++sweep) {
+  for (int sweep = 0; sweep < max_sweeps && folded_count > 0; ++sweep) {
     check_cancel(cancel);
-    // Nodes of flipped triangles, and after a few sweeps without progress
-    // their neighbours too (a fold may need its surroundings to give way).
+    // Nodes of folded triangles, and after sweeps without progress their
+    // surroundings too (a fold may need its neighbourhood to give way).
     std::fill(near.begin(), near.end(), 0);
-    for (const auto& t : tris) {
-      const Index a = node_base[t[0]].quad;
-      if (a == kInvalidIndex) continue;
-      const std::optional<double> s = area_in(charts, t, node_base, a, kInvalidIndex, Vec2{0, 0});
-      if (s && *s < 0)
-        for (Index v : t) near[v] = 1;
-    }
+    for (std::size_t t = 0; t < tris.size(); ++t)
+      if (folded[t])
+        for (Index v : tris[t]) near[v] = 1;
     for (int ring = 0; ring < stalled / 2; ++ring) {
       std::vector<char> grown = near;
       for (std::size_t v = 0; v < n; ++v)
@@ -141,20 +154,20 @@ MapUntangleStats untangle_map(const BaseCharts& charts,
         if (*after < *before || (*after == *before && worst_after > worst_before)) {
           node_base[v] = charts.from_chart(a, at);
           ++st.moves;
+          for (Index k = start[v]; k < start[v + 1]; ++k) refresh(items[k]);
           break;
         }
       }
     }
     st.sweeps = sweep + 1;
-    st.after = count_map_flips(charts, tris, node_base);
-    if (st.after.flipped == 0) break;
-    if (st.after.flipped < best_flipped) {
-      best_flipped = st.after.flipped;
+    if (folded_count < best_flipped) {
+      best_flipped = folded_count;
       stalled = 0;
     } else if (++stalled >= 16) {
       break;
     }
   }
+  st.after = count_map_flips(charts, tris, node_base);
   return st;
 }
 
