@@ -140,13 +140,19 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   const BaseCharts base_charts(r.base);
   // Straight triangles between tracked images fold where the map squeezes
   // M hard; relax those nodes in the base charts (M's boundary stays).
+  // (The map itself is built inside the simplification, stage I; this
+  // relaxation is reported as the map stage, II.)
   {
+    const auto t_map = Clock::now();
+    report("map", 0);
     std::vector<char> fixed(node_base.size(), 0);
     const VertexValences val = vertex_valences(quads);
     for (std::size_t v = 0; v < nv; ++v) fixed[v] = val.on_boundary[v];
     const MapUntangleStats ms = untangle_map(base_charts, tris, node_base, fixed, 300, cancel);
     r.map_flips_before = ms.before.flipped;
     r.map_flips_after = ms.after.flipped;
+    r.seconds.map = seconds_since(t_map);
+    report("resample", 0);
   }
   const BaseLocator locator(r.base, base_charts, std::move(node_pos), node_base, tris);
   const SurfaceProjector surface(original, options.feature_angle);
@@ -327,7 +333,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     r.warnings.push_back(std::to_string(reprojection_fallbacks) +
                          " refined grid vertices could not be projected from the coarser grid "
                          "and were placed through the map instead");
-  r.seconds.resample = seconds_since(t);
+  r.seconds.resample = seconds_since(t) - r.seconds.map;
 
   // UV atlas: one chart per base quad.
   std::vector<double> areas(r.base_quads);
