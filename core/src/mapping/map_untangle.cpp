@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <optional>
 
+#include "../incidence.h"
 #include "qmap/progress.h"
 
 namespace qmap {
@@ -61,16 +62,12 @@ MapUntangleStats untangle_map(const BaseCharts& charts,
   if (st.before.flipped == 0) return st;
   const std::size_t n = node_base.size();
   // Node -> triangles (CSR) and node -> neighbours.
-  std::vector<Index> start(n + 1, 0), items;
-  for (const auto& t : tris)
-    for (Index v : t) ++start[v + 1];
-  for (std::size_t v = 0; v < n; ++v) start[v + 1] += start[v];
-  items.resize(start.back());
-  {
-    std::vector<Index> fill(start.begin(), start.end() - 1);
-    for (std::size_t i = 0; i < tris.size(); ++i)
-      for (Index v : tris[i]) items[fill[v]++] = Index(i);
-  }
+  const detail::Incidence incidence =
+      detail::build_incidence(n, tris.size(), [&](std::size_t t, auto&& visit) {
+        for (Index v : tris[t]) visit(v);
+      });
+  const std::vector<Index>& start = incidence.start;
+  const std::vector<Index>& items = incidence.items;
   auto fan_state = [&](Index v, Index a, const Vec2& at, double& worst) -> std::optional<int> {
     int flipped = 0;
     worst = 1e300;

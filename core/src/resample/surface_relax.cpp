@@ -6,6 +6,7 @@
 #include <numbers>
 
 #include "../edge_index.h"
+#include "../incidence.h"
 #include "../parallel.h"
 #include "qmap/progress.h"
 #include "qmap/quad_quality.h"
@@ -34,15 +35,13 @@ SurfaceProjector::SurfaceProjector(const PolyMesh& surface, double feature_angle
     normals_[t] =
         normalized(cross(points_[tri[1]] - points_[tri[0]], points_[tri[2]] - points_[tri[0]]));
   }
-  vt_start_.assign(points_.size() + 1, 0);
-  for (std::size_t t = 0; t < surface_.num_triangles(); ++t)
-    for (Index v : surface_.triangle(t)) ++vt_start_[v + 1];
-  for (std::size_t v = 0; v < points_.size(); ++v) vt_start_[v + 1] += vt_start_[v];
-  vt_.resize(vt_start_.back());
   {
-    std::vector<Index> fill(vt_start_.begin(), vt_start_.end() - 1);
-    for (std::size_t t = 0; t < surface_.num_triangles(); ++t)
-      for (Index v : surface_.triangle(t)) vt_[fill[v]++] = Index(t);
+    detail::Incidence vt = detail::build_incidence(points_.size(), surface_.num_triangles(),
+                                                   [&](std::size_t t, auto&& visit) {
+                                                     for (Index v : surface_.triangle(t)) visit(v);
+                                                   });
+    vt_start_ = std::move(vt.start);
+    vt_ = std::move(vt.items);
   }
   stamp_.assign(surface_.num_triangles(), 0);
   const detail::EdgeIndex edges = detail::build_edge_index(surface);
@@ -282,15 +281,13 @@ SurfaceRelaxer::SurfaceRelaxer(PolyMesh& mesh, const SurfaceProjector& surface,
     : mesh_(mesh), surface_(surface) {
   const std::size_t nv = mesh.num_vertices(), nf = mesh.num_faces();
   // Vertex -> faces and vertex -> edge neighbours.
-  vf_start_.assign(nv + 1, 0);
-  for (Index v : mesh.corner_vertex) ++vf_start_[v + 1];
-  for (std::size_t v = 0; v < nv; ++v) vf_start_[v + 1] += vf_start_[v];
-  vf_.resize(mesh.num_corners());
   {
-    std::vector<Index> fill(vf_start_.begin(), vf_start_.end() - 1);
-    for (std::size_t f = 0; f < nf; ++f)
+    detail::Incidence vf = detail::build_incidence(nv, nf, [&](std::size_t f, auto&& visit) {
       for (Index c = mesh.face_start[f]; c < mesh.face_start[f + 1]; ++c)
-        vf_[fill[mesh.corner_vertex[c]]++] = Index(f);
+        visit(mesh.corner_vertex[c]);
+    });
+    vf_start_ = std::move(vf.start);
+    vf_ = std::move(vf.items);
   }
   nbr_.resize(nv);
   curve_nbr_.resize(nv);
