@@ -1,19 +1,21 @@
 #pragma once
-// The quality phase of the resampling (section 3.5): relaxation of a quad
-// mesh whose vertices lie on a reference surface, keeping its connectivity
-// (so its extraordinary vertices stay where they are in the layout) while
-// moving every vertex toward the mean of its edge neighbours, tangentially,
-// and back onto the surface. The paper pulls its vertices back with an
-// inverse-distance estimate; here every accepted position is an exact
-// closest point of the surface, so the result lies on it.
+// The resampling of section 3.5, on the surface: relaxation of a quad mesh
+// whose vertices lie on a reference surface, keeping its connectivity (so
+// its extraordinary vertices stay those of the layout). Moves: tangential,
+// toward the area-weighted mean of the quads' centroids or the mean of the
+// edge neighbours (relax), toward the centroid of the surface samples
+// nearest each vertex (lloyd), onto surface points the mesh cut off
+// (cover), and patch-wise re-placement of tangles (untangle). The paper
+// pulls its vertices back with an inverse-distance estimate; here every
+// accepted position is an exact closest point of the surface.
 //
 // Constraints: vertices on a curve (the surface's boundary, or its feature
-// edges) slide along that curve, found by walking the curve from where the
-// vertex was, so they never jump to another curve; pinned vertices do not
-// move. A move is taken only when no quad around the vertex becomes worse
-// than `min_quality` (or than it was, if it was worse already), with
-// quality the scaled Jacobian and a quad facing away from the surface
-// counting as folded: the relaxation never folds a quad.
+// edges, split into polylines at junctions) slide along their polyline only;
+// pinned vertices do not move. A guarded move is taken only when no quad
+// around the vertex ends worse than `min_quality` (or than it was, if it was
+// worse already) and no more of them are folded, with quality the scaled
+// Jacobian and a quad facing away from the surface counting as folded: no
+// guarded move folds a quad.
 
 #include <array>
 #include <atomic>
