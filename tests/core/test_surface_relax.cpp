@@ -176,3 +176,16 @@ TEST_CASE("Lloyd iterations spread a squeezed grid over the surface", "[relax]")
   CHECK(mesh_quality(m).inverted == 0);
   for (const Vec3& p : m.positions) CHECK(p.z == Approx(0).margin(1e-12));
 }
+
+TEST_CASE("raise_worst unfolds a quad by hill-climbing on the worst quality", "[relax]") {
+  const PolyMesh surface = plane(20, 10.0);
+  const SurfaceProjector projector(surface, 0.0);
+  PolyMesh m = plane(4, 10.0);
+  // The vertex (1, 1) pushed past its neighbour (2, 2): its quads fold.
+  m.positions[1 * 5 + 1] = {5.6, 5.4, 0};
+  REQUIRE(mesh_quality(m).inverted > 0);
+  SurfaceRelaxer relaxer(m, projector, boundary_edges(m), {});
+  CHECK(relaxer.raise_worst(50) == 0);
+  CHECK(mesh_quality(m).inverted == 0);
+  for (const Vec3& p : m.positions) CHECK(p.z == Approx(0).margin(1e-12));
+}

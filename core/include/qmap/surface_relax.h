@@ -150,6 +150,13 @@ class SurfaceRelaxer {
   // left in the mesh.
   std::size_t untangle(int rings, int iterations, const std::atomic<bool>* cancel = nullptr);
 
+  // Hill-climbing on the worst quad: each free vertex of a folded or nearly
+  // folded quad (scaled Jacobian <= 0.05) moves to whichever of a few
+  // candidate positions (toward its neighbours, their mean, the far corners
+  // of its quads) raises the minimum quality of its ring most, if any does;
+  // up to `sweeps` sweeps. Returns the folded quads left.
+  std::size_t raise_worst(int sweeps, const std::atomic<bool>* cancel = nullptr);
+
   // The surface triangle each vertex lies on.
   const std::vector<Index>& host_triangles() const { return host_; }
 

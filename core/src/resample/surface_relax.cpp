@@ -589,6 +589,80 @@ SurfaceRelaxStats SurfaceRelaxer::lloyd(const std::vector<Vec3>& samples,
   return stats;
 }
 
+std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* cancel) {
+  const std::size_t nv = mesh_.num_vertices(), nf = mesh_.num_faces();
+  auto face_q = [&](Index f) {
+    const Index v = mesh_.face_vertices(f)[0];
+    return quality(f, v, mesh_.positions[v], normal_[v]);
+  };
+  for (int sweep = 0; sweep < sweeps; ++sweep) {
+    check_cancel(cancel);
+    // Vertices of folded or nearly folded quads.
+    std::vector<char> bad(nv, 0);
+    bool any = false;
+    for (std::size_t f = 0; f < nf; ++f)
+      if (face_q(Index(f)) <= 0.05) {
+        any = true;
+        const Index* q = mesh_.face_vertices(f);
+        for (Index k = 0; k < mesh_.face_size(f); ++k) bad[q[k]] = 1;
+      }
+    if (!any) break;
+    std::size_t moved_now = 0;
+    for (std::size_t vi = 0; vi < nv; ++vi) {
+      const Index v = Index(vi);
+      if (!bad[v] || role_[v] != kFree) continue;
+      const Vec3 p = mesh_.positions[v];
+      const double worst = ring_quality(v, p, normal_[v], -2.0);
+      // Candidates: toward the neighbours' mean and toward each neighbour
+      // and each ring quad's far corner, at a few step lengths; the one that
+      // raises the ring's worst quad most is taken.
+      std::vector<Vec3> targets;
+      Vec3 mean{};
+      for (Index w : nbr_[v]) {
+        mean = mean + mesh_.positions[w];
+        targets.push_back(mesh_.positions[w]);
+      }
+      targets.push_back(mean * (1.0 / double(std::max<std::size_t>(1, nbr_[v].size()))));
+      for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) {
+        const Index f = vf_[c];
+        const Index* q = mesh_.face_vertices(f);
+        if (mesh_.face_size(f) != 4) continue;
+        for (int k = 0; k < 4; ++k)
+          if (q[k] == v) targets.push_back(mesh_.positions[q[(k + 2) % 4]]);
+      }
+      double best = worst;
+      Vec3 best_p = p, best_n = normal_[v];
+      Index best_host = host_[v];
+      for (const Vec3& t : targets)
+        for (double step : {0.5, 0.25, 0.1}) {
+          Vec3 d = t - p;
+          d = d - normal_[v] * dot(d, normal_[v]);
+          const double len = norm(d);
+          if (!(len > 0)) continue;
+          const SurfaceProjector::Hit h = surface_.near(p + d * step, host_[v], 2 * len * step);
+          if (!h.found() || dot(h.normal, normal_[v]) <= 0) continue;
+          const double q = ring_quality(v, h.point, h.normal, -2.0);
+          if (q > best + 1e-9) {
+            best = q;
+            best_p = h.point;
+            best_n = h.normal;
+            best_host = h.triangle;
+          }
+        }
+      if (best > worst) {
+        mesh_.positions[v] = best_p;
+        normal_[v] = best_n;
+        host_[v] = best_host;
+        ++moved_now;
+      }
+    }
+    if (moved_now == 0) break;
+  }
+  std::size_t folded = 0;
+  for (std::size_t f = 0; f < nf; ++f) folded += face_q(Index(f)) <= 0;
+  return folded;
+}
+
 std::size_t SurfaceRelaxer::untangle(int rings, int iterations, const std::atomic<bool>* cancel) {
   const std::size_t nv = mesh_.num_vertices(), nf = mesh_.num_faces();
   auto folded = [&](Index f) {
