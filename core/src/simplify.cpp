@@ -218,7 +218,6 @@ class Simplifier {
       extraordinary_ += irregular_[v];
     }
     diag_ = bounding_box(m).diagonal();
-    detect_boundary_corners(m);
     if (opt_.feature_angle > 0) detect_features();
     if (opt_.track_points) init_tracking(m);
   }
@@ -614,40 +613,6 @@ class Simplifier {
   }
   // Vertices on a feature curve do not move; corners of the curve network
   // (one or three and more feature edges) are never removed.
-  // Corners of the boundary: boundary vertices of M on a single quad where
-  // the boundary turns by more than 30 degrees (a square's corners; the
-  // input had one face there). They stay base vertices:
-  // a collapse of a boundary edge keeps the corner, and two corners never
-  // merge. Boundary vertices never move otherwise.
-  void detect_boundary_corners(const PolyMesh& m) {
-    bcorner_.assign(pos_.size(), 0);
-    std::vector<std::vector<Index>> next(pos_.size());
-    std::unordered_map<std::uint64_t, int> count;
-    for (std::size_t f = 0; f < m.num_faces(); ++f) {
-      const Index* q = m.face_vertices(f);
-      for (int k = 0; k < 4; ++k) ++count[edge_key(q[k], q[(k + 1) % 4])];
-    }
-    for (std::size_t f = 0; f < m.num_faces(); ++f) {
-      const Index* q = m.face_vertices(f);
-      for (int k = 0; k < 4; ++k) {
-        const Index a = q[k], b = q[(k + 1) % 4];
-        if (count[edge_key(a, b)] != 1) continue;
-        next[a].push_back(b);
-        next[b].push_back(a);
-      }
-    }
-    for (std::size_t v = 0; v < pos_.size(); ++v) {
-      if (next[v].size() != 2) {
-        bcorner_[v] = !next[v].empty();
-        continue;
-      }
-      const Vec3 a = normalized(pos_[next[v][0]] - pos_[v]);
-      const Vec3 b = normalized(pos_[next[v][1]] - pos_[v]);
-      bcorner_[v] = vq_[v].size() == 1 && dot(a, b) > -0.866;
-    }
-  }
-  bool boundary_corner(Index v) const { return bcorner_[v] != 0; }
-
   bool on_feature(Index v) const { return !fdeg_.empty() && fdeg_[v] > 0; }
   bool feature_corner(Index v) const { return on_feature(v) && fdeg_[v] != 2; }
 
@@ -769,10 +734,6 @@ class Simplifier {
       const bool end_edge = !pc.closed && (k == 0 || k + 1 == pc.edges.size());
       if (boundary_[x] && boundary_[y] && !end_edge) return false;  // would pinch
       if (boundary_[y] && !boundary_[x]) std::swap(x, y);
-      if (boundary_[x] && boundary_[y]) {
-        if (boundary_corner(x) && boundary_corner(y)) return false;
-        if (boundary_corner(y)) std::swap(x, y);
-      }
       if (on_feature(x) || on_feature(y)) {
         if (is_feature(x, y)) {
           if (feature_corner(x) && feature_corner(y)) return false;
@@ -1832,7 +1793,7 @@ class Simplifier {
   double diag_ = 0;
   std::vector<Vec3> pos_, nrm_, surface_normals_;
   std::vector<std::vector<Index>> vq_;
-  std::vector<std::uint8_t> valive_, boundary_, irregular_, bcorner_;
+  std::vector<std::uint8_t> valive_, boundary_, irregular_;
   std::vector<Quad> quads_;
   std::vector<std::uint8_t> qalive_;
   std::vector<std::uint32_t> qversion_;

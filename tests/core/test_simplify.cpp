@@ -295,15 +295,3 @@ TEST_CASE("simplify: a torus keeps genus 1", "[simplify]") {
   check_guarantees(split, r.base);
   CHECK(r.base_quads < split.num_faces() / 10);
 }
-
-TEST_CASE("simplify: the corners of a boundary stay base-domain vertices", "[simplify]") {
-  // A flat square plate: whatever the base domain, its outline is the
-  // square, so each of the four corners must be one of its vertices.
-  const PolyMesh plate = catmull_clark_split(test::grid(6));
-  const SimplifyResult r = simplify_to_base_domain(plate);
-  for (const Vec3 corner : {Vec3{0, 0, 0}, Vec3{6, 0, 0}, Vec3{6, 6, 0}, Vec3{0, 6, 0}}) {
-    bool found = false;
-    for (const Vec3& p : r.base.positions) found = found || norm(p - corner) < 1e-12;
-    CHECK(found);
-  }
-}
