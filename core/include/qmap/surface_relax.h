@@ -163,6 +163,7 @@ class SurfaceRelaxer {
  private:
   enum Role : std::uint8_t { kFree, kCurve, kFixed };
   double quality(Index f, Index v, const Vec3& p, const Vec3& n) const;
+  double face_quality(Index f) const;  // quality() as the mesh stands
   double ring_quality(Index v, const Vec3& p, const Vec3& n, double stop_below) const;
   bool acceptable(Index v, const Vec3& p, const Vec3& n, double min_quality) const;
   // Moves v toward `target` (tangentially, then onto the surface or its

@@ -433,6 +433,11 @@ double SurfaceRelaxer::quality(Index f, Index v, const Vec3& p, const Vec3& n) c
   return quad_scaled_jacobian(P[0], P[1], P[2], P[3]);
 }
 
+double SurfaceRelaxer::face_quality(Index f) const {
+  const Index v = mesh_.face_vertices(f)[0];
+  return quality(f, v, mesh_.positions[v], normal_[v]);
+}
+
 double SurfaceRelaxer::ring_quality(Index v, const Vec3& p, const Vec3& n,
                                     double stop_below) const {
   double worst = 1;
@@ -591,17 +596,13 @@ SurfaceRelaxStats SurfaceRelaxer::lloyd(const std::vector<Vec3>& samples,
 
 std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* cancel) {
   const std::size_t nv = mesh_.num_vertices(), nf = mesh_.num_faces();
-  auto face_q = [&](Index f) {
-    const Index v = mesh_.face_vertices(f)[0];
-    return quality(f, v, mesh_.positions[v], normal_[v]);
-  };
   for (int sweep = 0; sweep < sweeps; ++sweep) {
     check_cancel(cancel);
     // Vertices of folded or nearly folded quads.
     std::vector<char> bad(nv, 0);
     bool any = false;
     for (std::size_t f = 0; f < nf; ++f)
-      if (face_q(Index(f)) <= 0.05) {
+      if (face_quality(Index(f)) <= 0.05) {
         any = true;
         const Index* q = mesh_.face_vertices(f);
         for (Index k = 0; k < mesh_.face_size(f); ++k) bad[q[k]] = 1;
@@ -659,16 +660,13 @@ std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* can
     if (moved_now == 0) break;
   }
   std::size_t folded = 0;
-  for (std::size_t f = 0; f < nf; ++f) folded += face_q(Index(f)) <= 0;
+  for (std::size_t f = 0; f < nf; ++f) folded += face_quality(Index(f)) <= 0;
   return folded;
 }
 
 std::size_t SurfaceRelaxer::untangle(int rings, int iterations, const std::atomic<bool>* cancel) {
   const std::size_t nv = mesh_.num_vertices(), nf = mesh_.num_faces();
-  auto folded = [&](Index f) {
-    const Index v = mesh_.face_vertices(f)[0];
-    return quality(f, v, mesh_.positions[v], normal_[v]) <= 0;
-  };
+  auto folded = [&](Index f) { return face_quality(f) <= 0; };
   // Patch vertices: corners of folded quads, grown by `rings` rings.
   std::vector<char> in(nv, 0);
   std::size_t folded_total = 0;
