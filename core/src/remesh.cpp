@@ -105,19 +105,14 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   // backward projection: every vertex lies on M).
   t = Clock::now();
   report("resample", 0);
-  std::size_t n = options.level > 0 ? (std::size_t(1) << options.level)
-                                    : grid_size_for_vertices(r.base_quads, options.target_vertices);
-  if (double(n) * n * double(r.base_quads) > double(kMaxOutputVertices))
-    throw OptionError("bad_option", "the requested level gives more than " +
-                                        std::to_string(kMaxOutputVertices) +
-                                        " vertices on this base domain; choose a lower level");
-  // Grid sizes from coarse to fine: the relaxation moves vertices far on a
-  // coarse grid cheaply, each finer grid starts from the relaxed one before
-  // (section 3.5 interleaves relaxation with refinement the same way).
-  std::vector<std::size_t> sizes{n};
-  while (sizes.back() >= 4) sizes.push_back((sizes.back() + 1) / 2);
-  std::reverse(sizes.begin(), sizes.end());
-
+  const BaseChords chords = base_chords(r.base);
+  if (options.level > 0) {
+    const double side = double(std::size_t(1) << options.level);
+    if (side * side * double(r.base_quads) > double(kMaxOutputVertices))
+      throw OptionError("bad_option", "the requested level gives more than " +
+                                          std::to_string(kMaxOutputVertices) +
+                                          " vertices on this base domain; choose a lower level");
+  }
   std::size_t outside = 0, reprojection_fallbacks = 0;
   const std::size_t nv = quads.num_vertices(), nf = quads.num_faces();
   std::vector<Vec3> node_pos(quads.positions);
@@ -154,6 +149,39 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     r.seconds.map = seconds_since(t_map);
     report("resample", 0);
   }
+  // Cells per chord of the base domain: 2^level on every chord when a level
+  // is asked for (the paper's semi-regular R^0), else sized for the target
+  // with cells of about one size. A base quad's edges are measured scaled by
+  // how much larger the part of the input mapped onto it is (in length), so
+  // a quad bulging over a curved region gets more cells.
+  std::vector<std::size_t> finest;
+  if (options.level > 0) {
+    finest.assign(chords.count, std::size_t(1) << options.level);
+  } else {
+    std::vector<double> mapped_area(r.base_quads, 0.0), scale(r.base_quads, 1.0);
+    for (std::size_t f = 0; f < nf; ++f) {
+      const Index b = node_base[nv + f].quad;
+      if (b != kInvalidIndex && b < r.base_quads)
+        mapped_area[b] += norm(face_vector_area(quads, f));
+    }
+    for (std::size_t b = 0; b < r.base_quads; ++b) {
+      const double own = norm(face_vector_area(r.base, b));
+      if (own > 0 && mapped_area[b] > 0)
+        scale[b] = std::clamp(std::sqrt(mapped_area[b] / own), 0.25, 4.0);
+    }
+    finest = chord_cells_for_vertices(r.base, chords, scale, options.target_vertices);
+  }
+  // Grids from coarse to fine: the relaxation moves vertices far on a
+  // coarse grid cheaply, each finer grid starts from the relaxed one before
+  // (section 3.5 interleaves relaxation with refinement the same way). Each
+  // coarser grid halves every chord's cells, until the largest is below 4.
+  std::vector<std::vector<std::size_t>> sizes{finest};
+  while (*std::max_element(sizes.back().begin(), sizes.back().end()) >= 4) {
+    std::vector<std::size_t> coarser = sizes.back();
+    for (std::size_t& c : coarser) c = (c + 1) / 2;
+    sizes.push_back(std::move(coarser));
+  }
+  std::reverse(sizes.begin(), sizes.end());
   const BaseLocator locator(r.base, base_charts, std::move(node_pos), node_base, tris);
   const SurfaceProjector surface(original, options.feature_angle);
   const BoundingBox box = bounding_box(original);
@@ -250,12 +278,12 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
       }
       // Bilinear in the relaxed coarser grid, then onto the surface.
       const BasePoint& bp = g.point[v];
-      const std::size_t nc = grid.n;
-      const double x = bp.u * double(nc), y = bp.v * double(nc);
-      const std::size_t i = std::min<std::size_t>(std::size_t(std::max(0.0, x)), nc - 1);
-      const std::size_t j = std::min<std::size_t>(std::size_t(std::max(0.0, y)), nc - 1);
+      const std::size_t nu = grid.quad_cells[bp.quad][0], nvv = grid.quad_cells[bp.quad][1];
+      const double x = bp.u * double(nu), y = bp.v * double(nvv);
+      const std::size_t i = std::min<std::size_t>(std::size_t(std::max(0.0, x)), nu - 1);
+      const std::size_t j = std::min<std::size_t>(std::size_t(std::max(0.0, y)), nvv - 1);
       const double a = x - double(i), b = y - double(j);
-      const Index* c = grid.mesh.face_vertices(bp.quad * nc * nc + j * nc + i);
+      const Index* c = grid.mesh.face_vertices(grid.cell_face(bp.quad, i, j));
       const Vec3* P = grid.mesh.positions.data();
       const Vec3 want = P[c[0]] * ((1 - a) * (1 - b)) + P[c[1]] * (a * (1 - b)) +
                         P[c[2]] * (a * b) + P[c[3]] * ((1 - a) * b);
@@ -269,7 +297,10 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
       if (h.found() && dot(h.normal, normalized(cell_normal)) > -0.1) {
         g.mesh.positions[v] = h.point;
       } else {
-        g.mesh.positions[v] = locator.locate(bp).position;
+        // Through the map, which lands on M: then onto the input itself.
+        const Vec3 p = locator.locate(bp).position;
+        const SurfaceProjector::Hit on = surface.on_surface(p);
+        g.mesh.positions[v] = on.found() ? on.point : p;
         ++reprojection_fallbacks;
       }
     }

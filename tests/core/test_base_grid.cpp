@@ -63,6 +63,93 @@ TEST_CASE("grid size follows the target vertex count", "[base_grid]") {
   CHECK(grid_size_for_vertices(0, 10) == 1);
 }
 
+namespace {
+
+// Valences of a grid: every vertex but the base vertices regular (4 inside,
+// 3 on the boundary), and counts as refine_base_domain promises.
+void check_per_chord_grid(const PolyMesh& base, const std::vector<std::size_t>& cells) {
+  const BaseChords ch = base_chords(base);
+  const BaseGrid g = refine_base_domain(base, cells);
+  CHECK(g.mesh.num_vertices() == grid_vertex_count(base, ch, cells));
+  std::size_t faces = 0;
+  for (std::size_t f = 0; f < base.num_faces(); ++f)
+    faces += g.quad_cells[f][0] * g.quad_cells[f][1];
+  CHECK(g.mesh.num_faces() == faces);
+  const TopologyReport tb = analyze_topology(base), tg = analyze_topology(g.mesh);
+  CHECK(tg.manifold());
+  CHECK(tg.consistently_oriented());
+  CHECK(tg.genus == tb.genus);
+  CHECK(tg.boundary_loops == tb.boundary_loops);
+  const VertexValences val = vertex_valences(g.mesh);
+  for (std::size_t v = base.num_vertices(); v < g.mesh.num_vertices(); ++v)
+    CHECK(val.valence[v] == (val.on_boundary[v] ? 3u : 4u));
+  // Opposite edges of every base quad have the same number of cells, and
+  // each edge the number of its chord.
+  for (std::size_t e = 0; e < g.base_edges.size(); ++e)
+    CHECK(g.edge_cells[e] == cells[ch.chord[e]]);
+  // Cell (i, j) of a quad is the face at cell_face, with the corner
+  // coordinates of that cell.
+  for (std::size_t f = 0; f < base.num_faces(); ++f) {
+    const std::size_t nu = g.quad_cells[f][0], nv = g.quad_cells[f][1];
+    const Index face = g.cell_face(Index(f), nu - 1, nv - 1);
+    CHECK(g.face_quad[face] == Index(f));
+    CHECK(g.corner_uv[4 * face + 2].u == Approx(1.0));
+    CHECK(g.corner_uv[4 * face + 2].v == Approx(1.0));
+    CHECK(g.corner_uv[4 * face].u == Approx(double(nu - 1) / double(nu)));
+  }
+}
+
+}  // namespace
+
+TEST_CASE("the chords of a base domain are its strips of quads", "[base_grid]") {
+  // A 2 x 2 grid: two strips each way, of three edges each.
+  const BaseChords g = base_chords(test::grid(2));
+  CHECK(g.count == 4);
+  std::vector<int> edges(g.count, 0);
+  for (Index c : g.chord) ++edges[c];
+  for (int n : edges) CHECK(n == 3);
+  // A cube: three rings of four quads, each crossing four edges.
+  const BaseChords c = base_chords(test::cube(2.0));
+  CHECK(c.count == 3);
+  std::vector<int> ring(c.count, 0);
+  for (Index k : c.chord) ++ring[k];
+  for (int n : ring) CHECK(n == 4);
+}
+
+TEST_CASE("R^0 with cells per chord is conforming and regular away from base vertices",
+          "[base_grid]") {
+  check_per_chord_grid(test::grid(2), {1, 2, 3, 4});
+  check_per_chord_grid(test::cube(2.0), {2, 3, 5});
+  check_per_chord_grid(test::cube(2.0), {1, 1, 7});
+  CHECK_THROWS_AS(refine_base_domain(test::cube(2.0), std::vector<std::size_t>{2, 3}), OptionError);
+}
+
+TEST_CASE("cells per chord follow the edge lengths and the target", "[base_grid]") {
+  // One 4 x 1 quad: the chord of its long edges gets about four times the
+  // cells of the other, for about the target number of vertices.
+  PolyMesh strip;
+  strip.positions = {{0, 0, 0}, {4, 0, 0}, {4, 1, 0}, {0, 1, 0}};
+  strip.add_face({0, 1, 2, 3});
+  const BaseChords ch = base_chords(strip);
+  REQUIRE(ch.count == 2);
+  const std::vector<std::size_t> cells = chord_cells_for_vertices(strip, ch, {}, 500);
+  const std::size_t along = cells[ch.chord[0]], across = cells[ch.chord[1]];
+  const std::size_t lng = std::max(along, across), shrt = std::min(along, across);
+  CHECK(double(lng) / double(shrt) == Approx(4.0).epsilon(0.1));
+  CHECK(double(grid_vertex_count(strip, ch, cells)) == Approx(500).epsilon(0.1));
+  // A scale on the quad changes sizes, not the proportions.
+  const std::vector<std::size_t> scaled = chord_cells_for_vertices(strip, ch, {3.0}, 500);
+  CHECK(scaled == cells);
+  // Fewer vertices than the base has: one cell per chord.
+  CHECK(chord_cells_for_vertices(strip, ch, {}, 2) == std::vector<std::size_t>{1, 1});
+  // A cube of three rings of equal edges: the same count on each.
+  const BaseChords cube = base_chords(test::cube(2.0));
+  const std::vector<std::size_t> c = chord_cells_for_vertices(test::cube(2.0), cube, {}, 10000);
+  CHECK(c[0] == c[1]);
+  CHECK(c[1] == c[2]);
+  CHECK(c[0] == grid_size_for_vertices(6, 10000));
+}
+
 TEST_CASE("refining a non-quad base is an error", "[base_grid]") {
   CHECK_THROWS_AS(refine_base_domain(test::tetrahedron(), 2), InvalidMeshError);
 }

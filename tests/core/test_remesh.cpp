@@ -69,12 +69,13 @@ TEST_CASE("remesh: every model at default options keeps its guarantees", "[remes
     const char* file;
     double sj_median;  // current figures less a margin: a regression guard
   };
-  // camelhead's base domain stays fine and irregular along its long boundary
-  // (hundreds of extraordinary vertices), which skews its quads.
+  // camelhead's base domain keeps a band of thin quads along its long
+  // boundary; cells per chord keep its grid from skewing there (its median
+  // was 0.59 with one size for every base quad).
   const Floor models[] = {
       {"stanford-bunny.obj", 0.9}, {"fertility.off", 0.9},
       {"3holes.off", 0.9},         {"fandisk.obj", 0.9},
-      {"camelhead.off", 0.55},     {"cow.obj", 0.85},
+      {"camelhead.off", 0.85},     {"cow.obj", 0.85},
       {"spot.obj", 0.9},           {"horse_quad.obj", 0.85},
       {"suzanne.obj", 0.9},        {"decimated-knight.off", 0.9},
   };
