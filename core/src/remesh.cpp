@@ -222,22 +222,65 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
         }
     }
   }
-  // Curves of the base domain (its boundary and feature edges); base
-  // vertices where curves meet or turn stay where the simplifier left them
-  // (on the input, exactly at those corners), the others slide along their
-  // curve like any grid vertex on it.
+  // Curves of the base domain (its boundary and feature edges). Base
+  // vertices where curves meet stay where the simplifier left them (on the
+  // input, exactly there); so do the corners of the base's outline (a
+  // boundary vertex on one base quad), moved onto the input's nearest
+  // corner when there is one close by (else their quad keeps a straight
+  // angle where the simplifier cut a corner), and feature-curve vertices
+  // where the curve turns by more than 30 degrees. The others slide along
+  // their curve like any grid vertex on it.
   std::vector<std::array<Index, 2>> base_curves = s.base_feature_edges;
   std::vector<char> base_pinned(r.base.num_vertices(), 0);
+  std::vector<Vec3> base_start(r.base.positions);  // where pinned base vertices start
   {
+    const std::size_t nb = r.base.num_vertices();
     const BaseGrid edges = refine_base_domain(r.base, 1);
+    std::vector<char> on_boundary(nb, 0);
     for (std::size_t e = 0; e < edges.base_edges.size(); ++e)
-      if (edges.base_edge_on_boundary[e]) base_curves.push_back(edges.base_edges[e]);
-    std::vector<std::vector<Index>> curve_nbr(r.base.num_vertices());
+      if (edges.base_edge_on_boundary[e]) {
+        base_curves.push_back(edges.base_edges[e]);
+        on_boundary[edges.base_edges[e][0]] = on_boundary[edges.base_edges[e][1]] = 1;
+      }
+    std::vector<int> quads_at(nb, 0);
+    for (std::size_t f = 0; f < r.base.num_faces(); ++f)
+      for (Index k = 0; k < r.base.face_size(f); ++k) ++quads_at[r.base.face_vertices(f)[k]];
+    std::vector<std::vector<Index>> curve_nbr(nb);
     for (const auto& e : base_curves) {
       curve_nbr[e[0]].push_back(e[1]);
       curve_nbr[e[1]].push_back(e[0]);
     }
-    for (std::size_t v = 0; v < curve_nbr.size(); ++v) {
+    const double tol = 1e-7 * diagonal;
+    // The input's corner nearest base vertex v along its curve, if nearer
+    // than half the way to either curve neighbour.
+    auto snap_to_corner = [&](Index v) {
+      const Vec3& p = r.base.positions[v];
+      double best = HUGE_VAL;
+      for (Index line : surface.polylines_at(p, tol)) {
+        const std::vector<double>& corners = surface.curve_corners(line);
+        if (corners.empty()) continue;
+        const double total = surface.curve_length(line);
+        const bool closed = surface.curve_closed(line);
+        auto apart = [&](double x, double y) {
+          const double d = std::fabs(x - y);
+          return closed ? std::min(d, total - d) : d;
+        };
+        const double tv = surface.curve_parameter(line, p);
+        double reach = HUGE_VAL;
+        for (Index w : curve_nbr[v])
+          reach =
+              std::min(reach, 0.5 * apart(tv, surface.curve_parameter(line, r.base.positions[w])));
+        for (double c : corners) {
+          const double d = apart(c, tv);
+          if (d < reach && d < best) {
+            Index segment = kInvalidIndex;
+            best = d;
+            base_start[v] = surface.curve_point(line, c, segment);
+          }
+        }
+      }
+    };
+    for (std::size_t v = 0; v < nb; ++v) {
       if (curve_nbr[v].empty()) continue;
       bool pin = curve_nbr[v].size() != 2;
       if (!pin) {
@@ -245,6 +288,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
         const Vec3 b = normalized(r.base.positions[curve_nbr[v][1]] - r.base.positions[v]);
         pin = dot(a, b) > -0.866;  // turns by more than 30 degrees
       }
+      if (pin && on_boundary[v] && quads_at[v] == 1) snap_to_corner(Index(v));
       base_pinned[v] = pin;
     }
   }
@@ -261,7 +305,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
         // faces (M's face centroids): onto the input itself.
         Vec3 p;
         if (v < r.base.num_vertices() && base_pinned[v]) {
-          p = r.base.positions[v];
+          p = base_start[v];
         } else {
           const BaseLocator::Hit h = locator.locate(g.point[v]);
           p = h.position;

@@ -64,6 +64,33 @@ TEST_CASE("remesh: a cube with its edges as features becomes a grid on its faces
   CHECK(r.remesh.num_vertices() < 1200);
 }
 
+TEST_CASE("remesh: a flat rectangle keeps its corners", "[remesh]") {
+  // A triangulated 4 x 1 rectangle. Wherever the simplifier puts the base
+  // domain's outline, the remesh's boundary runs through the input's four
+  // corners (grid vertices pinned there, or base corners moved onto them),
+  // so it covers the rectangle exactly.
+  PolyMesh rect;
+  const int nx = 40, ny = 10;
+  for (int j = 0; j <= ny; ++j)
+    for (int i = 0; i <= nx; ++i) rect.positions.push_back({4.0 * i / nx, 1.0 * j / ny, 0});
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i) {
+      const Index a = Index(j * (nx + 1) + i), b = a + 1, c = a + nx + 2, d = a + nx + 1;
+      rect.add_face({a, b, c});
+      rect.add_face({a, c, d});
+    }
+  RemeshOptions o;
+  o.target_vertices = 2000;
+  const RemeshResult r = remesh(rect, o);
+  check_guarantees(rect, r);
+  for (const Vec3 corner : {Vec3{0, 0, 0}, Vec3{4, 0, 0}, Vec3{4, 1, 0}, Vec3{0, 1, 0}}) {
+    double nearest = HUGE_VAL;
+    for (const Vec3& p : r.remesh.positions) nearest = std::min(nearest, norm(p - corner));
+    CHECK(nearest < 1e-9);
+  }
+  CHECK(r.metrics.hausdorff_over_diag < 1e-6);
+}
+
 TEST_CASE("remesh: every model at default options keeps its guarantees", "[remesh][slow]") {
   struct Floor {
     const char* file;

@@ -189,3 +189,34 @@ TEST_CASE("raise_worst unfolds a quad by hill-climbing on the worst quality", "[
   CHECK(mesh_quality(m).inverted == 0);
   for (const Vec3& p : m.positions) CHECK(p.z == Approx(0).margin(1e-12));
 }
+
+TEST_CASE("curve corners: a square's four, none on a round outline", "[relax]") {
+  const SurfaceProjector square(plane(20, 10.0), 0.0);
+  const Index line = square.polyline_of(0);
+  REQUIRE(square.curve_closed(line));
+  const std::vector<double>& corners = square.curve_corners(line);
+  REQUIRE(corners.size() == 4);
+  for (double t : corners) {
+    Index segment = kInvalidIndex;
+    const Vec3 p = square.curve_point(line, t, segment);
+    // Each at a corner of [0, 10]^2.
+    CHECK(std::min(std::fabs(p.x), std::fabs(p.x - 10)) < 1e-9);
+    CHECK(std::min(std::fabs(p.y), std::fabs(p.y - 10)) < 1e-9);
+  }
+  // A 256-gon (turning by 1.4 degrees at each vertex), and the same outline
+  // with every other rim vertex pushed out by 2% (a zigzag that turns by
+  // about 80 degrees at each vertex, but not at the larger scale).
+  for (double zig : {0.0, 0.02}) {
+    PolyMesh disk;
+    disk.positions.push_back({0, 0, 0});
+    const int n = 256;
+    for (int i = 0; i < n; ++i) {
+      const double a = 2 * 3.14159265358979323846 * i / n, r = 5.0 * (1 + (i % 2 ? zig : 0.0));
+      disk.positions.push_back({r * std::cos(a), r * std::sin(a), 0});
+    }
+    for (int i = 0; i < n; ++i) disk.add_face({0, Index(1 + i), Index(1 + (i + 1) % n)});
+    const SurfaceProjector round(disk, 0.0);
+    INFO("zigzag " << zig);
+    CHECK(round.curve_corners(round.polyline_of(0)).empty());
+  }
+}

@@ -65,6 +65,16 @@ class SurfaceProjector {
   double curve_length(Index polyline) const;
   bool curve_closed(Index polyline) const;
   Vec3 curve_point(Index polyline, double t, Index& segment) const;
+  // Corners of a polyline, as arc lengths (ascending): vertices where it
+  // turns by more than 60 degrees both at the vertex (its two segments) and
+  // over a larger scale (the directions to its points an arc length r away
+  // on either side, r = 2% of the surface's bounding-box diagonal or an
+  // eighth of the polyline, whichever is shorter; a closed polyline shorter
+  // than 16% of the diagonal has none). A square's corners are corners; the
+  // zigzag of a scanned outline, a round or a small hole have none.
+  const std::vector<double>& curve_corners(Index polyline) const {
+    return polyline_path_[polyline].corners;
+  }
   // The polylines passing within `tol` of p (several at a junction).
   std::vector<Index> polylines_at(const Vec3& p, double tol) const;
   // The closest point of the polyline through `segment`, found by walking
@@ -88,8 +98,10 @@ class SurfaceProjector {
     std::vector<Index> segments;  // segments[k] joins vertices k and k+1
     std::vector<double> length;   // arc length at each vertex
     bool closed = false;
+    std::vector<double> corners;  // arc lengths of its corners, ascending
   };
   std::vector<PolylinePath> polyline_path_;
+  void find_corners(PolylinePath& path, double radius) const;
   std::unique_ptr<TriangleBvh> segment_bvh_;  // segments as degenerate triangles
 };
 

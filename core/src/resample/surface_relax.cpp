@@ -115,11 +115,69 @@ SurfaceProjector::SurfaceProjector(const PolyMesh& surface, double feature_angle
     path.closed = path.vertices.size() > 1 && path.vertices.back() == start &&
                   vertex_segments_[start].size() == 2;
   }
+  {
+    const BoundingBox box = bounding_box(surface);
+    const double diagonal = norm(box.max - box.min);
+    for (PolylinePath& path : polyline_path_) find_corners(path, 0.05 * diagonal);
+  }
   if (!segments_.empty()) {
     std::vector<std::array<Index, 3>> tris;
     tris.reserve(segments_.size());
     for (const auto& s : segments_) tris.push_back({s[0], s[1], s[1]});
     segment_bvh_ = std::make_unique<TriangleBvh>(points_, std::move(tris));
+  }
+}
+
+void SurfaceProjector::find_corners(PolylinePath& path, double radius) const {
+  const std::size_t n = path.vertices.size();
+  if (n < 3) return;
+  const double total = path.length.back();
+  if (!(total > 0)) return;
+  // A closed curve shorter than 8 r (a small hole) has no corners: at its
+  // scale a scanner's zigzag looks like them.
+  if (path.closed && total < 8 * radius) return;
+  const double r = std::min(radius, total / 8);
+  // The point at arc length t (wrapped on a closed polyline, clamped on an
+  // open one).
+  auto at = [&](double t) {
+    if (path.closed) {
+      t = std::fmod(t, total);
+      if (t < 0) t += total;
+    } else {
+      t = std::clamp(t, 0.0, total);
+    }
+    std::size_t i = std::size_t(std::upper_bound(path.length.begin(), path.length.end(), t) -
+                                path.length.begin());
+    i = std::clamp<std::size_t>(i, 1, n - 1) - 1;
+    const double seg = path.length[i + 1] - path.length[i];
+    const double w = seg > 0 ? std::clamp((t - path.length[i]) / seg, 0.0, 1.0) : 0.0;
+    return points_[path.vertices[i]] * (1 - w) + points_[path.vertices[i + 1]] * w;
+  };
+  constexpr double kCos60 = 0.5;
+  // A closed polyline repeats its first vertex at the end; an open one's
+  // ends are junctions or curve ends, pinned anyway.
+  const std::size_t first = path.closed ? 0 : 1, last = n - 1;
+  std::vector<std::pair<double, double>> found;  // arc length, cosine of the turn
+  for (std::size_t i = first; i < last; ++i) {
+    const Vec3& x = points_[path.vertices[i]];
+    const Vec3& before = points_[path.vertices[i == 0 ? n - 2 : i - 1]];
+    const Vec3& after = points_[path.vertices[i + 1]];
+    if (dot(normalized(x - before), normalized(after - x)) > kCos60) continue;
+    const Vec3 far_in = normalized(x - at(path.length[i] - r));
+    const Vec3 far_out = normalized(at(path.length[i] + r) - x);
+    const double c = dot(far_in, far_out);
+    if (c <= kCos60) found.push_back({path.length[i], c});
+  }
+  // One corner per turn: of those within r of each other along the curve,
+  // the sharpest (a rounded corner, or a zigzag, has several).
+  for (const auto& [t, c] : found) {
+    bool sharpest = true;
+    for (const auto& [u, d] : found) {
+      double apart = std::fabs(t - u);
+      if (path.closed) apart = std::min(apart, total - apart);
+      if (apart < r && (d < c || (d == c && u < t))) sharpest = false;
+    }
+    if (sharpest) path.corners.push_back(t);
   }
 }
 
@@ -397,10 +455,52 @@ SurfaceRelaxer::SurfaceRelaxer(PolyMesh& mesh, const SurfaceProjector& surface,
           else
             tb = b1;
         }
-        for (std::size_t k = 0; k < ordered.size(); ++k) {
-          const double t = ta + (tb - ta) * double(k + 1) / double(ordered.size() + 1);
-          mesh.positions[ordered[k]] = surface.curve_point(line, t, segment_[ordered[k]]);
+        // Corners of the curve between the ends: each takes the chain
+        // vertex nearest it (in order, one vertex each), which stays there;
+        // the others are spread evenly between those and the ends.
+        const std::size_t n = ordered.size();
+        std::vector<double> t(n);
+        for (std::size_t k = 0; k < n; ++k) t[k] = ta + (tb - ta) * double(k + 1) / double(n + 1);
+        std::vector<std::pair<std::size_t, double>> pins;  // chain index, arc length
+        {
+          const double total = surface.curve_length(line);
+          const double lo = std::min(ta, tb), hi = std::max(ta, tb);
+          std::vector<double> inside;
+          for (double c : surface.curve_corners(line))
+            for (double shift : {-total, 0.0, total}) {
+              if (shift != 0 && !surface.curve_closed(line)) continue;
+              const double x = c + shift;
+              const double margin = 1e-9 * (hi - lo);
+              if (x > lo + margin && x < hi - margin) inside.push_back(x);
+            }
+          std::sort(inside.begin(), inside.end());
+          if (tb < ta) std::reverse(inside.begin(), inside.end());
+          std::size_t next_free = 0;
+          for (double x : inside) {
+            std::size_t best = n;
+            for (std::size_t k = next_free; k < n; ++k)
+              if (best == n || std::fabs(t[k] - x) < std::fabs(t[best] - x)) best = k;
+            if (best == n) break;
+            pins.push_back({best, x});
+            next_free = best + 1;
+          }
         }
+        double from_t = ta;
+        std::size_t from_k = 0;   // chain index after the previous pin
+        pins.push_back({n, tb});  // the far end, as a pin past the chain
+        for (const auto& [k_pin, t_pin] : pins) {
+          const std::size_t count = k_pin - from_k;  // free vertices before this pin
+          for (std::size_t j = 0; j < count; ++j)
+            t[from_k + j] = from_t + (t_pin - from_t) * double(j + 1) / double(count + 1);
+          if (k_pin < n) {
+            t[k_pin] = t_pin;
+            role_[ordered[k_pin]] = kFixed;
+          }
+          from_t = t_pin;
+          from_k = k_pin + 1;
+        }
+        for (std::size_t k = 0; k < n; ++k)
+          mesh.positions[ordered[k]] = surface.curve_point(line, t[k], segment_[ordered[k]]);
         continue;
       }
     }
