@@ -68,9 +68,9 @@ class SurfaceProjector {
   // Corners of a polyline, as arc lengths (ascending): vertices where it
   // turns by more than 60 degrees both at the vertex (its two segments) and
   // over a larger scale (the directions to its points an arc length r away
-  // on either side, r = 2% of the surface's bounding-box diagonal or an
+  // on either side, r = 5% of the surface's bounding-box diagonal or an
   // eighth of the polyline, whichever is shorter; a closed polyline shorter
-  // than 16% of the diagonal has none). A square's corners are corners; the
+  // than 40% of the diagonal has none). A square's corners are corners; the
   // zigzag of a scanned outline, a round or a small hole have none.
   const std::vector<double>& curve_corners(Index polyline) const {
     return polyline_path_[polyline].corners;
