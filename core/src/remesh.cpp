@@ -412,11 +412,23 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
                          "and were placed through the map instead");
   r.seconds.resample = seconds_since(t) - r.seconds.map;
 
-  // UV atlas: one chart per base quad.
-  std::vector<double> areas(r.base_quads);
-  for (std::size_t f = 0; f < grid.mesh.num_faces(); ++f)
-    areas[grid.face_quad[f]] += norm(face_vector_area(grid.mesh, f));
-  const std::vector<ChartRect> charts = pack_square_charts(areas);
+  // UV atlas: one chart per base quad, a rectangle as long and as wide as
+  // the quad's grid is on the surface (the mean length of its rows of cells
+  // and of its columns), so texels come out about square and even in size
+  // even where a quad has many more cells one way than the other.
+  std::vector<std::array<double, 2>> chart_sizes(r.base_quads, {0.0, 0.0});
+  for (std::size_t f = 0; f < grid.mesh.num_faces(); ++f) {
+    const Index* q = grid.mesh.face_vertices(f);
+    const Vec3* P = grid.mesh.positions.data();
+    const Index b = grid.face_quad[f];
+    // Grid faces run (i, j) (i+1, j) (i+1, j+1) (i, j+1): edges 0-1 and
+    // 3-2 along u, 1-2 and 0-3 along v; a row has quad_cells[b][0] cells.
+    chart_sizes[b][0] +=
+        0.5 * (norm(P[q[1]] - P[q[0]]) + norm(P[q[2]] - P[q[3]])) / double(grid.quad_cells[b][1]);
+    chart_sizes[b][1] +=
+        0.5 * (norm(P[q[2]] - P[q[1]]) + norm(P[q[3]] - P[q[0]])) / double(grid.quad_cells[b][0]);
+  }
+  const std::vector<ChartRect> charts = pack_charts(chart_sizes);
   PolyMesh& out = grid.mesh;
   out.uvs.resize(out.num_corners());
   out.corner_uv.resize(out.num_corners());
@@ -424,8 +436,8 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     // corner_uv of the grid is per corner already; corners of one chart that
     // share a grid vertex share the value, so exporters weld them.
     const ChartRect& rect = charts[grid.face_quad[c / 4]];
-    out.uvs[c] = {rect.u0 + grid.corner_uv[c].u * rect.size,
-                  rect.v0 + grid.corner_uv[c].v * rect.size};
+    out.uvs[c] = {rect.u0 + grid.corner_uv[c].u * rect.width,
+                  rect.v0 + grid.corner_uv[c].v * rect.height};
     out.corner_uv[c] = Index(c);
   }
   const UvCheck uv = check_uvs(out, grid.face_quad, charts);

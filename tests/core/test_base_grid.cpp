@@ -208,26 +208,50 @@ TEST_CASE("keyframe map of an unchanged stack is the identity", "[keyframe_map]"
 
 TEST_CASE("charts pack without overlap inside the unit square", "[uv_atlas]") {
   const std::vector<double> areas = {4, 1, 1, 0.25, 9, 0.01, 2, 2, 2};
+  auto check_disjoint = [](const std::vector<ChartRect>& r) {
+    for (std::size_t i = 0; i < r.size(); ++i) {
+      CHECK(r[i].u0 >= 0);
+      CHECK(r[i].v0 >= 0);
+      CHECK(r[i].u0 + r[i].width <= 1 + 1e-12);
+      CHECK(r[i].v0 + r[i].height <= 1 + 1e-12);
+      for (std::size_t j = i + 1; j < r.size(); ++j) {
+        const bool apart = r[i].u0 + r[i].width < r[j].u0 || r[j].u0 + r[j].width < r[i].u0 ||
+                           r[i].v0 + r[i].height < r[j].v0 || r[j].v0 + r[j].height < r[i].v0;
+        CHECK(apart);
+      }
+    }
+  };
   const std::vector<ChartRect> r = pack_square_charts(areas);
   REQUIRE(r.size() == areas.size());
-  for (std::size_t i = 0; i < r.size(); ++i) {
-    CHECK(r[i].u0 >= 0);
-    CHECK(r[i].v0 >= 0);
-    CHECK(r[i].u0 + r[i].size <= 1 + 1e-12);
-    CHECK(r[i].v0 + r[i].size <= 1 + 1e-12);
-    for (std::size_t j = i + 1; j < r.size(); ++j) {
-      const bool apart = r[i].u0 + r[i].size < r[j].u0 || r[j].u0 + r[j].size < r[i].u0 ||
-                         r[i].v0 + r[i].size < r[j].v0 || r[j].v0 + r[j].size < r[i].v0;
-      CHECK(apart);
-    }
+  check_disjoint(r);
+  // Sides follow sqrt(area) (above the 1/8 floor), squares stay square;
+  // the smallest (0.01: side 0.1, under 3 / 8) is scaled up to the floor.
+  CHECK(r[4].width / r[0].width == Approx(1.5));
+  for (const ChartRect& c : r) CHECK(c.width == Approx(c.height));
+  CHECK(r[5].width / r[4].width == Approx(1.0 / 8));
+  // Rectangles keep their proportions and sizes relative to one another;
+  // a small one is scaled up in proportion, a sliver's short side floored.
+  const std::vector<std::array<double, 2>> sizes = {{4, 1}, {1, 4}, {2, 2},
+                                                    {8, 1}, {1, 1}, {3, 1.5}};
+  const std::vector<ChartRect> q = pack_charts(sizes);
+  REQUIRE(q.size() == sizes.size());
+  check_disjoint(q);
+  for (std::size_t i = 0; i < sizes.size(); ++i) {
+    CHECK(q[i].width / q[i].height == Approx(sizes[i][0] / sizes[i][1]));
+    CHECK(q[i].width / q[0].width == Approx(sizes[i][0] / sizes[0][0]));
   }
-  // Sides follow sqrt(area) (above the 1/8 floor).
-  CHECK(r[4].size / r[0].size == Approx(1.5));
+  // (0.5, 0.1) next to (8, 1): longer side 0.5 < 1 -> scaled by 2 to (1, 0.2);
+  // (8, 0.01): its short side floored at 8/64.
+  const std::vector<ChartRect> f = pack_charts({{8, 1}, {0.5, 0.1}, {8, 0.01}});
+  check_disjoint(f);
+  CHECK(f[1].width / f[0].width == Approx(1.0 / 8));
+  CHECK(f[1].height / f[0].width == Approx(0.2 / 8));
+  CHECK(f[2].height / f[0].width == Approx(1.0 / 64));
 }
 
 TEST_CASE("UV checks find flipped and misplaced faces", "[uv_atlas]") {
   PolyMesh m = test::grid(2);
-  const std::vector<ChartRect> charts = {{0, 0, 0.5}, {0.5, 0.5, 0.5}};
+  const std::vector<ChartRect> charts = {{0, 0, 0.5, 0.5}, {0.5, 0.5, 0.5, 0.5}};
   const std::vector<Index> face_chart = {0, 0, 0, 0};
   m.uvs.clear();
   m.corner_uv.clear();

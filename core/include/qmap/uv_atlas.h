@@ -1,9 +1,11 @@
 #pragma once
-// The UV atlas of the remesh: every base quad is one chart, a square whose
-// side follows the square root of the quad's surface area (so texel density is
-// about even), packed without overlap into [0,1]^2 with a gutter between
-// charts. Shelf packing, largest first.
+// The UV atlas of the remesh: every base quad is one chart, a rectangle with
+// the quad's surface area and the proportions of its sides on the surface (so
+// texel density is about even and texels about square), packed without
+// overlap into [0,1]^2 with a gutter between charts. Shelf packing, tallest
+// first.
 
+#include <array>
 #include <cstddef>
 #include <vector>
 
@@ -12,7 +14,8 @@
 namespace qmap {
 
 struct ChartRect {
-  double u0 = 0, v0 = 0, size = 0;  // the chart's unit square maps to [u0,u0+size]x[v0,v0+size]
+  // The chart's unit square maps to [u0, u0 + width] x [v0, v0 + height].
+  double u0 = 0, v0 = 0, width = 0, height = 0;
 };
 
 struct AtlasOptions {
@@ -20,8 +23,15 @@ struct AtlasOptions {
   double gutter = 0.004;
 };
 
-// `areas[i]` > 0 for chart i; returns one square per chart, pairwise disjoint
-// with at least 2 * gutter between them, inside [0,1]^2.
+// `sizes[i]` = (width, height) > 0 wanted for chart i, in any common unit;
+// returns one rectangle per chart in those proportions (scaled alike),
+// pairwise disjoint with at least 2 * gutter between them, inside [0,1]^2.
+// A chart whose longer side is under 1/8 of the longest side of any chart is
+// scaled up to that, in proportion, and no side is under 1/64 of it (a tiny
+// chart would get no texels).
+std::vector<ChartRect> pack_charts(const std::vector<std::array<double, 2>>& sizes,
+                                   const AtlasOptions& options = {});
+// Squares: chart i gets side sqrt(areas[i]).
 std::vector<ChartRect> pack_square_charts(const std::vector<double>& areas,
                                           const AtlasOptions& options = {});
 
