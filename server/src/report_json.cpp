@@ -242,7 +242,9 @@ json remesh_metrics_json(const RemeshResult& r, const RemeshOptions& options) {
                       {"stop_reason", r.simplify_stop_reason}};
   j["uv"] = {{"charts", r.uv.charts},
              {"flipped_faces", r.uv.flipped_faces},
-             {"overlapping_faces", r.uv.overlapping_faces}};
+             {"overlapping_faces", r.uv.overlapping_faces},
+             {"texel_anisotropy",
+              {{"median", r.uv.texel_anisotropy_median}, {"p95", r.uv.texel_anisotropy_p95}}}};
   j["map"] = {{"folded_triangles_before_relaxation", r.map_flips_before},
               {"folded_triangles", r.map_flips_after}};
   j["options"] = remesh_options_json(options);

@@ -4,6 +4,7 @@ JSON outputs checked against the schemas in proto/.
 Run by ctest with QMAP_CLI (path of the binary), QMAP_TEST_DATA_DIR and
 QMAP_PROTO_DIR in the environment. Uses Debian's python3-jsonschema."""
 import json
+import math
 import os
 import subprocess
 import tempfile
@@ -175,6 +176,33 @@ class CliTest(unittest.TestCase):
         self.assertEqual(m["uv"]["flipped_faces"], 0)
         self.assertEqual(m["uv"]["overlapping_faces"], 0)
         self.assertEqual(m["uv"]["charts"], m["base_domain"]["quads"])
+        # Texels about square: each face's UV aspect over its aspect on the
+        # surface, recomputed from the OBJ written, as reported.
+        verts, texs, ratios = [], [], []
+        with open(out) as f:
+            for line in f:
+                p = line.split()
+                if not p:
+                    continue
+                if p[0] == "v":
+                    verts.append([float(x) for x in p[1:4]])
+                elif p[0] == "vt":
+                    texs.append([float(x) for x in p[1:3]])
+                elif p[0] == "f":
+                    c = [(int(x.split("/")[0]) - 1, int(x.split("/")[1]) - 1) for x in p[1:]]
+                    P = [verts[i] for i, _ in c]
+                    T = [texs[j] for _, j in c]
+                    su = math.dist(P[1], P[0]) + math.dist(P[2], P[3])
+                    sv = math.dist(P[2], P[1]) + math.dist(P[3], P[0])
+                    tu = math.dist(T[1], T[0]) + math.dist(T[2], T[3])
+                    tv = math.dist(T[2], T[1]) + math.dist(T[3], T[0])
+                    a = (tu / tv) / (su / sv)
+                    ratios.append(max(a, 1 / a))
+        ratios.sort()
+        median = ratios[int(0.5 * (len(ratios) - 1) + 0.5)]
+        self.assertAlmostEqual(m["uv"]["texel_anisotropy"]["median"], median, delta=1e-3)
+        self.assertLess(m["uv"]["texel_anisotropy"]["median"], 1.3)
+        self.assertLess(m["uv"]["texel_anisotropy"]["p95"], 2.5)
         # Every extraordinary vertex of R^0 is a base-domain vertex.
         self.assertEqual(m["extraordinary_vertices"]["total"],
                          m["base_domain"]["extraordinary_vertices"])

@@ -58,6 +58,12 @@ struct UvReport {
   std::size_t charts = 0;
   std::size_t flipped_faces = 0;
   std::size_t overlapping_faces = 0;
+  // Texel anisotropy of a face: its aspect in UV (mean of the two u edges
+  // over the mean of the two v edges) over its aspect on the surface, or the
+  // inverse, whichever is >= 1 (1: square texels); median and 95th
+  // percentile over the faces.
+  double texel_anisotropy_median = 0;
+  double texel_anisotropy_p95 = 0;
 };
 
 struct RemeshResult {
