@@ -444,35 +444,9 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   r.uv.charts = charts.size();
   r.uv.flipped_faces = uv.flipped_faces;
   r.uv.overlapping_faces = uv.overlapping_faces;
-  {
-    std::vector<double> anisotropy;
-    anisotropy.reserve(out.num_faces());
-    for (std::size_t f = 0; f < out.num_faces(); ++f) {
-      const Index* q = out.face_vertices(f);
-      const Index c = out.face_start[f];
-      const Vec3* P = out.positions.data();
-      const Vec2* T = out.uvs.data();
-      auto d2 = [](const Vec2& a, const Vec2& b) { return std::hypot(a.u - b.u, a.v - b.v); };
-      const double su = norm(P[q[1]] - P[q[0]]) + norm(P[q[2]] - P[q[3]]);
-      const double sv = norm(P[q[2]] - P[q[1]]) + norm(P[q[3]] - P[q[0]]);
-      const double tu = d2(T[c + 1], T[c]) + d2(T[c + 2], T[c + 3]);
-      const double tv = d2(T[c + 2], T[c + 1]) + d2(T[c + 3], T[c]);
-      if (!(su > 0 && sv > 0 && tu > 0 && tv > 0)) continue;
-      const double a = (tu / tv) / (su / sv);
-      anisotropy.push_back(std::max(a, 1 / a));
-    }
-    if (!anisotropy.empty()) {
-      auto at = [&](double q) {
-        const std::size_t k =
-            std::min(anisotropy.size() - 1, std::size_t(q * double(anisotropy.size() - 1) + 0.5));
-        std::nth_element(anisotropy.begin(), anisotropy.begin() + std::ptrdiff_t(k),
-                         anisotropy.end());
-        return anisotropy[k];
-      };
-      r.uv.texel_anisotropy_median = at(0.5);
-      r.uv.texel_anisotropy_p95 = at(0.95);
-    }
-  }
+  const TexelAnisotropy texels = texel_anisotropy(out);
+  r.uv.texel_anisotropy_median = texels.median;
+  r.uv.texel_anisotropy_p95 = texels.p95;
   r.remesh = std::move(out);
   check_cancel(cancel);
 

@@ -107,6 +107,40 @@ std::vector<ChartRect> pack_square_charts(const std::vector<double>& areas,
   return pack_charts(sizes, options);
 }
 
+TexelAnisotropy texel_anisotropy(const PolyMesh& mesh) {
+  std::vector<double> ratio;
+  ratio.reserve(mesh.num_faces());
+  if (mesh.corner_uv.size() != mesh.num_corners()) return {};
+  const Vec3* P = mesh.positions.data();
+  auto uv_dist = [&](Index a, Index b) {
+    const Vec2 &x = mesh.uvs[mesh.corner_uv[a]], &y = mesh.uvs[mesh.corner_uv[b]];
+    return std::hypot(x.u - y.u, x.v - y.v);
+  };
+  for (std::size_t f = 0; f < mesh.num_faces(); ++f) {
+    if (mesh.face_size(f) != 4) continue;
+    const Index* q = mesh.face_vertices(f);
+    const Index c = mesh.face_start[f];
+    const double su = norm(P[q[1]] - P[q[0]]) + norm(P[q[2]] - P[q[3]]);
+    const double sv = norm(P[q[2]] - P[q[1]]) + norm(P[q[3]] - P[q[0]]);
+    const double tu = uv_dist(c + 1, c) + uv_dist(c + 2, c + 3);
+    const double tv = uv_dist(c + 2, c + 1) + uv_dist(c + 3, c);
+    if (!(su > 0 && sv > 0 && tu > 0 && tv > 0)) continue;
+    const double a = (tu / tv) / (su / sv);
+    ratio.push_back(std::max(a, 1 / a));
+  }
+  TexelAnisotropy t;
+  if (ratio.empty()) return t;
+  auto at = [&](double fraction) {
+    const std::size_t k =
+        std::min(ratio.size() - 1, std::size_t(fraction * double(ratio.size() - 1) + 0.5));
+    std::nth_element(ratio.begin(), ratio.begin() + std::ptrdiff_t(k), ratio.end());
+    return ratio[k];
+  };
+  t.median = at(0.5);
+  t.p95 = at(0.95);
+  return t;
+}
+
 UvCheck check_uvs(const PolyMesh& mesh, const std::vector<Index>& face_chart,
                   const std::vector<ChartRect>& charts) {
   UvCheck c;

@@ -57,12 +57,6 @@ TEST_CASE("R^0 of an open grid keeps its boundary", "[base_grid]") {
   CHECK(g.mesh.num_faces() == 4 * 9);
 }
 
-TEST_CASE("grid size follows the target vertex count", "[base_grid]") {
-  CHECK(grid_size_for_vertices(6, 10000) == 41);
-  CHECK(grid_size_for_vertices(10000, 10) == 1);
-  CHECK(grid_size_for_vertices(0, 10) == 1);
-}
-
 namespace {
 
 // Valences of a grid: every vertex but the base vertices regular (4 inside,
@@ -147,7 +141,8 @@ TEST_CASE("cells per chord follow the edge lengths and the target", "[base_grid]
   const std::vector<std::size_t> c = chord_cells_for_vertices(test::cube(2.0), cube, {}, 10000);
   CHECK(c[0] == c[1]);
   CHECK(c[1] == c[2]);
-  CHECK(c[0] == grid_size_for_vertices(6, 10000));
+  // V = 8 + 12 (n - 1) + 6 (n - 1)^2: 9,602 at n = 40, 10,088 at n = 41.
+  CHECK(c[0] == 41);
 }
 
 TEST_CASE("refining a non-quad base is an error", "[base_grid]") {
@@ -247,6 +242,24 @@ TEST_CASE("charts pack without overlap inside the unit square", "[uv_atlas]") {
   CHECK(f[1].width / f[0].width == Approx(1.0 / 8));
   CHECK(f[1].height / f[0].width == Approx(0.2 / 8));
   CHECK(f[2].height / f[0].width == Approx(1.0 / 64));
+}
+
+TEST_CASE("texel anisotropy: 1 for square texels, the stretch otherwise", "[uv_atlas]") {
+  PolyMesh m = test::grid(3);
+  m.uvs.clear();
+  m.corner_uv.clear();
+  for (std::size_t c = 0; c < m.num_corners(); ++c) {
+    const Vec3& p = m.positions[m.corner_vertex[c]];
+    m.uvs.push_back({p.x / 3, p.y / 3});
+    m.corner_uv.push_back(Index(c));
+  }
+  CHECK(texel_anisotropy(m).median == Approx(1.0));
+  CHECK(texel_anisotropy(m).p95 == Approx(1.0));
+  // Stretched twice as much along v in UV: 2 everywhere.
+  for (Vec2& t : m.uvs) t.v *= 2;
+  CHECK(texel_anisotropy(m).median == Approx(2.0));
+  // No UVs: nothing to measure.
+  CHECK(texel_anisotropy(test::grid(2)).median == 0.0);
 }
 
 TEST_CASE("UV checks find flipped and misplaced faces", "[uv_atlas]") {

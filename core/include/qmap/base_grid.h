@@ -84,9 +84,6 @@ BaseGrid refine_base_domain(const PolyMesh& base, std::size_t n);
 // of base_chords(base). Throws OptionError when the size does not match.
 BaseGrid refine_base_domain(const PolyMesh& base, const std::vector<std::size_t>& chord_cells);
 
-// Uniform grid size for about `target_vertices` vertices on `base_quads` quads.
-std::size_t grid_size_for_vertices(std::size_t base_quads, std::size_t target_vertices);
-
 // Cells per chord for about `target_vertices` grid vertices with cells of
 // about the same size: chord c gets round(L_c / h) cells (at least 1), L_c
 // the power mean (p = 4) of its edges' lengths, which leans toward the

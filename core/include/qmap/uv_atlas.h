@@ -40,6 +40,17 @@ struct UvCheck {
   std::size_t overlapping_faces = 0;  // outside its chart, or in an overlapping chart
 };
 
+// Texel anisotropy of the quads of `mesh` (with per-corner UVs): per quad,
+// its aspect in UV (the mean of its edges 0-1 and 3-2 over the mean of 1-2
+// and 0-3) over the same aspect on the surface, or the inverse, whichever is
+// >= 1 (1: square texels); the median and 95th percentile over the quads
+// (0 and 0 without any).
+struct TexelAnisotropy {
+  double median = 0;
+  double p95 = 0;
+};
+TexelAnisotropy texel_anisotropy(const PolyMesh& mesh);
+
 // Checks the per-corner UVs of `mesh` against the charts: `face_chart[f]` is
 // face f's chart.
 UvCheck check_uvs(const PolyMesh& mesh, const std::vector<Index>& face_chart,

@@ -53,13 +53,6 @@ Vec3 base_position(const PolyMesh& base, const BasePoint& p) {
   return base.positions[q[s.k]] * s.w0 + base.positions[q[(s.k + 1) % 4]] * s.w1 + c * s.wc;
 }
 
-std::size_t grid_size_for_vertices(std::size_t base_quads, std::size_t target_vertices) {
-  if (base_quads == 0) return 1;
-  // V ~ F n^2 for a closed quad mesh (V = F for the base, n^2 F for the grid).
-  const double n = std::sqrt(double(target_vertices) / double(base_quads));
-  return std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(n)));
-}
-
 namespace {
 
 detail::EdgeIndex checked_edge_index(const PolyMesh& base) {
@@ -97,8 +90,8 @@ BaseChords chords_of(const PolyMesh& base, const detail::EdgeIndex& edges) {
   return ch;
 }
 
-// Edge index of corner k of face f: base edges are numbered like
-// build_edge_index's, which base_chords also uses.
+// Vertices of the grid with `cells` per chord: the base vertices, the inner
+// vertices of every edge and of every quad.
 std::size_t count_vertices(const PolyMesh& base, const detail::EdgeIndex& edges,
                            const BaseChords& ch, const std::vector<std::size_t>& cells) {
   std::size_t total = base.num_vertices();
