@@ -223,13 +223,13 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     }
   }
   // Curves of the base domain (its boundary and feature edges). Base
-  // vertices where curves meet stay where the simplifier left them (on the
-  // input, exactly there); so do the corners of the base's outline (a
-  // boundary vertex on one base quad), moved onto the input's nearest
-  // corner when there is one close by (else their quad keeps a straight
-  // angle where the simplifier cut a corner), and feature-curve vertices
-  // where the curve turns by more than 30 degrees. The others slide along
-  // their curve like any grid vertex on it.
+  // vertices where curves meet, or where the base's curve turns by more
+  // than 30 degrees, stay where the simplifier left them (on the input,
+  // exactly there); a corner of the base's outline among them (a boundary
+  // vertex on one base quad) moves onto the input's nearest corner when
+  // there is one close by (else its quad keeps a straight angle where the
+  // simplifier cut a corner). The others slide along their curve like any
+  // grid vertex on it.
   std::vector<std::array<Index, 2>> base_curves = s.base_feature_edges;
   std::vector<char> base_pinned(r.base.num_vertices(), 0);
   std::vector<Vec3> base_start(r.base.positions);  // where pinned base vertices start
