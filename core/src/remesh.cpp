@@ -33,6 +33,145 @@ double seconds_since(Clock::time_point t) {
 // fast, and the result must fit in memory and in a response.
 constexpr std::size_t kMaxOutputVertices = 20'000'000;
 
+// Cells per chord for about `target_vertices` vertices with cells of about
+// one size. A base quad's edges are measured scaled by how much larger the
+// part of M mapped onto it is (in length; node_base[nv + f] is where M's face
+// f's centroid lies), so a quad bulging over a curved region gets more cells.
+std::vector<std::size_t> chord_cells_from_map(const PolyMesh& quads, const PolyMesh& base,
+                                              const BaseChords& chords,
+                                              const std::vector<BasePoint>& node_base,
+                                              std::size_t target_vertices) {
+  const std::size_t nv = quads.num_vertices(), nb = base.num_faces();
+  std::vector<double> mapped_area(nb, 0.0), scale(nb, 1.0);
+  for (std::size_t f = 0; f < quads.num_faces(); ++f) {
+    const Index b = node_base[nv + f].quad;
+    if (b != kInvalidIndex && b < nb) mapped_area[b] += norm(face_vector_area(quads, f));
+  }
+  for (std::size_t b = 0; b < nb; ++b) {
+    const double own = norm(face_vector_area(base, b));
+    if (own > 0 && mapped_area[b] > 0)
+      scale[b] = std::clamp(std::sqrt(mapped_area[b] / own), 0.25, 4.0);
+  }
+  return chord_cells_for_vertices(base, chords, scale, target_vertices);
+}
+
+// Samples of the input for the Lloyd iterations: about 200,000 points spread
+// by area (each triangle split into m x m similar sub-triangles, one sample
+// at each one's centroid), with the triangle's normal and the sample's area.
+struct SurfaceSamplesForLloyd {
+  std::vector<Vec3> points, normals;
+  std::vector<double> weights;
+};
+SurfaceSamplesForLloyd samples_for_lloyd(const PolyMesh& surface) {
+  SurfaceSamplesForLloyd out;
+  const FanTriangulation tri = fan_triangulate(surface);
+  const std::vector<Vec3>& P = surface.positions;
+  double total = 0;
+  for (const auto& t : tri.triangles) total += norm(cross(P[t[1]] - P[t[0]], P[t[2]] - P[t[0]]));
+  const double per_area = 200000.0 / std::max(total, 1e-300);
+  for (const auto& t : tri.triangles) {
+    const Vec3 &a = P[t[0]], &b = P[t[1]], &c = P[t[2]];
+    const Vec3 n = cross(b - a, c - a);
+    const double area = norm(n);
+    if (!(area > 0)) continue;
+    const int m = std::clamp(int(std::ceil(std::sqrt(area * per_area))), 1, 64);
+    const Vec3 unit = n * (1.0 / area);
+    const double w = area / double(m * m);
+    for (int i = 0; i < m; ++i)
+      for (int j = 0; i + j < m; ++j) {
+        // Upward sub-triangle (i, j) and, when it exists, the downward one.
+        for (int down = 0; down < 2; ++down) {
+          if (down && i + j + 1 >= m) continue;
+          const double u = (double(i) + (down ? 2.0 : 1.0) / 3.0) / double(m);
+          const double v = (double(j) + (down ? 2.0 : 1.0) / 3.0) / double(m);
+          out.points.push_back(a + (b - a) * u + (c - a) * v);
+          out.normals.push_back(unit);
+          out.weights.push_back(w);
+        }
+      }
+  }
+  return out;
+}
+
+// Curves of the base domain (its boundary and feature edges). Base
+// vertices where curves meet, or where the base's curve turns by more
+// than 30 degrees, stay where the simplifier left them (on the input,
+// exactly there); a corner of the base's outline among them (a boundary
+// vertex on one base quad) moves onto the input's nearest corner when
+// there is one close by (else its quad keeps a straight angle where the
+// simplifier cut a corner). The others slide along their curve like any
+// grid vertex on it.
+struct BaseCurves {
+  std::vector<std::array<Index, 2>> edges;  // base vertex pairs
+  std::vector<char> pinned;                 // per base vertex
+  std::vector<Vec3> start;                  // where pinned base vertices start
+};
+BaseCurves base_curves_and_pins(const PolyMesh& base,
+                                const std::vector<std::array<Index, 2>>& feature_edges,
+                                const SurfaceProjector& surface, double diagonal) {
+  BaseCurves out;
+  out.edges = feature_edges;
+  out.pinned.assign(base.num_vertices(), 0);
+  out.start = base.positions;
+  const std::size_t nb = base.num_vertices();
+  const BaseGrid edges = refine_base_domain(base, 1);
+  std::vector<char> on_boundary(nb, 0);
+  for (std::size_t e = 0; e < edges.base_edges.size(); ++e)
+    if (edges.base_edge_on_boundary[e]) {
+      out.edges.push_back(edges.base_edges[e]);
+      on_boundary[edges.base_edges[e][0]] = on_boundary[edges.base_edges[e][1]] = 1;
+    }
+  std::vector<int> quads_at(nb, 0);
+  for (std::size_t f = 0; f < base.num_faces(); ++f)
+    for (Index k = 0; k < base.face_size(f); ++k) ++quads_at[base.face_vertices(f)[k]];
+  std::vector<std::vector<Index>> curve_nbr(nb);
+  for (const auto& e : out.edges) {
+    curve_nbr[e[0]].push_back(e[1]);
+    curve_nbr[e[1]].push_back(e[0]);
+  }
+  const double tol = 1e-7 * diagonal;
+  // The input's corner nearest base vertex v along its curve, if nearer
+  // than half the way to either curve neighbour.
+  auto snap_to_corner = [&](Index v) {
+    const Vec3& p = base.positions[v];
+    double best = HUGE_VAL;
+    for (Index line : surface.polylines_at(p, tol)) {
+      const std::vector<double>& corners = surface.curve_corners(line);
+      if (corners.empty()) continue;
+      const double total = surface.curve_length(line);
+      const bool closed = surface.curve_closed(line);
+      auto apart = [&](double x, double y) {
+        const double d = std::fabs(x - y);
+        return closed ? std::min(d, total - d) : d;
+      };
+      const double tv = surface.curve_parameter(line, p);
+      double reach = HUGE_VAL;
+      for (Index w : curve_nbr[v])
+        reach = std::min(reach, 0.5 * apart(tv, surface.curve_parameter(line, base.positions[w])));
+      for (double c : corners) {
+        const double d = apart(c, tv);
+        if (d < reach && d < best) {
+          Index segment = kInvalidIndex;
+          best = d;
+          out.start[v] = surface.curve_point(line, c, segment);
+        }
+      }
+    }
+  };
+  for (std::size_t v = 0; v < nb; ++v) {
+    if (curve_nbr[v].empty()) continue;
+    bool pin = curve_nbr[v].size() != 2;
+    if (!pin) {
+      const Vec3 a = normalized(base.positions[curve_nbr[v][0]] - base.positions[v]);
+      const Vec3 b = normalized(base.positions[curve_nbr[v][1]] - base.positions[v]);
+      pin = dot(a, b) > -0.866;  // turns by more than 30 degrees
+    }
+    if (pin && on_boundary[v] && quads_at[v] == 1) snap_to_corner(Index(v));
+    out.pinned[v] = pin;
+  }
+  return out;
+}
+
 }  // namespace
 
 void validate(const RemeshOptions& o) {
@@ -150,27 +289,11 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     report("resample", 0);
   }
   // Cells per chord of the base domain: 2^level on every chord when a level
-  // is asked for (the paper's semi-regular R^0), else sized for the target
-  // with cells of about one size. A base quad's edges are measured scaled by
-  // how much larger the part of the input mapped onto it is (in length), so
-  // a quad bulging over a curved region gets more cells.
-  std::vector<std::size_t> finest;
-  if (options.level > 0) {
-    finest.assign(chords.count, std::size_t(1) << options.level);
-  } else {
-    std::vector<double> mapped_area(r.base_quads, 0.0), scale(r.base_quads, 1.0);
-    for (std::size_t f = 0; f < nf; ++f) {
-      const Index b = node_base[nv + f].quad;
-      if (b != kInvalidIndex && b < r.base_quads)
-        mapped_area[b] += norm(face_vector_area(quads, f));
-    }
-    for (std::size_t b = 0; b < r.base_quads; ++b) {
-      const double own = norm(face_vector_area(r.base, b));
-      if (own > 0 && mapped_area[b] > 0)
-        scale[b] = std::clamp(std::sqrt(mapped_area[b] / own), 0.25, 4.0);
-    }
-    finest = chord_cells_for_vertices(r.base, chords, scale, options.target_vertices);
-  }
+  // is asked for (the paper's semi-regular R^0), else sized for the target.
+  const std::vector<std::size_t> finest =
+      options.level > 0
+          ? std::vector<std::size_t>(chords.count, std::size_t(1) << options.level)
+          : chord_cells_from_map(quads, r.base, chords, node_base, options.target_vertices);
   // Grids from coarse to fine: the relaxation moves vertices far on a
   // coarse grid cheaply, each finer grid starts from the relaxed one before
   // (section 3.5 interleaves relaxation with refinement the same way). Each
@@ -186,112 +309,8 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   const SurfaceProjector surface(original, options.feature_angle);
   const BoundingBox box = bounding_box(original);
   const double diagonal = norm(box.max - box.min);
-  // Samples of the input for the Lloyd iterations: triangle centroids,
-  // normals and areas.
-  std::vector<Vec3> samples, sample_normals;
-  std::vector<double> sample_weights;
-  {
-    const FanTriangulation tri = fan_triangulate(original);
-    double total = 0;
-    for (const auto& t : tri.triangles)
-      total += norm(cross(original.positions[t[1]] - original.positions[t[0]],
-                          original.positions[t[2]] - original.positions[t[0]]));
-    // About 200,000 samples spread by area: each triangle split into m x m
-    // similar sub-triangles, one sample at each one's centroid.
-    const double per_area = 200000.0 / std::max(total, 1e-300);
-    for (const auto& t : tri.triangles) {
-      const Vec3 &a = original.positions[t[0]], &b = original.positions[t[1]],
-                 &c = original.positions[t[2]];
-      const Vec3 n = cross(b - a, c - a);
-      const double area = norm(n);
-      if (!(area > 0)) continue;
-      const int m = std::clamp(int(std::ceil(std::sqrt(area * per_area))), 1, 64);
-      const Vec3 unit = n * (1.0 / area);
-      const double w = area / double(m * m);
-      for (int i = 0; i < m; ++i)
-        for (int j = 0; i + j < m; ++j) {
-          // Upward sub-triangle (i, j) and, when it exists, the downward one.
-          for (int down = 0; down < 2; ++down) {
-            if (down && i + j + 1 >= m) continue;
-            const double u = (double(i) + (down ? 2.0 : 1.0) / 3.0) / double(m);
-            const double v = (double(j) + (down ? 2.0 : 1.0) / 3.0) / double(m);
-            samples.push_back(a + (b - a) * u + (c - a) * v);
-            sample_normals.push_back(unit);
-            sample_weights.push_back(w);
-          }
-        }
-    }
-  }
-  // Curves of the base domain (its boundary and feature edges). Base
-  // vertices where curves meet, or where the base's curve turns by more
-  // than 30 degrees, stay where the simplifier left them (on the input,
-  // exactly there); a corner of the base's outline among them (a boundary
-  // vertex on one base quad) moves onto the input's nearest corner when
-  // there is one close by (else its quad keeps a straight angle where the
-  // simplifier cut a corner). The others slide along their curve like any
-  // grid vertex on it.
-  std::vector<std::array<Index, 2>> base_curves = s.base_feature_edges;
-  std::vector<char> base_pinned(r.base.num_vertices(), 0);
-  std::vector<Vec3> base_start(r.base.positions);  // where pinned base vertices start
-  {
-    const std::size_t nb = r.base.num_vertices();
-    const BaseGrid edges = refine_base_domain(r.base, 1);
-    std::vector<char> on_boundary(nb, 0);
-    for (std::size_t e = 0; e < edges.base_edges.size(); ++e)
-      if (edges.base_edge_on_boundary[e]) {
-        base_curves.push_back(edges.base_edges[e]);
-        on_boundary[edges.base_edges[e][0]] = on_boundary[edges.base_edges[e][1]] = 1;
-      }
-    std::vector<int> quads_at(nb, 0);
-    for (std::size_t f = 0; f < r.base.num_faces(); ++f)
-      for (Index k = 0; k < r.base.face_size(f); ++k) ++quads_at[r.base.face_vertices(f)[k]];
-    std::vector<std::vector<Index>> curve_nbr(nb);
-    for (const auto& e : base_curves) {
-      curve_nbr[e[0]].push_back(e[1]);
-      curve_nbr[e[1]].push_back(e[0]);
-    }
-    const double tol = 1e-7 * diagonal;
-    // The input's corner nearest base vertex v along its curve, if nearer
-    // than half the way to either curve neighbour.
-    auto snap_to_corner = [&](Index v) {
-      const Vec3& p = r.base.positions[v];
-      double best = HUGE_VAL;
-      for (Index line : surface.polylines_at(p, tol)) {
-        const std::vector<double>& corners = surface.curve_corners(line);
-        if (corners.empty()) continue;
-        const double total = surface.curve_length(line);
-        const bool closed = surface.curve_closed(line);
-        auto apart = [&](double x, double y) {
-          const double d = std::fabs(x - y);
-          return closed ? std::min(d, total - d) : d;
-        };
-        const double tv = surface.curve_parameter(line, p);
-        double reach = HUGE_VAL;
-        for (Index w : curve_nbr[v])
-          reach =
-              std::min(reach, 0.5 * apart(tv, surface.curve_parameter(line, r.base.positions[w])));
-        for (double c : corners) {
-          const double d = apart(c, tv);
-          if (d < reach && d < best) {
-            Index segment = kInvalidIndex;
-            best = d;
-            base_start[v] = surface.curve_point(line, c, segment);
-          }
-        }
-      }
-    };
-    for (std::size_t v = 0; v < nb; ++v) {
-      if (curve_nbr[v].empty()) continue;
-      bool pin = curve_nbr[v].size() != 2;
-      if (!pin) {
-        const Vec3 a = normalized(r.base.positions[curve_nbr[v][0]] - r.base.positions[v]);
-        const Vec3 b = normalized(r.base.positions[curve_nbr[v][1]] - r.base.positions[v]);
-        pin = dot(a, b) > -0.866;  // turns by more than 30 degrees
-      }
-      if (pin && on_boundary[v] && quads_at[v] == 1) snap_to_corner(Index(v));
-      base_pinned[v] = pin;
-    }
-  }
+  const SurfaceSamplesForLloyd lloyd_samples = samples_for_lloyd(original);
+  const BaseCurves curves = base_curves_and_pins(r.base, s.base_feature_edges, surface, diagonal);
   BaseGrid grid;
   std::vector<Index> hosts;  // of the previous grid's vertices
   for (std::size_t li = 0; li < sizes.size(); ++li) {
@@ -304,8 +323,8 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
         // Both lie on M, which leaves the input where it has non-planar
         // faces (M's face centroids): onto the input itself.
         Vec3 p;
-        if (v < r.base.num_vertices() && base_pinned[v]) {
-          p = base_start[v];
+        if (v < r.base.num_vertices() && curves.pinned[v]) {
+          p = curves.start[v];
         } else {
           const BaseLocator::Hit h = locator.locate(g.point[v]);
           p = h.position;
@@ -349,8 +368,8 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
       }
     }
     std::vector<char> pinned(g.mesh.num_vertices(), 0);
-    std::copy(base_pinned.begin(), base_pinned.end(), pinned.begin());
-    const std::vector<std::array<Index, 2>> curve_edges = grid_edges_along(g, base_curves);
+    std::copy(curves.pinned.begin(), curves.pinned.end(), pinned.begin());
+    const std::vector<std::array<Index, 2>> curve_edges = grid_edges_along(g, curves.edges);
     SurfaceRelaxer relaxer(g.mesh, surface, curve_edges, pinned);
     SurfaceRelaxOptions ro;
     ro.threads = unsigned(options.threads);
@@ -359,7 +378,8 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     relaxer.relax(ro, cancel);
     // Lloyd: pull vertices into what the coarse placement undersampled.
     ro.area_weighted = false;
-    relaxer.lloyd(samples, sample_normals, sample_weights, 10, ro, cancel);
+    relaxer.lloyd(lloyd_samples.points, lloyd_samples.normals, lloyd_samples.weights, 10, ro,
+                  cancel);
     ro.area_weighted = true;
     {
       // Cover: points of the input farther from this grid than a quarter of
