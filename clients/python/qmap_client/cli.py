@@ -248,12 +248,12 @@ def _summary_row(name, state, metrics, seconds=None):
         return fmt % v if isinstance(v, (int, float)) and not isinstance(v, bool) else "-"
     return [name, state, num(seconds, "%.1f"), num(m.get("vertices"), "%d"),
             num(m.get("faces"), "%d"), num(ev, "%d"), num(sj.get("median"), "%.3f"),
-            num(sj.get("min"), "%.3f"), num(ang.get("stddev"), "%.1f"),
-            num(m.get("hausdorff_over_diag"), "%.4f")]
+            num(sj.get("min"), "%.3f"), num(sj.get("inverted"), "%d"),
+            num(ang.get("stddev"), "%.1f"), num(m.get("hausdorff_over_diag"), "%.4f")]
 
 
 SUMMARY_HEADER = ["mesh", "status", "seconds", "vertices", "faces", "extraord.", "SJ median",
-                  "SJ min", "angle sd", "Hausdorff/dB"]
+                  "SJ min", "inverted", "angle sd", "Hausdorff/dB"]
 
 
 def _format_table(rows, header=SUMMARY_HEADER):

@@ -4,6 +4,7 @@ status, jobs, cancel, exit codes."""
 import json
 import os
 import pty
+import re
 import select
 import shutil
 import subprocess
@@ -117,6 +118,13 @@ class CliTest(unittest.TestCase):
         self.assertIn("broken.obj", p.stderr)
         self.assertIn("FAILED", p.stdout)
         self.assertIn("SJ median", p.stdout)
+        # Each done row shows its inverted-quad count, as its metrics say.
+        lines = p.stdout.splitlines()
+        header = re.split(r"\s{2,}", next(l for l in lines if "SJ median" in l).strip())
+        row = re.split(r"\s{2,}", next(l for l in lines if l.startswith("second")).strip())
+        with open(os.path.join(out_dir, "second.metrics.json")) as f:
+            inverted = json.load(f)["scaled_jacobian"]["inverted"]
+        self.assertEqual(row[header.index("inverted")], str(inverted))
         expected = ["second"] + (["knight_obj", "knight_drc"] if "knight.drc" in models else ["knight"])
         for stem in expected:
             self.assertTrue(os.path.isfile(os.path.join(out_dir, stem + ".obj")), stem)
