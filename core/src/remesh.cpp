@@ -299,7 +299,8 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   // (section 3.5 interleaves relaxation with refinement the same way). Each
   // coarser grid halves every chord's cells, until the largest is below 4.
   std::vector<std::vector<std::size_t>> sizes{finest};
-  while (*std::max_element(sizes.back().begin(), sizes.back().end()) >= 4) {
+  while (!sizes.back().empty() &&
+         *std::max_element(sizes.back().begin(), sizes.back().end()) >= 4) {
     std::vector<std::size_t> coarser = sizes.back();
     for (std::size_t& c : coarser) c = (c + 1) / 2;
     sizes.push_back(std::move(coarser));
