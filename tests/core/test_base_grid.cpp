@@ -244,15 +244,24 @@ TEST_CASE("charts pack without overlap inside the unit square", "[uv_atlas]") {
   CHECK(f[2].height / f[0].width == Approx(1.0 / 64));
 }
 
-TEST_CASE("texel anisotropy: 1 for square texels, the stretch otherwise", "[uv_atlas]") {
-  PolyMesh m = test::grid(3);
+namespace {
+
+// Per-corner UVs (x, y) * scale of a mesh in the plane z = 0.
+void set_planar_uvs(PolyMesh& m, double scale) {
   m.uvs.clear();
   m.corner_uv.clear();
   for (std::size_t c = 0; c < m.num_corners(); ++c) {
     const Vec3& p = m.positions[m.corner_vertex[c]];
-    m.uvs.push_back({p.x / 3, p.y / 3});
+    m.uvs.push_back({p.x * scale, p.y * scale});
     m.corner_uv.push_back(Index(c));
   }
+}
+
+}  // namespace
+
+TEST_CASE("texel anisotropy: 1 for square texels, the stretch otherwise", "[uv_atlas]") {
+  PolyMesh m = test::grid(3);
+  set_planar_uvs(m, 1.0 / 3);
   CHECK(texel_anisotropy(m).median == Approx(1.0));
   CHECK(texel_anisotropy(m).p95 == Approx(1.0));
   // Stretched twice as much along v in UV: 2 everywhere.
@@ -266,13 +275,7 @@ TEST_CASE("UV checks find flipped and misplaced faces", "[uv_atlas]") {
   PolyMesh m = test::grid(2);
   const std::vector<ChartRect> charts = {{0, 0, 0.5, 0.5}, {0.5, 0.5, 0.5, 0.5}};
   const std::vector<Index> face_chart = {0, 0, 0, 0};
-  m.uvs.clear();
-  m.corner_uv.clear();
-  for (std::size_t c = 0; c < m.num_corners(); ++c) {
-    const Vec3& p = m.positions[m.corner_vertex[c]];
-    m.uvs.push_back({p.x / 4, p.y / 4});
-    m.corner_uv.push_back(Index(c));
-  }
+  set_planar_uvs(m, 1.0 / 4);
   UvCheck ok = check_uvs(m, face_chart, charts);
   CHECK(ok.flipped_faces == 0);
   CHECK(ok.overlapping_faces == 0);

@@ -171,18 +171,11 @@ std::vector<std::size_t> chord_cells_for_vertices(const PolyMesh& base, const Ba
   return da <= db ? above : below;
 }
 
-BaseGrid refine_base_domain(const PolyMesh& base, std::size_t n) {
-  const BaseChords ch = base_chords(base);
-  return refine_base_domain(base, std::vector<std::size_t>(ch.count, std::max<std::size_t>(n, 1)));
-}
+namespace {
 
-BaseGrid refine_base_domain(const PolyMesh& base, const std::vector<std::size_t>& chord_cells) {
-  const detail::EdgeIndex edges = checked_edge_index(base);
-  const BaseChords ch = chords_of(base, edges);
-  if (chord_cells.size() != ch.count)
-    throw OptionError("bad_option", "one cell count per chord of the base domain is needed (" +
-                                        std::to_string(ch.count) + ", got " +
-                                        std::to_string(chord_cells.size()) + ")");
+// The grid of refine_base_domain, with the edge index and chords built once.
+BaseGrid build_grid(const PolyMesh& base, const detail::EdgeIndex& edges, const BaseChords& ch,
+                    const std::vector<std::size_t>& chord_cells) {
   BaseGrid g;
   const std::size_t nv = base.num_vertices(), ne = edges.num_edges(), nf = base.num_faces();
   g.edge_cells.resize(ne);
@@ -266,6 +259,25 @@ BaseGrid refine_base_domain(const PolyMesh& base, const std::vector<std::size_t>
   g.base_edge_on_boundary.resize(ne);
   for (std::size_t e = 0; e < ne; ++e) g.base_edge_on_boundary[e] = edges.face_count(e) == 1;
   return g;
+}
+
+}  // namespace
+
+BaseGrid refine_base_domain(const PolyMesh& base, std::size_t n) {
+  const detail::EdgeIndex edges = checked_edge_index(base);
+  const BaseChords ch = chords_of(base, edges);
+  return build_grid(base, edges, ch,
+                    std::vector<std::size_t>(ch.count, std::max<std::size_t>(n, 1)));
+}
+
+BaseGrid refine_base_domain(const PolyMesh& base, const std::vector<std::size_t>& chord_cells) {
+  const detail::EdgeIndex edges = checked_edge_index(base);
+  const BaseChords ch = chords_of(base, edges);
+  if (chord_cells.size() != ch.count)
+    throw OptionError("bad_option", "one cell count per chord of the base domain is needed (" +
+                                        std::to_string(ch.count) + ", got " +
+                                        std::to_string(chord_cells.size()) + ")");
+  return build_grid(base, edges, ch, chord_cells);
 }
 
 std::vector<std::array<Index, 2>> grid_edges_along(const BaseGrid& g,
