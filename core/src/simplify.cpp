@@ -47,14 +47,26 @@ struct FanShape {
 
 // `qs` are the quads around v (each contains v once). Checks that every edge
 // at v is used at most once in each direction and that the quads form one
-// chain: a cycle (interior vertex) or a path (boundary vertex).
+// chain: a cycle (interior vertex) or a path (boundary vertex). Small fans
+// (nearly all of them) use stack buffers and quadratic scans; a large one
+// (the pole of a UV sphere, the centre of a fan-triangulated cap: valence 100
+// and more in real assets) sorts instead.
 FanShape fan_shape(Index v, const std::vector<const Quad*>& qs) {
   FanShape s;
   s.quads = qs.size();
   const std::size_t k = qs.size();
   if (k == 0) return s;
-  Index nxt[64], prv[64];
-  if (k > 64) return s;  // absurd valence: refuse rather than grow
+  constexpr std::size_t kSmall = 32;
+  Index nxt_small[kSmall], prv_small[kSmall];
+  std::vector<Index> nxt_big, prv_big;
+  Index* nxt = nxt_small;
+  Index* prv = prv_small;
+  if (k > kSmall) {
+    nxt_big.resize(k);
+    prv_big.resize(k);
+    nxt = nxt_big.data();
+    prv = prv_big.data();
+  }
   for (std::size_t j = 0; j < k; ++j) {
     const Quad& q = *qs[j];
     int at = -1;
@@ -68,26 +80,72 @@ FanShape fan_shape(Index v, const std::vector<const Quad*>& qs) {
     nxt[j] = q[(at + 1) % 4];
     prv[j] = q[(at + 3) % 4];
   }
-  for (std::size_t a = 0; a < k; ++a)
-    for (std::size_t b = a + 1; b < k; ++b)
-      if (nxt[a] == nxt[b] || prv[a] == prv[b]) return s;
+  // follow[j]: the quad whose incoming edge is j's outgoing one, or k.
+  std::size_t follow_small[kSmall];
+  std::vector<std::size_t> follow_big;
+  std::size_t* follow = follow_small;
+  if (k > kSmall) {
+    follow_big.resize(k);
+    follow = follow_big.data();
+  }
+  // has_pred[j]: some quad's outgoing edge is j's incoming one.
+  std::uint8_t has_pred_small[kSmall];
+  std::vector<std::uint8_t> has_pred_big;
+  std::uint8_t* has_pred = has_pred_small;
+  if (k > kSmall) {
+    has_pred_big.resize(k);
+    has_pred = has_pred_big.data();
+  }
+  if (k <= kSmall) {
+    for (std::size_t a = 0; a < k; ++a)
+      for (std::size_t b = a + 1; b < k; ++b)
+        if (nxt[a] == nxt[b] || prv[a] == prv[b]) return s;
+    for (std::size_t j = 0; j < k; ++j) {
+      follow[j] = k;
+      has_pred[j] = 0;
+    }
+    for (std::size_t j = 0; j < k; ++j)
+      for (std::size_t i = 0; i < k; ++i)
+        if (prv[i] == nxt[j]) {
+          follow[j] = i;
+          has_pred[i] = 1;
+        }
+  } else {
+    std::vector<std::pair<Index, std::size_t>> by_prv(k), by_nxt(k);
+    for (std::size_t j = 0; j < k; ++j) {
+      by_prv[j] = {prv[j], j};
+      by_nxt[j] = {nxt[j], j};
+    }
+    std::sort(by_prv.begin(), by_prv.end());
+    std::sort(by_nxt.begin(), by_nxt.end());
+    for (std::size_t j = 1; j < k; ++j)
+      if (by_prv[j].first == by_prv[j - 1].first || by_nxt[j].first == by_nxt[j - 1].first)
+        return s;
+    for (std::size_t j = 0; j < k; ++j) {
+      follow[j] = k;
+      has_pred[j] = 0;
+    }
+    for (std::size_t j = 0; j < k; ++j) {
+      const auto it =
+          std::lower_bound(by_prv.begin(), by_prv.end(), std::pair<Index, std::size_t>{nxt[j], 0});
+      if (it != by_prv.end() && it->first == nxt[j]) {
+        follow[j] = it->second;
+        has_pred[it->second] = 1;
+      }
+    }
+  }
   // Starts: quads whose incoming edge (prv -> v) has no quad on the other side.
   std::size_t starts = 0, start = 0;
-  for (std::size_t j = 0; j < k; ++j) {
-    bool matched = false;
-    for (std::size_t i = 0; i < k && !matched; ++i) matched = nxt[i] == prv[j];
-    if (!matched) {
+  for (std::size_t j = 0; j < k; ++j)
+    if (!has_pred[j]) {
       ++starts;
       start = j;
     }
-  }
   if (starts > 1) return s;
   s.boundary = starts == 1;
   std::size_t cur = start, visited = 1;
   for (;;) {
-    std::size_t found = k;
-    for (std::size_t i = 0; i < k; ++i)
-      if (prv[i] == nxt[cur]) found = i;
+    const std::size_t found = follow[cur];
     if (found == k || found == start) break;
     cur = found;
     if (++visited > k) return s;
@@ -96,16 +154,22 @@ FanShape fan_shape(Index v, const std::vector<const Quad*>& qs) {
   return s;
 }
 
+// How strictly an operation's quads are judged; the simplifier relaxes the
+// judgement phase by phase when nothing more applies.
+enum class Judge {
+  kSurfaceCorners,  // every corner against the surface normal, and the quad facing it
+  kOwnCorners,      // the quad facing the surface; corners against its own normal
+  kShapeOnly,       // corners against its own normal only (see valid_geometry)
+};
+
 // Corner quality of a quad against a reference normal: the scaled Jacobian
 // with the surface normal in place of the quad's own (so a quad folded over
 // the surface scores negative even when it is planar and convex).
-// With `corners_against_surface` false, only the quad as a whole must face
-// the surface's way; its corners are judged against its own normal.
-double quad_quality(const Vec3 (&p)[4], const Vec3& n, bool corners_against_surface = true) {
+double quad_quality(const Vec3 (&p)[4], const Vec3& n, Judge judge = Judge::kSurfaceCorners) {
   // Also against the quad's own normal (Knupp's definition, which the
   // metrics report): a quad must be good in both senses.
   const Vec3 own = normalized(cross((p[1] - p[0]) + (p[2] - p[3]), (p[2] - p[1]) + (p[3] - p[0])));
-  if (dot(own, n) <= 0) return -1.0;
+  if (judge != Judge::kShapeOnly && dot(own, n) <= 0) return -1.0;
   double worst = 1.0;
   for (int i = 0; i < 4; ++i) {
     const Vec3 in = p[i] - p[(i + 3) % 4];
@@ -118,9 +182,32 @@ double quad_quality(const Vec3 (&p)[4], const Vec3& n, bool corners_against_surf
     // normal. Whatever the surface normals say, no operation may leave a quad
     // that fails it (the metrics would call it inverted).
     if (knupp <= 1e-6 * l) return -1.0;
-    worst = std::min({worst, corners_against_surface ? dot(c, n) / l : 1.0, knupp / l});
+    worst = std::min({worst, judge == Judge::kSurfaceCorners ? dot(c, n) / l : 1.0, knupp / l});
   }
   return worst;
+}
+
+// The last phase's judgement (Judge::kShapeOnly): a convex quad scores its
+// scaled Jacobian (> 0); a quad with a reflex corner that is still
+// star-shaped from its centroid (the four sub-triangles around it, the
+// paper's virtual split that the mapping locates points in, all turn the
+// quad's way, none degenerate) scores in (kStarFloor, 0); anything else -1.
+constexpr double kStarFloor = -0.5;
+double shape_quality(const Vec3 (&p)[4]) {
+  const double convex = quad_quality(p, Vec3{}, Judge::kShapeOnly);
+  if (convex > 0) return convex;
+  const Vec3 own = normalized(cross((p[1] - p[0]) + (p[2] - p[3]), (p[2] - p[1]) + (p[3] - p[0])));
+  const Vec3 c = (p[0] + p[1] + p[2] + p[3]) * 0.25;
+  double worst = 1.0;
+  for (int i = 0; i < 4; ++i) {
+    const Vec3 a = p[i] - c, b = p[(i + 1) % 4] - c;
+    const double l = norm(a) * norm(b);
+    if (!(l > 0)) return -1.0;
+    const double t = dot(cross(a, b), own) / l;
+    if (t <= 1e-6) return -1.0;
+    worst = std::min(worst, t);
+  }
+  return kStarFloor * (1.0 - worst);
 }
 
 // 16 bytes: the queue holds hundreds of thousands of entries and every pop
@@ -285,8 +372,12 @@ class Simplifier {
           // or thin shapes need it; the floor kept the fine levels well shaped.
           if (min_quality_ > 1e-3) {
             min_quality_ = 1e-3;
-          } else if (corners_against_surface_) {
-            corners_against_surface_ = false;
+          } else if (judge_ == Judge::kSurfaceCorners) {
+            judge_ = Judge::kOwnCorners;
+          } else if (judge_ == Judge::kOwnCorners) {
+            enter_shape_only_phase();
+          } else if (global_rounds_ < 20 && smooth_everything()) {
+            ++global_rounds_;
           } else {
             break;
           }
@@ -350,8 +441,55 @@ class Simplifier {
     return s.boundary ? (val != 3 && val != 2) : val != 4;
   }
 
+  // Smooths every free vertex once; true if any moved.
+  bool smooth_everything() {
+    const std::size_t before = stats_.smoothing_moves;
+    for (std::size_t v = 0; v < pos_.size(); ++v)
+      if (valive_[v] && !vq_[v].empty()) smooth_around(Index(v));
+    return stats_.smoothing_moves > before;
+  }
+
+  // Component labels and the sign of each component's enclosed volume, for
+  // the last phase's volume check (closed inputs only).
+  void enter_shape_only_phase() {
+    judge_ = Judge::kShapeOnly;
+    closed_ = std::none_of(boundary_.begin(), boundary_.end(), [](std::uint8_t b) { return b; });
+    last_phase_quads_.clear();
+    for (std::size_t q = 0; q < quads_.size(); ++q)
+      if (qalive_[q]) last_phase_quads_.push_back(Index(q));
+    if (!closed_) return;
+    // Components of the current domain (the same as the input's: every
+    // operation keeps them).
+    component_.assign(pos_.size(), kInvalidIndex);
+    Index count = 0;
+    std::vector<Index> stack;
+    for (Index q0 : last_phase_quads_) {
+      if (component_[quads_[q0][0]] != kInvalidIndex) continue;
+      stack.assign(1, quads_[q0][0]);
+      component_[quads_[q0][0]] = count;
+      while (!stack.empty()) {
+        const Index v = stack.back();
+        stack.pop_back();
+        for (Index q : vq_[v])
+          for (Index w : quads_[q])
+            if (component_[w] == kInvalidIndex) {
+              component_[w] = count;
+              stack.push_back(w);
+            }
+      }
+      ++count;
+    }
+    std::vector<double> volume(count, 0.0);
+    const Proposal none;
+    for (Index q : last_phase_quads_)
+      volume[component_[quads_[q][0]]] += proposed_volume_part(none, quads_[q]);
+    input_volume_sign_.resize(count);
+    for (Index c = 0; c < count; ++c) input_volume_sign_[c] = volume[c] < 0 ? -1.0 : 1.0;
+  }
+
   Index add_quad(const Quad& q) {
     const Index id = Index(quads_.size());
+    if (judge_ == Judge::kShapeOnly) last_phase_quads_.push_back(id);
     quads_.push_back(q);
     qalive_.push_back(1);
     qversion_.push_back(0);
@@ -403,7 +541,7 @@ class Simplifier {
     Vec3 x[4], n[4];
     for (int i = 0; i < 4; ++i) proposed(p, q[i], x[i], n[i]);
     const Vec3 ref = normalized(n[0] + n[1] + n[2] + n[3]);
-    return quad_quality(x, ref, corners_against_surface_);
+    return judge_ == Judge::kShapeOnly ? shape_quality(x) : quad_quality(x, ref, judge_);
   }
 
   double current_quality(Index q) const {
@@ -413,7 +551,8 @@ class Simplifier {
       x[i] = pos_[quads_[q][i]];
       ref += nrm_[quads_[q][i]];
     }
-    return quad_quality(x, normalized(ref), corners_against_surface_);
+    return judge_ == Judge::kShapeOnly ? shape_quality(x)
+                                       : quad_quality(x, normalized(ref), judge_);
   }
 
   // Checks every guarantee on the proposal's result.
@@ -467,7 +606,8 @@ class Simplifier {
     for (Index q : p.removed) old_min = std::min(old_min, current_quality(q));
     // Doublet removals and polychord collapses (tried only when nothing else
     // applies) need only leave unfolded quads; smoothing then improves them.
-    const double floor = relaxed ? 1e-3 : std::min(min_quality_, std::max(old_min, 1e-3));
+    double floor = relaxed ? 1e-3 : std::min(min_quality_, std::max(old_min, 1e-3));
+    if (judge_ == Judge::kShapeOnly) floor = kStarFloor + 1e-6;
     for (const Quad& q : p.added)
       if (proposed_quality(p, q) < floor) return false;
     // Quads that stay but have a moved corner.
@@ -477,7 +617,84 @@ class Simplifier {
           const double after = proposed_quality(p, quads_[q]);
           if (after <= -1.0 || after < std::min(floor, current_quality(q))) return false;
         }
-    return true;
+    return judge_ != Judge::kShapeOnly || !folds(p);
+  }
+
+  // The last phase judges quads without the surface normals: on the coarsest
+  // domains of thin limbs the normals under a quad's corners point every
+  // way, so "facing the surface" stops every operation there. What keeps the
+  // domain a sound surface instead: no two quads that share an edge, one of
+  // them new or moved, turn by more than kMaxTurn about it (the domain does
+  // not fold onto itself), and a closed component keeps the sign of its
+  // enclosed volume (it does not turn inside out).
+  static constexpr double kMaxTurnCos = -0.99;  // about 162 degrees
+
+  Vec3 proposed_normal(const Proposal& p, const Quad& q) const {
+    Vec3 x[4], n;
+    for (int i = 0; i < 4; ++i) proposed(p, q[i], x[i], n);
+    return normalized(cross((x[1] - x[0]) + (x[2] - x[3]), (x[2] - x[1]) + (x[3] - x[0])));
+  }
+
+  double proposed_volume_part(const Proposal& p, const Quad& q) const {
+    Vec3 x[4], n;
+    for (int i = 0; i < 4; ++i) proposed(p, q[i], x[i], n);
+    const Vec3 c = (x[0] + x[1] + x[2] + x[3]) * 0.25;
+    double v = 0;
+    for (int i = 0; i < 4; ++i) v += dot(c, cross(x[i], x[(i + 1) % 4]));
+    return v / 6.0;
+  }
+
+  bool folds(const Proposal& p) {
+    auto removed = [&](Index q) {
+      return std::find(p.removed.begin(), p.removed.end(), q) != p.removed.end();
+    };
+    auto is_moved = [&](Index v) {
+      return std::find(p.moved.begin(), p.moved.end(), v) != p.moved.end();
+    };
+    fold_centres_.clear();
+    for (const Quad& q : p.added) fold_centres_.insert(fold_centres_.end(), q.begin(), q.end());
+    fold_centres_.insert(fold_centres_.end(), p.moved.begin(), p.moved.end());
+    std::sort(fold_centres_.begin(), fold_centres_.end());
+    fold_centres_.erase(std::unique(fold_centres_.begin(), fold_centres_.end()),
+                        fold_centres_.end());
+    for (Index v : fold_centres_) {
+      if (std::find(p.dead.begin(), p.dead.end(), v) != p.dead.end()) continue;
+      // The quads around v after the proposal, with whether each changed.
+      fold_fan_.clear();
+      for (Index q : vq_[v])
+        if (!removed(q)) {
+          const Quad& Q = quads_[q];
+          const bool changed = is_moved(Q[0]) || is_moved(Q[1]) || is_moved(Q[2]) || is_moved(Q[3]);
+          fold_fan_.push_back({Q, changed});
+        }
+      for (const Quad& q : p.added)
+        if (q[0] == v || q[1] == v || q[2] == v || q[3] == v) fold_fan_.push_back({q, true});
+      for (std::size_t i = 0; i < fold_fan_.size(); ++i) {
+        const Quad& A = fold_fan_[i].first;
+        int ia = 0;
+        while (A[ia] != v) ++ia;
+        const Index next = A[(ia + 1) % 4];  // the edge (v, next) of A
+        for (std::size_t j = 0; j < fold_fan_.size(); ++j) {
+          if (j == i || !(fold_fan_[i].second || fold_fan_[j].second)) continue;
+          const Quad& B = fold_fan_[j].first;
+          int ib = 0;
+          while (B[ib] != v) ++ib;
+          if (B[(ib + 3) % 4] != next) continue;  // B has the edge (next, v)
+          if (dot(proposed_normal(p, A), proposed_normal(p, B)) < kMaxTurnCos) return true;
+        }
+      }
+    }
+    if (!closed_) return false;
+    // The enclosed volume of the proposal's component.
+    Index any = p.moved.empty() ? (p.added.empty() ? kInvalidIndex : p.added[0][0]) : p.moved[0];
+    if (any == kInvalidIndex) return false;
+    const Index c = component_[any];
+    double volume = 0;
+    for (Index q : last_phase_quads_)
+      if (qalive_[q] && component_[quads_[q][0]] == c && !removed(q))
+        volume += proposed_volume_part(p, quads_[q]);
+    for (const Quad& q : p.added) volume += proposed_volume_part(p, q);
+    return !(volume * input_volume_sign_[c] > 0);
   }
 
   // What apply() changed, so that a group of operations can be taken back.
@@ -929,13 +1146,8 @@ class Simplifier {
     p.moved_normal.push_back({});
     // In the relaxed phases (coarse domains, where every collapse counts) two
     // more points along the diagonal are tried.
-    Vec3 cand[6];
-    Index on_surface[6];  // vertex already at the candidate, or kInvalidIndex
-    int ncand = 0;
-    auto add = [&](const Vec3& x, Index v) {
-      on_surface[ncand] = v;
-      cand[ncand++] = x;
-    };
+    cand_.clear();
+    auto add = [&](const Vec3& x, Index v) { cand_.push_back({x, v}); };
     const bool a_fixed = boundary_[a] || on_feature(a);
     if (a_fixed) {
       add(pos_[a], a);
@@ -950,18 +1162,35 @@ class Simplifier {
         add(pos_[a] * 0.75 + pos_[c] * 0.25, kInvalidIndex);
         add(pos_[a] * 0.25 + pos_[c] * 0.75, kInvalidIndex);
       }
+      if (judge_ == Judge::kShapeOnly) {
+        // The last phase's domains are coarse and every collapse counts:
+        // search wider, over the diagonal, the merged fan's quad centroids
+        // and the midpoints of its edges (each projected onto the surface).
+        for (double t : {0.1, 0.4, 0.6, 0.9}) add(pos_[a] * (1 - t) + pos_[c] * t, kInvalidIndex);
+        for (const Quad& nq : p.added) {
+          Vec3 qc;
+          for (Index v : nq) qc += v == a ? (pos_[a] + pos_[c]) * 0.5 : pos_[v];
+          add(qc * 0.25, kInvalidIndex);
+          for (int i = 0; i < 4; ++i)
+            if (nq[i] == a) {
+              add((pos_[a] + pos_[nq[(i + 1) % 4]]) * 0.5, kInvalidIndex);
+              add((pos_[c] + pos_[nq[(i + 1) % 4]]) * 0.5, kInvalidIndex);
+            }
+        }
+      }
       add(pos_[a], a);
       add(pos_[c], c);
     }
     if (!valid_topology(p, true)) return false;
     bool ok = false;
-    for (int i = 0; i < ncand && !ok; ++i) {
-      if (on_surface[i] != kInvalidIndex) {
-        p.moved_pos[0] = pos_[on_surface[i]];
-        p.moved_normal[0] = nrm_[on_surface[i]];
+    for (std::size_t i = 0; i < cand_.size() && !ok; ++i) {
+      const auto& [x, at] = cand_[i];
+      if (at != kInvalidIndex) {
+        p.moved_pos[0] = pos_[at];
+        p.moved_normal[0] = nrm_[at];
       } else {
         // a is on the surface, so the surface is within |candidate - a|.
-        project(cand[i], p.moved_pos[0], p.moved_normal[0], norm(cand[i] - pos_[a]));
+        project(x, p.moved_pos[0], p.moved_normal[0], norm(x - pos_[a]));
       }
       ok = valid_geometry(p, false);
     }
@@ -1775,6 +2004,17 @@ class Simplifier {
           keep = after >= before;
         }
       }
+      if (keep && judge_ == Judge::kShapeOnly) {
+        pos_[v] = old_p;
+        nrm_[v] = old_n;
+        smooth_proposal_.clear();
+        smooth_proposal_.moved.push_back(v);
+        smooth_proposal_.moved_pos.push_back(new_p);
+        smooth_proposal_.moved_normal.push_back(new_n);
+        keep = !folds(smooth_proposal_);
+        pos_[v] = new_p;
+        nrm_[v] = new_n;
+      }
       if (!keep) {
         pos_[v] = old_p;
         nrm_[v] = old_n;
@@ -1803,7 +2043,16 @@ class Simplifier {
   std::vector<std::uint8_t> fdeg_;              // feature edges per vertex
   std::size_t input_features_ = 0;
   double min_quality_ = 0;
-  bool corners_against_surface_ = true;
+  Judge judge_ = Judge::kSurfaceCorners;
+  // The last phase's fold check (folds()).
+  bool closed_ = false;
+  std::vector<std::pair<Vec3, Index>>
+      cand_;  // collapse positions (vertex already there or kInvalidIndex)
+  int global_rounds_ = 0;
+  std::vector<Index> component_, last_phase_quads_, fold_centres_;
+  std::vector<double> input_volume_sign_;
+  std::vector<std::pair<Quad, bool>> fold_fan_;
+  Proposal smooth_proposal_;
   QuadHeap heap_;
   SimplifyStats stats_;
   Proposal proposal_;
@@ -1871,11 +2120,11 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
   r.base_quads = s.alive_quads();
   r.extraordinary = s.extraordinary();
   r.stats = s.stats();
-  // K^0 is the base domain; drop a last committed keyframe equal to it.
+  // K^0 is the base domain; drop a last committed keyframe with its quads
+  // (its positions may differ by the last phase's smoothing only).
   if (options.keep_keyframes) {
     if (r.keyframes.size() > 1 && r.keyframes.back().num_faces() == r.base.num_faces() &&
-        r.keyframes.back().corner_vertex == r.base.corner_vertex &&
-        r.keyframes.back().positions == r.base.positions) {
+        r.keyframes.back().corner_vertex == r.base.corner_vertex) {
       r.keyframes.pop_back();
       r.keyframe_ids.pop_back();
     }

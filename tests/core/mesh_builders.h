@@ -1,5 +1,6 @@
 #pragma once
 // Small meshes built in code, with counts known by hand.
+#include <cmath>
 #include <vector>
 
 #include "qmap/mesh.h"
@@ -29,6 +30,30 @@ inline PolyMesh tetrahedron() {
   m.add_face({0, 2, 3});
   m.add_face({0, 3, 1});
   m.add_face({1, 3, 2});
+  return m;
+}
+
+// A unit UV sphere as modelling tools build it: `segments` x (`rings` - 2)
+// quads between two poles, each pole a fan of `segments` triangles (its
+// vertex has valence `segments`), outward-facing.
+inline PolyMesh uv_sphere(int segments, int rings) {
+  PolyMesh m;
+  const double pi = 3.14159265358979323846;
+  m.positions.push_back({0, 0, 1});
+  for (int j = 1; j < rings; ++j)
+    for (int i = 0; i < segments; ++i) {
+      const double th = pi * j / rings, ph = 2 * pi * i / segments;
+      m.positions.push_back(
+          {std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), std::cos(th)});
+    }
+  const Index south = Index(m.positions.size());
+  m.positions.push_back({0, 0, -1});
+  auto id = [segments](int j, int i) { return Index(1 + (j - 1) * segments + (i % segments)); };
+  for (int i = 0; i < segments; ++i) m.add_face({0, id(1, i), id(1, i + 1)});
+  for (int j = 1; j + 1 < rings; ++j)
+    for (int i = 0; i < segments; ++i)
+      m.add_face({id(j, i), id(j + 1, i), id(j + 1, i + 1), id(j, i + 1)});
+  for (int i = 0; i < segments; ++i) m.add_face({south, id(rings - 1, i + 1), id(rings - 1, i)});
   return m;
 }
 

@@ -27,8 +27,27 @@ PolyMesh load_split(const std::string& name) {
   return catmull_clark_split(m);
 }
 
-// The guarantees of the simplification stage (simplify.h), checked on a result.
-void check_guarantees(const PolyMesh& input, const PolyMesh& base) {
+// No degenerate quad: the four triangles from the centroid to each edge (the
+// paper's virtual split) have positive area and turn the quad's way.
+std::size_t degenerate_quads(const PolyMesh& m) {
+  std::size_t bad = 0;
+  for (std::size_t f = 0; f < m.num_faces(); ++f) {
+    const Index* v = m.face_vertices(f);
+    Vec3 p[4];
+    for (int i = 0; i < 4; ++i) p[i] = m.positions[v[i]];
+    const Vec3 c = (p[0] + p[1] + p[2] + p[3]) * 0.25;
+    const Vec3 own = cross((p[1] - p[0]) + (p[2] - p[3]), (p[2] - p[1]) + (p[3] - p[0]));
+    bool ok = true;
+    for (int i = 0; i < 4; ++i) ok = ok && dot(cross(p[i] - c, p[(i + 1) % 4] - c), own) > 0;
+    bad += ok ? 0 : 1;
+  }
+  return bad;
+}
+
+// The guarantees of the simplification stage (simplify.h), checked on a
+// result. `convex`: also no reflex corner (every scaled Jacobian positive),
+// which holds until the last, shape-only phase (see simplify.h).
+void check_guarantees(const PolyMesh& input, const PolyMesh& base, bool convex = false) {
   const TopologyReport a = analyze_topology(input), b = analyze_topology(base);
   CHECK(base.is_quad_only());
   CHECK(b.manifold());
@@ -37,8 +56,8 @@ void check_guarantees(const PolyMesh& input, const PolyMesh& base) {
   CHECK(b.boundary_loops == a.boundary_loops);
   CHECK(b.components == a.components);
   CHECK(b.isolated_vertices == 0);
-  const MeshQuality q = mesh_quality(base);
-  CHECK(q.inverted == 0);  // no degenerate or folded quad
+  CHECK(degenerate_quads(base) == 0);
+  if (convex) CHECK(mesh_quality(base).inverted == 0);
   // Every vertex lies on the input surface.
   const TriangleBvh surface(input);
   const double diag = bounding_box(input).diagonal();
@@ -73,11 +92,32 @@ TEST_CASE("simplify: closed models keep their topology at the coarsest domain", 
   }
 }
 
-TEST_CASE("simplify: spot reaches a cube-like domain of 6 to 12 quads", "[simplify]") {
-  const PolyMesh m = load_split("spot.obj");
-  const SimplifyResult r = simplify_to_base_domain(m);
-  CHECK(r.base_quads >= 6);
-  CHECK(r.base_quads <= 12);
+TEST_CASE("simplify: genus-0 closed models reach a cube-like domain of 6 to 12 quads",
+          "[simplify]") {
+  // Thin limbs included (the knight's arms, the horse's and the cow's legs):
+  // the last phase judges quads by their own shape, not the surface normals.
+  for (const char* name :
+       {"spot.obj", "decimated-knight.off", "horse_quad.obj", "cow.obj", "fandisk.obj"}) {
+    INFO(name);
+    const PolyMesh m = load_split(name);
+    SimplifyOptions o;
+    o.keep_keyframes = false;
+    const SimplifyResult r = simplify_to_base_domain(m, o);
+    check_guarantees(m, r.base);
+    CHECK(r.base_quads >= 6);
+    CHECK(r.base_quads <= 12);
+  }
+}
+
+TEST_CASE("simplify: a UV sphere's poles of valence 128 go down to a cube", "[simplify]") {
+  const PolyMesh sphere = test::uv_sphere(128, 64);
+  const PolyMesh m = catmull_clark_split(sphere);
+  SimplifyOptions o;
+  o.keep_keyframes = false;
+  const SimplifyResult r = simplify_to_base_domain(m, o);
+  check_guarantees(m, r.base, true);
+  CHECK(r.base_quads == 6);
+  CHECK(mesh_quality(r.base).max_valence <= 4);
 }
 
 TEST_CASE("simplify: open and multi-component meshes keep boundaries", "[simplify]") {
@@ -95,7 +135,7 @@ TEST_CASE("simplify: stopping rules", "[simplify]") {
     CHECK(r.target_reached);
     CHECK(r.base_quads <= 500);
     CHECK(r.base_quads >= 495);  // stops as soon as the target is met
-    check_guarantees(m, r.base);
+    check_guarantees(m, r.base, true);
   }
   SECTION("extraordinary vertices") {
     SimplifyOptions o;
