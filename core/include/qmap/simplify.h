@@ -7,7 +7,8 @@
 // shortens boundary loops: diagonal collapses never remove a boundary vertex).
 //
 // Guarantees after every operation: quad-only, manifold, no degenerate quad
-// (every scaled Jacobian positive), consistent orientation; genus, boundary
+// (the four triangles from its centroid to its edges, the paper's virtual
+// split, all turn the quad's way), consistent orientation; genus, boundary
 // loops and components unchanged (every operation keeps V - E + F and every
 // vertex fan a single disk or half-disk, and joins two boundary vertices only
 // by collapsing the boundary edge between them at the end of a polychord);
@@ -15,6 +16,18 @@
 // vertex lies on the input surface (closest-point projection on M). An
 // operation that would break one of these, or produce a quad folded with
 // respect to the surface, is not applied.
+//
+// The judgement relaxes in phases, each entered when nothing more applies:
+// corners no worse than `min_quality` against the surface normals; then any
+// positive corner; then corners against the quad's own normal, the quad
+// facing the surface (up to here every corner is convex: scaled Jacobian
+// > 0); last, shape only: star-shaped quads (a reflex corner allowed), no
+// two neighbouring quads folded onto each other (turn > 172 degrees), closed
+// components keeping the sign of their volume. The last phase is what takes
+// thin limbs (a horse's legs, a knight's arms) down to a 6-12 quad domain:
+// on them the surface normals under a coarse quad's corners point every way.
+// A target (`base_quads`, `max_extraordinary`, the remesh's tolerance) that
+// is met before the phase never sees it.
 
 #include <array>
 #include <atomic>
