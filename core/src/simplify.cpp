@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "qmap/errors.h"
+#include "qmap/polyline_corners.h"
 #include "qmap/raycast/embree_scene.h"
 
 namespace qmap {
@@ -305,6 +306,7 @@ class Simplifier {
       extraordinary_ += irregular_[v];
     }
     diag_ = bounding_box(m).diagonal();
+    detect_boundary_corners();
     if (opt_.feature_angle > 0) detect_features();
     if (opt_.track_points) init_tracking(m);
   }
@@ -439,6 +441,42 @@ class Simplifier {
   bool is_irregular(const FanShape& s) const {
     const Index val = s.valence();
     return s.boundary ? (val != 3 && val != 2) : val != 4;
+  }
+
+  // Corners of M's boundary loops (polyline_corners at 5% of d_B: a sheet's
+  // corners, not a hole's or a scan's zigzag). No operation removes them, so
+  // the base domain's outline keeps them and the map can stay exact there.
+  void detect_boundary_corners() {
+    boundary_corner_.assign(pos_.size(), 0);
+    // Boundary edges u -> w: no quad has w -> u. next_[u] = w.
+    std::vector<Index> next(pos_.size(), kInvalidIndex);
+    for (const Quad& Q : quads_)
+      for (int i = 0; i < 4; ++i) {
+        const Index u = Q[i], w = Q[(i + 1) % 4];
+        bool twin = false;
+        for (Index q : vq_[w]) {
+          const Quad& R = quads_[q];
+          for (int j = 0; j < 4 && !twin; ++j) twin = R[j] == w && R[(j + 1) % 4] == u;
+          if (twin) break;
+        }
+        if (!twin) next[u] = w;
+      }
+    std::vector<std::uint8_t> seen(pos_.size(), 0);
+    std::vector<Index> loop;
+    std::vector<Vec3> pts;
+    for (std::size_t s = 0; s < pos_.size(); ++s) {
+      if (next[s] == kInvalidIndex || seen[s]) continue;
+      loop.clear();
+      for (Index v = Index(s); v != kInvalidIndex && !seen[v]; v = next[v]) {
+        seen[v] = 1;
+        loop.push_back(v);
+      }
+      pts.clear();
+      for (Index v : loop) pts.push_back(pos_[v]);
+      pts.push_back(pos_[loop.front()]);
+      for (std::size_t i : polyline_corners(pts, true, 0.05 * diag_))
+        boundary_corner_[loop[i]] = 1;
+    }
   }
 
   // Smooths every free vertex once; true if any moved.
@@ -697,27 +735,15 @@ class Simplifier {
     return !(volume * input_volume_sign_[c] > 0);
   }
 
-  // What apply() changed, so that a group of operations can be taken back.
+  // The quads an apply() removed and the ids of those it added (for the
+  // keyframe and tracking bookkeeping that follows).
   struct Applied {
     std::vector<Index> added_ids;
     std::vector<Index> removed_ids;
-    std::vector<Index> moved, dead, touched;
-    std::vector<Vec3> old_pos, old_nrm;
   };
 
   void apply(const Proposal& p, Applied* log = nullptr) {
-    if (log) {
-      log->removed_ids = p.removed;
-      log->moved = p.moved;
-      log->old_pos.clear();
-      log->old_nrm.clear();
-      for (Index v : p.moved) {
-        log->old_pos.push_back(pos_[v]);
-        log->old_nrm.push_back(nrm_[v]);
-      }
-      log->dead = p.dead;
-      log->touched = touched_;
-    }
+    if (log) log->removed_ids = p.removed;
     if (opt_.track_points)
       for (Index v : p.moved) remember_old_position(v);
     for (Index q : p.removed) remove_quad(q);
@@ -731,28 +757,6 @@ class Simplifier {
     if (log) log->added_ids = new_quads_;
     for (Index v : touched_) update_vertex(v);
     for (Index q : new_quads_) push_quad(q);
-  }
-
-  // Restores the state before apply(p, &log) (quads come back under new ids).
-  void revert(const Applied& log) {
-    for (Index v : log.moved) forget_old_position(v);
-    for (Index q : log.added_ids) remove_quad(q);
-    for (std::size_t i = 0; i < log.moved.size(); ++i) {
-      pos_[log.moved[i]] = log.old_pos[i];
-      nrm_[log.moved[i]] = log.old_nrm[i];
-    }
-    for (Index v : log.dead) valive_[v] = 1;
-    // Revived under their own ids (remove_quad keeps a quad's corners), so
-    // that logs of earlier operations stay valid. Not queued again: the same
-    // operation would fail the same way; they return to the queue when a
-    // later operation or smoothing changes them.
-    for (Index q : log.removed_ids) {
-      qalive_[q] = 1;
-      ++qversion_[q];
-      for (Index v : quads_[q]) vq_[v].push_back(q);
-      ++alive_quads_;
-    }
-    for (Index v : log.touched) update_vertex(v);
   }
 
   void update_vertex(Index v) {
@@ -951,6 +955,9 @@ class Simplifier {
       const bool end_edge = !pc.closed && (k == 0 || k + 1 == pc.edges.size());
       if (boundary_[x] && boundary_[y] && !end_edge) return false;  // would pinch
       if (boundary_[y] && !boundary_[x]) std::swap(x, y);
+      // A corner of the input's boundary survives (in place: a boundary
+      // survivor does not move).
+      if (boundary_corner_[y] && !boundary_corner_[x]) std::swap(x, y);
       if (on_feature(x) || on_feature(y)) {
         if (is_feature(x, y)) {
           if (feature_corner(x) && feature_corner(y)) return false;
@@ -965,6 +972,7 @@ class Simplifier {
           }
         }
       }
+      if (boundary_corner_[y]) return false;
       survivor[y] = x;
       p.dead.push_back(y);
       p.merged.push_back({y, x});
@@ -1181,7 +1189,19 @@ class Simplifier {
       add(pos_[a], a);
       add(pos_[c], c);
     }
-    if (!valid_topology(p, true)) return false;
+    // The two side corners lose quad q; an interior one left with two quads
+    // is a doublet, removed in the same step (its two quads become one). The
+    // checks below judge that final state, not the transient with the
+    // doublet's two quads folded onto each other (a collapse next to the
+    // centre of a split triangle always makes one).
+    int doublets = 0;
+    for (int k : {1, 3}) {
+      const Index b = Q[(d + k) % 4];
+      if (boundary_[b] || vq_[b].size() != 3) continue;
+      if (on_feature(b) || !fold_doublet(p, b)) return false;
+      ++doublets;
+    }
+    if (!valid_topology(p, false)) return false;
     bool ok = false;
     for (std::size_t i = 0; i < cand_.size() && !ok; ++i) {
       const auto& [x, at] = cand_[i];
@@ -1196,58 +1216,54 @@ class Simplifier {
     }
     if (!ok) return false;
     apply(p, &collapse_log_);
-    // The other two corners lost a quad; interior ones left with valence 2
-    // are doublets, removed at once. If one cannot be removed, the collapse
-    // is taken back: a base domain never keeps a doublet.
-    int done = 0;
-    for (int k : {1, 3}) {
-      const Index b = Q[(d + k) % 4];
-      if (!valive_[b] || boundary_[b] || vq_[b].size() != 2) continue;
-      if (!try_doublet(b, &doublet_log_[done])) {
-        for (int i = done - 1; i >= 0; --i) revert(doublet_log_[i]);
-        revert(collapse_log_);
-        return false;
-      }
-      ++done;
-    }
     ++stats_.collapses;
-    stats_.doublets += done;
-    group_removed_ = collapse_log_.removed_ids;
-    group_added_ = collapse_log_.added_ids;
-    for (int i = 0; i < done; ++i) {
-      group_removed_.insert(group_removed_.end(), doublet_log_[i].removed_ids.begin(),
-                            doublet_log_[i].removed_ids.end());
-      group_added_.insert(group_added_.end(), doublet_log_[i].added_ids.begin(),
-                          doublet_log_[i].added_ids.end());
-    }
-    rehost(group_removed_, group_added_);
+    stats_.doublets += std::size_t(doublets);
+    rehost(collapse_log_.removed_ids, collapse_log_.added_ids);
     improve_valences_around(a);
     smooth_around(a);
     return true;
   }
 
-  // Doublet removal: an interior vertex with two quads is removed and the two
-  // quads become one.
-  bool try_doublet(Index v, Applied* log) {
-    if (on_feature(v)) return false;
-    const Index q1 = vq_[v][0], q2 = vq_[v][1];
-    const Quad& A = quads_[q1];
-    int i = 0;
-    while (A[i] != v) ++i;
+  // Folds the removal of the doublet at b into proposal p (whose result
+  // leaves b with two quads): b dies and its two quads, as p leaves them,
+  // become one. False when they do not form a doublet.
+  bool fold_doublet(Proposal& p, Index b) {
+    // The two quads at b after p: rewritten ones from p.added, or kept ones.
+    int added_at[2] = {-1, -1};
+    Index kept[2] = {kInvalidIndex, kInvalidIndex};
+    Quad quad[2];
+    int n = 0;
+    for (std::size_t i = 0; i < p.added.size(); ++i) {
+      const Quad& q = p.added[i];
+      if (q[0] != b && q[1] != b && q[2] != b && q[3] != b) continue;
+      if (n == 2) return false;
+      added_at[n] = int(i);
+      quad[n++] = q;
+    }
+    for (Index q : vq_[b]) {
+      if (std::find(p.removed.begin(), p.removed.end(), q) != p.removed.end()) continue;
+      if (n == 2) return false;
+      kept[n] = q;
+      quad[n++] = quads_[q];
+    }
+    if (n != 2) return false;
+    const Quad& A = quad[0];
+    const Quad& B = quad[1];
+    int i = 0, j = 0;
+    while (A[i] != b) ++i;
+    while (B[j] != b) ++j;
     const Index pv = A[(i + 1) % 4], m1 = A[(i + 2) % 4], r = A[(i + 3) % 4];
-    const Quad& B = quads_[q2];
-    int j = 0;
-    while (B[j] != v) ++j;
     if (B[(j + 1) % 4] != r || B[(j + 3) % 4] != pv) return false;
     const Index m2 = B[(j + 2) % 4];
-    if (m1 == m2) return false;
-    Proposal& p = proposal_;
-    p.clear();
-    p.removed = {q1, q2};
-    p.added.push_back({pv, m1, r, m2});
-    p.dead.push_back(v);
-    if (!valid(p, true)) return false;
-    apply(p, log);
+    if (m1 == m2 || m1 == b || m2 == b) return false;
+    const Quad merged = {pv, m1, r, m2};
+    // Erase the added ones from the back so that indices stay valid.
+    for (int k = 1; k >= 0; --k)
+      if (added_at[k] >= 0) p.added.erase(p.added.begin() + added_at[k]);
+    for (Index q : kept)
+      if (q != kInvalidIndex) p.removed.push_back(q);
+    p.added.push_back(merged);
+    p.dead.push_back(b);
     return true;
   }
 
@@ -1311,17 +1327,6 @@ class Simplifier {
     group_old_slot_[v] = std::int32_t(group_old_.size());
     group_old_.push_back({v, pos_[v]});
   }
-  void forget_old_position(Index v) {
-    if (v >= group_old_slot_.size() || group_old_slot_[v] < 0) return;
-    const std::int32_t s = group_old_slot_[v];
-    group_old_slot_[v] = -1;
-    if (std::size_t(s) + 1 != group_old_.size()) {
-      group_old_[s] = group_old_.back();
-      group_old_slot_[group_old_[s].first] = s;
-    }
-    group_old_.pop_back();
-  }
-
   void track_group(const std::vector<Index>& removed, const std::vector<Index>& added) {
     std::vector<Index>& before = track_before_;
     std::vector<Index>& after = track_after_;
@@ -2033,7 +2038,7 @@ class Simplifier {
   double diag_ = 0;
   std::vector<Vec3> pos_, nrm_, surface_normals_;
   std::vector<std::vector<Index>> vq_;
-  std::vector<std::uint8_t> valive_, boundary_, irregular_;
+  std::vector<std::uint8_t> valive_, boundary_, irregular_, boundary_corner_;
   std::vector<Quad> quads_;
   std::vector<std::uint8_t> qalive_;
   std::vector<std::uint32_t> qversion_;
@@ -2056,7 +2061,7 @@ class Simplifier {
   QuadHeap heap_;
   SimplifyStats stats_;
   Proposal proposal_;
-  Applied collapse_log_, doublet_log_[2], rotate_log_;
+  Applied collapse_log_, rotate_log_;
   std::vector<Index> group_removed_, group_added_, targets_, ring_targets_;
   std::vector<std::pair<Vec3, double>> bounds_;  // centre and radius of candidate hosts
   // Keyframes: committed meshes, and the points of the last one.

@@ -229,10 +229,13 @@ class CliTest(unittest.TestCase):
     def test_map_debug_view(self):
         model = os.path.join(DATA, "decimated-knight.off")
         out, base = self.path("mapped.obj"), self.path("base.obj")
-        r = run("map", model, "-o", out, "--base", base)
+        # About 100 base quads, one of issue 4's sizes (at the coarsest, 6
+        # quads, the keyframe map still falls back on a region).
+        r = run("map", model, "-o", out, "--base", base, "--base-quads", "100")
         self.assertEqual(r.returncode, 0, r.stderr)
         j = json.loads(r.stdout)
         self.assertTrue(j["work_in_progress"])
+        self.assertLessEqual(j["base_quads"], 100)
         self.assertEqual(j["input_quads"], 3000)
         self.assertGreater(j["keyframes"], 1)
         self.assertEqual(j["image"]["triangles"], 4 * 3000)

@@ -8,6 +8,7 @@
 #include "../edge_index.h"
 #include "../incidence.h"
 #include "../parallel.h"
+#include "qmap/polyline_corners.h"
 #include "qmap/progress.h"
 #include "qmap/quad_quality.h"
 
@@ -129,56 +130,11 @@ SurfaceProjector::SurfaceProjector(const PolyMesh& surface, double feature_angle
 }
 
 void SurfaceProjector::find_corners(PolylinePath& path, double radius) const {
-  const std::size_t n = path.vertices.size();
-  if (n < 3) return;
-  const double total = path.length.back();
-  if (!(total > 0)) return;
-  // A closed curve shorter than 8 r (a small hole) has no corners: at its
-  // scale a scanner's zigzag looks like them.
-  if (path.closed && total < 8 * radius) return;
-  const double r = std::min(radius, total / 8);
-  // The point at arc length t (wrapped on a closed polyline, clamped on an
-  // open one).
-  auto at = [&](double t) {
-    if (path.closed) {
-      t = std::fmod(t, total);
-      if (t < 0) t += total;
-    } else {
-      t = std::clamp(t, 0.0, total);
-    }
-    std::size_t i = std::size_t(std::upper_bound(path.length.begin(), path.length.end(), t) -
-                                path.length.begin());
-    i = std::clamp<std::size_t>(i, 1, n - 1) - 1;
-    const double seg = path.length[i + 1] - path.length[i];
-    const double w = seg > 0 ? std::clamp((t - path.length[i]) / seg, 0.0, 1.0) : 0.0;
-    return points_[path.vertices[i]] * (1 - w) + points_[path.vertices[i + 1]] * w;
-  };
-  constexpr double kCos60 = 0.5;
-  // A closed polyline repeats its first vertex at the end; an open one's
-  // ends are junctions or curve ends, pinned anyway.
-  const std::size_t first = path.closed ? 0 : 1, last = n - 1;
-  std::vector<std::pair<double, double>> found;  // arc length, cosine of the turn
-  for (std::size_t i = first; i < last; ++i) {
-    const Vec3& x = points_[path.vertices[i]];
-    const Vec3& before = points_[path.vertices[i == 0 ? n - 2 : i - 1]];
-    const Vec3& after = points_[path.vertices[i + 1]];
-    if (dot(normalized(x - before), normalized(after - x)) > kCos60) continue;
-    const Vec3 far_in = normalized(x - at(path.length[i] - r));
-    const Vec3 far_out = normalized(at(path.length[i] + r) - x);
-    const double c = dot(far_in, far_out);
-    if (c <= kCos60) found.push_back({path.length[i], c});
-  }
-  // One corner per turn: of those within r of each other along the curve,
-  // the sharpest (a rounded corner, or a zigzag, has several).
-  for (const auto& [t, c] : found) {
-    bool sharpest = true;
-    for (const auto& [u, d] : found) {
-      double apart = std::fabs(t - u);
-      if (path.closed) apart = std::min(apart, total - apart);
-      if (apart < r && (d < c || (d == c && u < t))) sharpest = false;
-    }
-    if (sharpest) path.corners.push_back(t);
-  }
+  std::vector<Vec3> pts;
+  pts.reserve(path.vertices.size());
+  for (Index v : path.vertices) pts.push_back(points_[v]);
+  for (std::size_t i : polyline_corners(pts, path.closed, radius))
+    path.corners.push_back(path.length[i]);
 }
 
 SurfaceProjector::Hit SurfaceProjector::on_surface(const Vec3& p, double max_dist) const {
