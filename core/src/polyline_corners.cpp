@@ -27,8 +27,7 @@ std::vector<std::size_t> polyline_corners(const std::vector<Vec3>& points, bool 
     } else {
       t = std::clamp(t, 0.0, total);
     }
-    std::size_t i =
-        std::size_t(std::upper_bound(length.begin(), length.end(), t) - length.begin());
+    std::size_t i = std::size_t(std::upper_bound(length.begin(), length.end(), t) - length.begin());
     i = std::clamp<std::size_t>(i, 1, n - 1) - 1;
     const double seg = length[i + 1] - length[i];
     const double w = seg > 0 ? std::clamp((t - length[i]) / seg, 0.0, 1.0) : 0.0;

@@ -376,7 +376,11 @@ class Simplifier {
             min_quality_ = 1e-3;
           } else if (judge_ == Judge::kSurfaceCorners) {
             judge_ = Judge::kOwnCorners;
-          } else if (judge_ == Judge::kOwnCorners) {
+          } else if (judge_ == Judge::kOwnCorners && opt_.max_distance <= 0) {
+            // Not under a deviation stop (the remesh's default): there a
+            // well-shaped domain matters more than the last few quads, and
+            // a domain the stop has not ended yet (features hold the shape)
+            // would otherwise be coarsened into bad quads.
             enter_shape_only_phase();
           } else if (global_rounds_ < 20 && smooth_everything()) {
             ++global_rounds_;
@@ -474,8 +478,7 @@ class Simplifier {
       pts.clear();
       for (Index v : loop) pts.push_back(pos_[v]);
       pts.push_back(pos_[loop.front()]);
-      for (std::size_t i : polyline_corners(pts, true, 0.05 * diag_))
-        boundary_corner_[loop[i]] = 1;
+      for (std::size_t i : polyline_corners(pts, true, 0.05 * diag_)) boundary_corner_[loop[i]] = 1;
     }
   }
 

@@ -109,6 +109,23 @@ TEST_CASE("simplify: genus-0 closed models reach a cube-like domain of 6 to 12 q
   }
 }
 
+TEST_CASE("simplify: a deviation stop never enters the shape-only phase", "[simplify]") {
+  // The remesh's default: with max_distance set and never exceeded (here 1,
+  // the whole diagonal) the simplification ends where the convex phases
+  // end, every base quad convex, instead of coarsening on into reflex ones.
+  // The horse's plain coarsest domain has quads with a reflex corner.
+  const PolyMesh m = load_split("horse_quad.obj");
+  SimplifyOptions plain;
+  plain.keep_keyframes = false;
+  CHECK(mesh_quality(simplify_to_base_domain(m, plain).base).inverted > 0);
+  SimplifyOptions o = plain;
+  o.track_points = true;
+  o.max_distance = 1.0;
+  const SimplifyResult r = simplify_to_base_domain(m, o);
+  check_guarantees(m, r.base, true);
+  CHECK(r.stop_reason == "coarsest domain the operators allow");
+}
+
 TEST_CASE("simplify: a UV sphere's poles of valence 128 go down to a cube", "[simplify]") {
   const PolyMesh sphere = test::uv_sphere(128, 64);
   const PolyMesh m = catmull_clark_split(sphere);

@@ -26,8 +26,11 @@
 // components keeping the sign of their volume. The last phase is what takes
 // thin limbs (a horse's legs, a knight's arms) down to a 6-12 quad domain:
 // on them the surface normals under a coarse quad's corners point every way.
-// A target (`base_quads`, `max_extraordinary`, the remesh's tolerance) that
-// is met before the phase never sees it.
+// A target (`base_quads`, `max_extraordinary`) met before the phase never
+// sees it, and a run with a deviation stop (`max_distance`, the remesh's
+// default) never enters it: there a well-shaped domain matters more than
+// the last quads (with feature curves the stop may never come, and the
+// phase would coarsen the domain into badly shaped quads).
 
 #include <array>
 #include <atomic>
