@@ -91,6 +91,22 @@ TEST_CASE("remesh: a flat rectangle keeps its corners", "[remesh]") {
   CHECK(r.metrics.hausdorff_over_diag < 1e-6);
 }
 
+TEST_CASE("remesh: a UV sphere's 128-valent poles get a coarse base domain", "[remesh]") {
+  // Its pole fans were kept (valence above 64 refused; then every collapse
+  // next to a split triangle's centre judged on the doublet it leaves): the
+  // default remesh stopped at 718 base quads with a median scaled Jacobian
+  // of 0.23.
+  const PolyMesh sphere = test::uv_sphere(128, 64);
+  RemeshOptions o;
+  o.target_vertices = 4000;
+  const RemeshResult r = remesh(sphere, o);
+  check_guarantees(sphere, r);
+  CHECK(r.base_quads <= 60);
+  CHECK(r.metrics.quality.max_valence <= 6);
+  CHECK(r.metrics.quality.scaled_jacobian.median > 0.95);
+  CHECK(r.metrics.hausdorff_over_diag < 0.01);
+}
+
 TEST_CASE("remesh: every model at default options keeps its guarantees", "[remesh][slow]") {
   struct Floor {
     const char* file;
