@@ -52,22 +52,27 @@ struct FanShape {
 // (nearly all of them) use stack buffers and quadratic scans; a large one
 // (the pole of a UV sphere, the centre of a fan-triangulated cap: valence 100
 // and more in real assets) sorts instead.
+// A buffer of k values on the stack when k is small, on the heap otherwise.
+template <class T, std::size_t N>
+struct SmallBuffer {
+  T small[N];
+  std::vector<T> big;
+  T* get(std::size_t k) {
+    if (k <= N) return small;
+    big.resize(k);
+    return big.data();
+  }
+};
+
 FanShape fan_shape(Index v, const std::vector<const Quad*>& qs) {
   FanShape s;
   s.quads = qs.size();
   const std::size_t k = qs.size();
   if (k == 0) return s;
   constexpr std::size_t kSmall = 32;
-  Index nxt_small[kSmall], prv_small[kSmall];
-  std::vector<Index> nxt_big, prv_big;
-  Index* nxt = nxt_small;
-  Index* prv = prv_small;
-  if (k > kSmall) {
-    nxt_big.resize(k);
-    prv_big.resize(k);
-    nxt = nxt_big.data();
-    prv = prv_big.data();
-  }
+  SmallBuffer<Index, kSmall> nxt_buf, prv_buf;
+  Index* nxt = nxt_buf.get(k);
+  Index* prv = prv_buf.get(k);
   for (std::size_t j = 0; j < k; ++j) {
     const Quad& q = *qs[j];
     int at = -1;
@@ -81,30 +86,18 @@ FanShape fan_shape(Index v, const std::vector<const Quad*>& qs) {
     nxt[j] = q[(at + 1) % 4];
     prv[j] = q[(at + 3) % 4];
   }
-  // follow[j]: the quad whose incoming edge is j's outgoing one, or k.
-  std::size_t follow_small[kSmall];
-  std::vector<std::size_t> follow_big;
-  std::size_t* follow = follow_small;
-  if (k > kSmall) {
-    follow_big.resize(k);
-    follow = follow_big.data();
-  }
+  // follow[j]: the quad whose incoming edge is j's outgoing one, or k;
   // has_pred[j]: some quad's outgoing edge is j's incoming one.
-  std::uint8_t has_pred_small[kSmall];
-  std::vector<std::uint8_t> has_pred_big;
-  std::uint8_t* has_pred = has_pred_small;
-  if (k > kSmall) {
-    has_pred_big.resize(k);
-    has_pred = has_pred_big.data();
-  }
+  SmallBuffer<std::size_t, kSmall> follow_buf;
+  SmallBuffer<std::uint8_t, kSmall> has_pred_buf;
+  std::size_t* follow = follow_buf.get(k);
+  std::uint8_t* has_pred = has_pred_buf.get(k);
+  std::fill(follow, follow + k, k);
+  std::fill(has_pred, has_pred + k, std::uint8_t(0));
   if (k <= kSmall) {
     for (std::size_t a = 0; a < k; ++a)
       for (std::size_t b = a + 1; b < k; ++b)
         if (nxt[a] == nxt[b] || prv[a] == prv[b]) return s;
-    for (std::size_t j = 0; j < k; ++j) {
-      follow[j] = k;
-      has_pred[j] = 0;
-    }
     for (std::size_t j = 0; j < k; ++j)
       for (std::size_t i = 0; i < k; ++i)
         if (prv[i] == nxt[j]) {
@@ -122,10 +115,6 @@ FanShape fan_shape(Index v, const std::vector<const Quad*>& qs) {
     for (std::size_t j = 1; j < k; ++j)
       if (by_prv[j].first == by_prv[j - 1].first || by_nxt[j].first == by_nxt[j - 1].first)
         return s;
-    for (std::size_t j = 0; j < k; ++j) {
-      follow[j] = k;
-      has_pred[j] = 0;
-    }
     for (std::size_t j = 0; j < k; ++j) {
       const auto it =
           std::lower_bound(by_prv.begin(), by_prv.end(), std::pair<Index, std::size_t>{nxt[j], 0});
