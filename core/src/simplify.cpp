@@ -480,14 +480,12 @@ class Simplifier {
   }
 
   // Component labels and the sign of each component's enclosed volume, for
-  // the last phase's volume check (closed inputs only).
+  // the last phase's volume check (closed components only: 0 for an open one).
   void enter_shape_only_phase() {
     judge_ = Judge::kShapeOnly;
-    closed_ = std::none_of(boundary_.begin(), boundary_.end(), [](std::uint8_t b) { return b; });
     last_phase_quads_.clear();
     for (std::size_t q = 0; q < quads_.size(); ++q)
       if (qalive_[q]) last_phase_quads_.push_back(Index(q));
-    if (!closed_) return;
     // Components of the current domain (the same as the input's: every
     // operation keeps them).
     component_.assign(pos_.size(), kInvalidIndex);
@@ -510,11 +508,16 @@ class Simplifier {
       ++count;
     }
     std::vector<double> volume(count, 0.0);
+    std::vector<std::uint8_t> open(count, 0);
     const Proposal none;
     for (Index q : last_phase_quads_)
       volume[component_[quads_[q][0]]] += proposed_volume_part(none, quads_[q]);
+    for (std::size_t v = 0; v < pos_.size(); ++v)
+      if (boundary_[v] && component_[v] != kInvalidIndex) open[component_[v]] = 1;
+    // 0: an open component, whose volume means nothing.
     input_volume_sign_.resize(count);
-    for (Index c = 0; c < count; ++c) input_volume_sign_[c] = volume[c] < 0 ? -1.0 : 1.0;
+    for (Index c = 0; c < count; ++c)
+      input_volume_sign_[c] = open[c] ? 0.0 : (volume[c] < 0 ? -1.0 : 1.0);
   }
 
   Index add_quad(const Quad& q) {
@@ -714,11 +717,11 @@ class Simplifier {
         }
       }
     }
-    if (!closed_) return false;
     // The enclosed volume of the proposal's component.
     Index any = p.moved.empty() ? (p.added.empty() ? kInvalidIndex : p.added[0][0]) : p.moved[0];
     if (any == kInvalidIndex) return false;
     const Index c = component_[any];
+    if (input_volume_sign_[c] == 0) return false;
     double volume = 0;
     for (Index q : last_phase_quads_)
       if (qalive_[q] && component_[quads_[q][0]] == c && !removed(q))
@@ -2042,7 +2045,6 @@ class Simplifier {
   double min_quality_ = 0;
   Judge judge_ = Judge::kSurfaceCorners;
   // The last phase's fold check (folds()).
-  bool closed_ = false;
   std::vector<std::pair<Vec3, Index>>
       cand_;  // collapse positions (vertex already there or kInvalidIndex)
   int global_rounds_ = 0;
