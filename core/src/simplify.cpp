@@ -144,6 +144,12 @@ FanShape fan_shape(Index v, const std::vector<const Quad*>& qs) {
   return s;
 }
 
+// A quad's own unit normal: the cross product of its two mid-edge lines
+// (defined for non-planar quads too).
+Vec3 quad_normal(const Vec3 (&p)[4]) {
+  return normalized(cross((p[1] - p[0]) + (p[2] - p[3]), (p[2] - p[1]) + (p[3] - p[0])));
+}
+
 // How strictly an operation's quads are judged; the simplifier relaxes the
 // judgement phase by phase when nothing more applies.
 enum class Judge {
@@ -158,7 +164,7 @@ enum class Judge {
 double quad_quality(const Vec3 (&p)[4], const Vec3& n, Judge judge = Judge::kSurfaceCorners) {
   // Also against the quad's own normal (Knupp's definition, which the
   // metrics report): a quad must be good in both senses.
-  const Vec3 own = normalized(cross((p[1] - p[0]) + (p[2] - p[3]), (p[2] - p[1]) + (p[3] - p[0])));
+  const Vec3 own = quad_normal(p);
   if (judge != Judge::kShapeOnly && dot(own, n) <= 0) return -1.0;
   double worst = 1.0;
   for (int i = 0; i < 4; ++i) {
@@ -186,7 +192,7 @@ constexpr double kStarFloor = -0.5;
 double shape_quality(const Vec3 (&p)[4]) {
   const double convex = quad_quality(p, Vec3{}, Judge::kShapeOnly);
   if (convex > 0) return convex;
-  const Vec3 own = normalized(cross((p[1] - p[0]) + (p[2] - p[3]), (p[2] - p[1]) + (p[3] - p[0])));
+  const Vec3 own = quad_normal(p);
   const Vec3 c = (p[0] + p[1] + p[2] + p[3]) * 0.25;
   double worst = 1.0;
   for (int i = 0; i < 4; ++i) {
@@ -665,7 +671,7 @@ class Simplifier {
   Vec3 proposed_normal(const Proposal& p, const Quad& q) const {
     Vec3 x[4], n;
     for (int i = 0; i < 4; ++i) proposed(p, q[i], x[i], n);
-    return normalized(cross((x[1] - x[0]) + (x[2] - x[3]), (x[2] - x[1]) + (x[3] - x[0])));
+    return quad_normal(x);
   }
 
   double proposed_volume_part(const Proposal& p, const Quad& q) const {

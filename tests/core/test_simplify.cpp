@@ -27,6 +27,13 @@ PolyMesh load_split(const std::string& name) {
   return catmull_clark_split(m);
 }
 
+// The coarsest domain, without keyframes (the tests that only look at it).
+SimplifyResult coarsest(const PolyMesh& m) {
+  SimplifyOptions o;
+  o.keep_keyframes = false;
+  return simplify_to_base_domain(m, o);
+}
+
 // No degenerate quad: the four triangles from the centroid to each edge (the
 // paper's virtual split) have positive area and turn the quad's way.
 std::size_t degenerate_quads(const PolyMesh& m) {
@@ -100,9 +107,7 @@ TEST_CASE("simplify: genus-0 closed models reach a cube-like domain of 6 to 12 q
        {"spot.obj", "decimated-knight.off", "horse_quad.obj", "cow.obj", "fandisk.obj"}) {
     INFO(name);
     const PolyMesh m = load_split(name);
-    SimplifyOptions o;
-    o.keep_keyframes = false;
-    const SimplifyResult r = simplify_to_base_domain(m, o);
+    const SimplifyResult r = coarsest(m);
     check_guarantees(m, r.base);
     CHECK(r.base_quads >= 6);
     CHECK(r.base_quads <= 12);
@@ -197,9 +202,7 @@ TEST_CASE("simplify: every shipped model keeps every guarantee", "[simplify][slo
         "cow.obj", "spot.obj", "horse_quad.obj", "suzanne.obj", "decimated-knight.off"}) {
     INFO(name);
     const PolyMesh m = load_split(name);
-    SimplifyOptions o;
-    o.keep_keyframes = false;
-    const SimplifyResult r = simplify_to_base_domain(m, o);
+    const SimplifyResult r = coarsest(m);
     check_guarantees(m, r.base);
     CHECK(r.base_quads < m.num_faces() / 20);
   }
