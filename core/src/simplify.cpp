@@ -18,6 +18,79 @@ namespace {
 
 using Quad = std::array<Index, 4>;
 
+// The triangles of the surface every vertex is projected onto: M itself, with
+// each fan of three quads that tiles a triangle exactly (the split of an
+// input triangle: edge midpoints, a centroid in its plane) stored as that one
+// triangle instead of six. The surface is the same point set, with a sixth of
+// the triangles to search. Every other quad is split along (0, 2).
+std::vector<std::array<Index, 3>> coarse_surface_triangles(const PolyMesh& m) {
+  const std::size_t nv = m.num_vertices(), nf = m.num_faces();
+  // Up to three (quad, corner) pairs per vertex; more marks it as not a centre.
+  std::vector<std::uint8_t> count(nv, 0);
+  std::vector<std::array<std::pair<Index, int>, 3>> at(nv);
+  for (std::size_t f = 0; f < nf; ++f) {
+    const Index* v = m.face_vertices(f);
+    for (int i = 0; i < 4; ++i) {
+      std::uint8_t& c = count[v[i]];
+      if (c < 3) at[v[i]][c] = {Index(f), i};
+      if (c < 4) ++c;
+    }
+  }
+  std::vector<std::uint8_t> covered(nf, 0);
+  std::vector<std::array<Index, 3>> out;
+  out.reserve(nf * 2);
+  const auto& P = m.positions;
+  for (std::size_t c = 0; c < nv; ++c) {
+    if (count[c] != 3) continue;
+    // Chain the three quads around c: quad (c, m_i, v_i, m_{i+1}).
+    Index corner[3], mid[3];
+    int order[3] = {0, -1, -1};
+    bool ok = true;
+    for (int k = 0; k < 3 && ok; ++k) {
+      const auto [f, i] = at[c][order[k]];
+      const Index* v = m.face_vertices(f);
+      mid[k] = v[(i + 1) % 4];
+      corner[k] = v[(i + 2) % 4];
+      const Index next_mid = v[(i + 3) % 4];
+      if (k == 2) {
+        ok = next_mid == mid[0];
+        break;
+      }
+      ok = false;
+      for (int j = 0; j < 3; ++j) {
+        const auto [g, gi] = at[c][j];
+        if (m.face_vertices(g)[(gi + 1) % 4] == next_mid && j != order[0] && j != order[k]) {
+          order[k + 1] = j;
+          ok = true;
+        }
+      }
+    }
+    if (!ok || corner[0] == corner[1] || corner[1] == corner[2] || corner[0] == corner[2]) continue;
+    // Exact tiling: each m_i the midpoint of v_{i-1} v_i, c in their plane.
+    const Vec3 &a = P[corner[0]], &b = P[corner[1]], &d = P[corner[2]];
+    const double scale = std::max({norm(b - a), norm(d - b), norm(a - d)});
+    const double eps = 1e-9 * scale;
+    for (int k = 0; k < 3 && ok; ++k)
+      ok = norm(P[mid[k]] - (P[corner[(k + 2) % 3]] + P[corner[k]]) * 0.5) <= eps;
+    const Vec3 n = cross(b - a, d - a);
+    if (!ok || !(norm(n) > 0)) continue;
+    if (std::fabs(dot(P[c] - a, n)) > eps * norm(n)) continue;
+    // Inside the triangle: the three sub-triangles around c turn its way.
+    for (int k = 0; k < 3 && ok; ++k)
+      ok = dot(cross(P[corner[k]] - P[c], P[corner[(k + 1) % 3]] - P[c]), n) > 0;
+    if (!ok) continue;
+    out.push_back({corner[0], corner[1], corner[2]});
+    for (int k = 0; k < 3; ++k) covered[at[c][k].first] = 1;
+  }
+  for (std::size_t f = 0; f < nf; ++f) {
+    if (covered[f]) continue;
+    const Index* v = m.face_vertices(f);
+    out.push_back({v[0], v[1], v[2]});
+    out.push_back({v[0], v[2], v[3]});
+  }
+  return out;
+}
+
 // A local change to the mesh, proposed before it is applied so that every
 // check runs on the result without an undo log.
 struct Proposal {
@@ -267,7 +340,7 @@ class QuadHeap {
 class Simplifier {
  public:
   Simplifier(const PolyMesh& m, const SimplifyOptions& opt, const std::atomic<bool>* cancel)
-      : opt_(opt), cancel_(cancel), surface_(m) {
+      : opt_(opt), cancel_(cancel), surface_(m.positions, coarse_surface_triangles(m)) {
     pos_ = m.positions;
     nrm_.resize(pos_.size());
     vq_.resize(pos_.size());
@@ -328,21 +401,29 @@ class Simplifier {
     return rank;
   }
 
+  // The alive quads in increasing id order (the order of snapshot()'s faces).
+  std::vector<Index> alive_in_order() const {
+    std::vector<Index> ids = alive_list_;
+    std::sort(ids.begin(), ids.end());
+    return ids;
+  }
+
   PolyMesh snapshot(std::vector<Index>* remap_out = nullptr) const {
     PolyMesh out;
     std::vector<Index> remap(pos_.size(), kInvalidIndex);
-    for (std::size_t q = 0; q < quads_.size(); ++q) {
-      if (!qalive_[q]) continue;
-      std::vector<Index> f(4);
+    const std::vector<Index> ids = alive_in_order();
+    out.face_start.reserve(ids.size() + 1);
+    out.corner_vertex.reserve(4 * ids.size());
+    for (Index q : ids) {
       for (int i = 0; i < 4; ++i) {
         Index& r = remap[quads_[q][i]];
         if (r == kInvalidIndex) {
           r = Index(out.positions.size());
           out.positions.push_back(pos_[quads_[q][i]]);
         }
-        f[i] = r;
+        out.corner_vertex.push_back(r);
       }
-      out.add_face(f);
+      out.face_start.push_back(Index(out.corner_vertex.size()));
     }
     if (remap_out) *remap_out = std::move(remap);
     return out;
@@ -358,7 +439,7 @@ class Simplifier {
     if (opt_.keep_keyframes) start_keyframe();
     next_boundary_check_ = alive_quads_ - alive_quads_ / 20;
     min_quality_ = opt_.min_quality;
-    for (std::size_t q = 0; q < quads_.size(); ++q) push_quad(Index(q));
+    for (Index q : alive_list_) push_quad(q);
     std::size_t applied_since_refill = 0;
     while (!reached()) {
       if (heap_.empty()) {
@@ -384,7 +465,7 @@ class Simplifier {
           }
         }
         applied_since_refill = 0;
-        for (std::size_t q = 0; q < quads_.size(); ++q) push_quad(Index(q));
+        for (Index q : alive_list_) push_quad(q);
         continue;
       }
       const HeapEntry e = heap_.top();
@@ -533,6 +614,8 @@ class Simplifier {
     qalive_.push_back(1);
     qversion_.push_back(0);
     for (Index v : q) vq_[v].push_back(id);
+    alive_slot_.push_back(Index(alive_list_.size()));
+    alive_list_.push_back(id);
     ++alive_quads_;
     return id;
   }
@@ -546,6 +629,10 @@ class Simplifier {
       assert(it != l.end());
       l.erase(it);
     }
+    const Index slot = alive_slot_[id], last = alive_list_.back();
+    alive_list_[slot] = last;
+    alive_slot_[last] = slot;
+    alive_list_.pop_back();
     --alive_quads_;
   }
 
@@ -773,8 +860,14 @@ class Simplifier {
   // Closest point on the input surface M and its normal.
   // `bound`: a distance within which the surface is known to lie (a smaller
   // search radius makes the BVH query cheaper).
+  static constexpr double kFirstSearch = 0.1;
   void project(const Vec3& x, Vec3& p, Vec3& n, double bound = HUGE_VAL) const {
-    ClosestHit h = surface_.closest_point(x, bound * (1 + 1e-9) + 1e-12 * diag_);
+    // Points moved along the surface's tangent plane are usually much nearer
+    // to it than the bound: a small first search (exact whenever it finds
+    // anything) visits far fewer BVH nodes.
+    ClosestHit h;
+    if (bound < HUGE_VAL) h = surface_.closest_point(x, kFirstSearch * bound + 1e-12 * diag_);
+    if (!h.found()) h = surface_.closest_point(x, bound * (1 + 1e-9) + 1e-12 * diag_);
     if (!h.found()) h = surface_.closest_point(x);
     p = h.point;
     const auto& t = surface_.triangle(h.triangle);
@@ -1051,8 +1144,7 @@ class Simplifier {
     double interior = 0, boundary = 0;
     std::size_t ni = 0;
     std::vector<std::pair<double, std::pair<Index, int>>> starts;
-    for (std::size_t q = 0; q < quads_.size(); ++q) {
-      if (!qalive_[q]) continue;
+    for (Index q : alive_in_order()) {
       const Quad& Q = quads_[q];
       for (int i = 0; i < 4; ++i) {
         const double len = norm(pos_[Q[i]] - pos_[Q[(i + 1) % 4]]);
@@ -1726,14 +1818,19 @@ class Simplifier {
   void start_keyframe() {
     kf_pos_.clear();
     kf_nrm_.clear();
-    // Lists are cleared, not reallocated: quads_ holds every quad ever made
-    // (dead ones have empty lists already), and there are hundreds of keyframes.
-    if (host_.size() < quads_.size()) host_.resize(quads_.size());
-    for (std::size_t q = 0; q < quads_.size(); ++q)
-      if (qalive_[q]) host_[q].clear();
-    for (std::size_t v = 0; v < pos_.size(); ++v) {
-      if (!valive_[v] || vq_[v].empty()) continue;
-      host_[vq_[v].front()].push_back(Index(kf_pos_.size()));
+    // Dead quads' lists are empty already.
+    if (host_head_.size() < quads_.size()) host_head_.resize(quads_.size(), kInvalidIndex);
+    // The keyframe's vertices (those of alive quads) in increasing order.
+    kf_vertices_.clear();
+    for (Index q : alive_list_) {
+      host_head_[q] = kInvalidIndex;
+      kf_vertices_.insert(kf_vertices_.end(), quads_[q].begin(), quads_[q].end());
+    }
+    std::sort(kf_vertices_.begin(), kf_vertices_.end());
+    kf_vertices_.erase(std::unique(kf_vertices_.begin(), kf_vertices_.end()), kf_vertices_.end());
+    host_next_.resize(kf_vertices_.size());
+    for (Index v : kf_vertices_) {
+      host_push(vq_[v].front(), Index(kf_pos_.size()));
       kf_pos_.push_back(pos_[v]);
       kf_nrm_.push_back(nrm_[v]);
     }
@@ -1753,10 +1850,17 @@ class Simplifier {
     return best;
   }
 
+  // Each quad's keyframe points: a list threaded through host_next_ (no
+  // allocation per quad; a point moves between lists in O(1)).
+  void host_push(Index q, Index k) {
+    host_next_[k] = host_head_[q];
+    host_head_[q] = k;
+  }
+
   void rehost(const std::vector<Index>& removed, const std::vector<Index>& added) {
     if (opt_.track_points) track_group(removed, added);
     if (!opt_.keep_keyframes) return;
-    if (host_.size() < quads_.size()) host_.resize(quads_.size());
+    if (host_head_.size() < quads_.size()) host_head_.resize(quads_.size(), kInvalidIndex);
     targets_.clear();
     for (Index q : added)
       if (qalive_[q]) targets_.push_back(q);
@@ -1774,7 +1878,8 @@ class Simplifier {
     const double limit2 = std::pow(opt_.keyframe_distance * diag_, 2);
     for (Index r : removed) {
       if (qalive_[r]) continue;
-      for (Index k : host_[r]) {
+      for (Index k = host_head_[r], next; k != kInvalidIndex; k = next) {
+        next = host_next_[k];
         const Vec3& x = kf_pos_[k];
         // Exact distances only for quads whose bounding sphere could beat the
         // best so far, starting with the one whose centre is nearest.
@@ -1820,7 +1925,7 @@ class Simplifier {
           }
           best_of(ring_targets_, best, best_q, best_n);
         }
-        host_[best_q].push_back(k);
+        host_push(best_q, k);
         if (best > limit2) {
           keyframe_due_ = true;
           due_to_distance_ = true;
@@ -1828,7 +1933,7 @@ class Simplifier {
           keyframe_due_ = true;
         }
       }
-      host_[r].clear();
+      host_head_[r] = kInvalidIndex;
     }
   }
 
@@ -2042,6 +2147,9 @@ class Simplifier {
   std::vector<std::uint8_t> valive_, boundary_, irregular_, boundary_corner_;
   std::vector<Quad> quads_;
   std::vector<std::uint8_t> qalive_;
+  // The alive quads' ids, in no particular order, and each one's slot there.
+  std::vector<Index> alive_list_, alive_slot_;
+  std::vector<Index> kf_vertices_;
   std::vector<std::uint32_t> qversion_;
   std::size_t alive_quads_ = 0, extraordinary_ = 0;
   std::size_t next_boundary_check_ = 0;
@@ -2067,7 +2175,7 @@ class Simplifier {
   // Keyframes: committed meshes, and the points of the last one.
   std::vector<PolyMesh> keyframes_;
   std::vector<Vec3> kf_pos_, kf_nrm_;
-  std::vector<std::vector<Index>> host_;
+  std::vector<Index> host_head_, host_next_;  // keyframe points by host quad
   bool keyframe_due_ = false, due_to_distance_ = false;
   std::vector<Index> touched_, new_quads_, ring_;
   std::vector<const Quad*> fan_buffer_;
