@@ -345,6 +345,7 @@ class Simplifier {
     nrm_.resize(pos_.size());
     vq_.resize(pos_.size());
     valive_.assign(pos_.size(), 1);
+    vstamp_.assign(pos_.size(), 0);
     quads_.reserve(m.num_faces() * 3);
     for (std::size_t f = 0; f < m.num_faces(); ++f) {
       const Index* v = m.face_vertices(f);
@@ -690,13 +691,13 @@ class Simplifier {
   // positions, so candidates that differ only in positions check it once.
   bool valid_topology(const Proposal& p, bool allow_doublets) {
     // Vertices whose fans change.
+    // (In no particular order: each is judged, and later updated, alone.)
     touched_.clear();
+    next_stamp();
     for (Index q : p.removed)
-      for (Index v : quads_[q]) touched_.push_back(v);
+      for (Index v : quads_[q]) add_once(touched_, v);
     for (const Quad& q : p.added)
-      for (Index v : q) touched_.push_back(v);
-    std::sort(touched_.begin(), touched_.end());
-    touched_.erase(std::unique(touched_.begin(), touched_.end()), touched_.end());
+      for (Index v : q) add_once(touched_, v);
     std::vector<const Quad*>& qs = fan_buffer_;
     for (Index v : touched_) {
       const bool dies = std::find(p.dead.begin(), p.dead.end(), v) != p.dead.end();
@@ -2031,11 +2032,25 @@ class Simplifier {
   // ring_ = the centre and every vertex sharing a quad with it, sorted.
   void collect_ring(Index centre) {
     ring_.clear();
-    ring_.push_back(centre);
+    next_stamp();
+    add_once(ring_, centre);
     for (Index q : vq_[centre])
-      for (Index v : quads_[q]) ring_.push_back(v);
+      for (Index v : quads_[q]) add_once(ring_, v);
     std::sort(ring_.begin(), ring_.end());
-    ring_.erase(std::unique(ring_.begin(), ring_.end()), ring_.end());
+  }
+
+  // Duplicate-free lists of vertices without sorting: a vertex is in the
+  // list being built iff its stamp is the current one.
+  void next_stamp() {
+    if (++stamp_ == 0) {
+      std::fill(vstamp_.begin(), vstamp_.end(), 0u);
+      stamp_ = 1;
+    }
+  }
+  void add_once(std::vector<Index>& list, Index v) {
+    if (vstamp_[v] == stamp_) return;
+    vstamp_[v] = stamp_;
+    list.push_back(v);
   }
 
   bool edge_exists(Index a, Index b) const {
@@ -2178,6 +2193,8 @@ class Simplifier {
   std::vector<Index> host_head_, host_next_;  // keyframe points by host quad
   bool keyframe_due_ = false, due_to_distance_ = false;
   std::vector<Index> touched_, new_quads_, ring_;
+  std::vector<std::uint32_t> vstamp_;  // see add_once()
+  std::uint32_t stamp_ = 0;
   std::vector<const Quad*> fan_buffer_;
   std::vector<std::pair<Index, Index>> feature_moves_;
   std::vector<std::vector<Index>> keyframe_ids_;
