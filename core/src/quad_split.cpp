@@ -1,8 +1,10 @@
 #include "qmap/quad_split.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <unordered_map>
+#include <utility>
 
 #include "edge_index.h"
 
@@ -78,6 +80,95 @@ PolyMesh catmull_clark_split(const PolyMesh& mesh) {
     }
   }
   return out;
+}
+
+SplitSurface split_surface_triangles(const PolyMesh& m) {
+  const std::size_t nv = m.num_vertices(), nf = m.num_faces();
+  // Up to three (quad, corner) pairs per vertex; more marks it as not a centre.
+  std::vector<std::uint8_t> count(nv, 0);
+  std::vector<std::array<std::pair<Index, int>, 3>> at(nv);
+  for (std::size_t f = 0; f < nf; ++f) {
+    if (m.face_size(f) != 4) continue;
+    const Index* v = m.face_vertices(f);
+    for (int i = 0; i < 4; ++i) {
+      std::uint8_t& c = count[v[i]];
+      if (c < 3) at[v[i]][c] = {Index(f), i};
+      if (c < 4) ++c;
+    }
+  }
+  std::vector<std::uint8_t> covered(nf, 0);
+  SplitSurface out;
+  out.triangles.reserve(nf * 2);
+  out.fans.reserve(nf * 2);
+  const auto& P = m.positions;
+  for (std::size_t c = 0; c < nv; ++c) {
+    if (count[c] != 3) continue;
+    // Chain the three quads around c: quad (c, m_i, v_i, m_{i+1}).
+    Index corner[3], mid[3];
+    int order[3] = {0, -1, -1};
+    bool ok = true;
+    for (int k = 0; k < 3 && ok; ++k) {
+      const auto [f, i] = at[c][order[k]];
+      const Index* v = m.face_vertices(f);
+      mid[k] = v[(i + 1) % 4];
+      corner[k] = v[(i + 2) % 4];
+      const Index next_mid = v[(i + 3) % 4];
+      if (k == 2) {
+        ok = next_mid == mid[0];
+        break;
+      }
+      ok = false;
+      for (int j = 0; j < 3; ++j) {
+        const auto [g, gi] = at[c][j];
+        if (m.face_vertices(g)[(gi + 1) % 4] == next_mid && j != order[0] && j != order[k]) {
+          order[k + 1] = j;
+          ok = true;
+        }
+      }
+    }
+    if (!ok || corner[0] == corner[1] || corner[1] == corner[2] || corner[0] == corner[2]) continue;
+    // Exact tiling: each m_i the midpoint of v_{i-1} v_i, c in their plane.
+    const Vec3 &a = P[corner[0]], &b = P[corner[1]], &d = P[corner[2]];
+    const double scale = std::max({norm(b - a), norm(d - b), norm(a - d)});
+    const double eps = 1e-9 * scale;
+    for (int k = 0; k < 3 && ok; ++k)
+      ok = norm(P[mid[k]] - (P[corner[(k + 2) % 3]] + P[corner[k]]) * 0.5) <= eps;
+    const Vec3 n = cross(b - a, d - a);
+    if (!ok || !(norm(n) > 0)) continue;
+    if (std::fabs(dot(P[c] - a, n)) > eps * norm(n)) continue;
+    // Inside the triangle: the three sub-triangles around c turn its way.
+    for (int k = 0; k < 3 && ok; ++k)
+      ok = dot(cross(P[corner[k]] - P[c], P[corner[(k + 1) % 3]] - P[c]), n) > 0;
+    if (!ok) continue;
+    out.triangles.push_back({corner[0], corner[1], corner[2]});
+    // mid[k] lies between corner[k - 1] and corner[k].
+    out.fans.push_back({Index(c), {mid[1], mid[2], mid[0]}});
+    for (int k = 0; k < 3; ++k) covered[at[c][k].first] = 1;
+  }
+  for (std::size_t f = 0; f < nf; ++f) {
+    if (covered[f]) continue;
+    const Index* v = m.face_vertices(f);
+    for (Index k = 1; k + 1 < m.face_size(f); ++k) {
+      out.triangles.push_back({v[0], v[k], v[k + 1]});
+      out.fans.push_back({});
+    }
+  }
+  return out;
+}
+
+SplitSurface::Fine SplitSurface::fine(std::size_t t, const std::array<double, 3>& b) const {
+  const Fan& f = fans[t];
+  const std::array<Index, 3>& tri = triangles[t];
+  if (f.centre == kInvalidIndex) return {tri, b};
+  // The six fine triangles around the centre are the six orders of the
+  // barycentric coordinates: b_i >= b_j >= b_k is (corner i, the edge point
+  // of i and j, centre), with weights b_i - b_j, 2 (b_j - b_k), 3 b_k.
+  int i = 0, j = 1, k = 2;
+  if (b[i] < b[j]) std::swap(i, j);
+  if (b[j] < b[k]) std::swap(j, k);
+  if (b[i] < b[j]) std::swap(i, j);
+  const Index edge_point = j == (i + 1) % 3 ? f.mid[i] : f.mid[j];
+  return {{tri[i], edge_point, f.centre}, {b[i] - b[j], 2 * (b[j] - b[k]), 3 * b[k]}};
 }
 
 }  // namespace qmap

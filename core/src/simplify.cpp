@@ -11,85 +11,13 @@
 
 #include "qmap/errors.h"
 #include "qmap/polyline_corners.h"
+#include "qmap/quad_split.h"
 #include "qmap/raycast/embree_scene.h"
 
 namespace qmap {
 namespace {
 
 using Quad = std::array<Index, 4>;
-
-// The triangles of the surface every vertex is projected onto: M itself, with
-// each fan of three quads that tiles a triangle exactly (the split of an
-// input triangle: edge midpoints, a centroid in its plane) stored as that one
-// triangle instead of six. The surface is the same point set, with a sixth of
-// the triangles to search. Every other quad is split along (0, 2).
-std::vector<std::array<Index, 3>> coarse_surface_triangles(const PolyMesh& m) {
-  const std::size_t nv = m.num_vertices(), nf = m.num_faces();
-  // Up to three (quad, corner) pairs per vertex; more marks it as not a centre.
-  std::vector<std::uint8_t> count(nv, 0);
-  std::vector<std::array<std::pair<Index, int>, 3>> at(nv);
-  for (std::size_t f = 0; f < nf; ++f) {
-    const Index* v = m.face_vertices(f);
-    for (int i = 0; i < 4; ++i) {
-      std::uint8_t& c = count[v[i]];
-      if (c < 3) at[v[i]][c] = {Index(f), i};
-      if (c < 4) ++c;
-    }
-  }
-  std::vector<std::uint8_t> covered(nf, 0);
-  std::vector<std::array<Index, 3>> out;
-  out.reserve(nf * 2);
-  const auto& P = m.positions;
-  for (std::size_t c = 0; c < nv; ++c) {
-    if (count[c] != 3) continue;
-    // Chain the three quads around c: quad (c, m_i, v_i, m_{i+1}).
-    Index corner[3], mid[3];
-    int order[3] = {0, -1, -1};
-    bool ok = true;
-    for (int k = 0; k < 3 && ok; ++k) {
-      const auto [f, i] = at[c][order[k]];
-      const Index* v = m.face_vertices(f);
-      mid[k] = v[(i + 1) % 4];
-      corner[k] = v[(i + 2) % 4];
-      const Index next_mid = v[(i + 3) % 4];
-      if (k == 2) {
-        ok = next_mid == mid[0];
-        break;
-      }
-      ok = false;
-      for (int j = 0; j < 3; ++j) {
-        const auto [g, gi] = at[c][j];
-        if (m.face_vertices(g)[(gi + 1) % 4] == next_mid && j != order[0] && j != order[k]) {
-          order[k + 1] = j;
-          ok = true;
-        }
-      }
-    }
-    if (!ok || corner[0] == corner[1] || corner[1] == corner[2] || corner[0] == corner[2]) continue;
-    // Exact tiling: each m_i the midpoint of v_{i-1} v_i, c in their plane.
-    const Vec3 &a = P[corner[0]], &b = P[corner[1]], &d = P[corner[2]];
-    const double scale = std::max({norm(b - a), norm(d - b), norm(a - d)});
-    const double eps = 1e-9 * scale;
-    for (int k = 0; k < 3 && ok; ++k)
-      ok = norm(P[mid[k]] - (P[corner[(k + 2) % 3]] + P[corner[k]]) * 0.5) <= eps;
-    const Vec3 n = cross(b - a, d - a);
-    if (!ok || !(norm(n) > 0)) continue;
-    if (std::fabs(dot(P[c] - a, n)) > eps * norm(n)) continue;
-    // Inside the triangle: the three sub-triangles around c turn its way.
-    for (int k = 0; k < 3 && ok; ++k)
-      ok = dot(cross(P[corner[k]] - P[c], P[corner[(k + 1) % 3]] - P[c]), n) > 0;
-    if (!ok) continue;
-    out.push_back({corner[0], corner[1], corner[2]});
-    for (int k = 0; k < 3; ++k) covered[at[c][k].first] = 1;
-  }
-  for (std::size_t f = 0; f < nf; ++f) {
-    if (covered[f]) continue;
-    const Index* v = m.face_vertices(f);
-    out.push_back({v[0], v[1], v[2]});
-    out.push_back({v[0], v[2], v[3]});
-  }
-  return out;
-}
 
 // A local change to the mesh, proposed before it is applied so that every
 // check runs on the result without an undo log.
@@ -340,7 +268,10 @@ class QuadHeap {
 class Simplifier {
  public:
   Simplifier(const PolyMesh& m, const SimplifyOptions& opt, const std::atomic<bool>* cancel)
-      : opt_(opt), cancel_(cancel), surface_(m.positions, coarse_surface_triangles(m)) {
+      : opt_(opt),
+        cancel_(cancel),
+        split_(split_surface_triangles(m)),
+        surface_(m.positions, split_.triangles) {
     pos_ = m.positions;
     nrm_.resize(pos_.size());
     vq_.resize(pos_.size());
@@ -871,10 +802,11 @@ class Simplifier {
     if (!h.found()) h = surface_.closest_point(x, bound * (1 + 1e-9) + 1e-12 * diag_);
     if (!h.found()) h = surface_.closest_point(x);
     p = h.point;
-    const auto& t = surface_.triangle(h.triangle);
-    n = normalized(surface_normals_[t[0]] * h.barycentric[0] +
-                   surface_normals_[t[1]] * h.barycentric[1] +
-                   surface_normals_[t[2]] * h.barycentric[2]);
+    // The normal field is M's, interpolated over M's own (fan) triangles.
+    const SplitSurface::Fine f = split_.fine(h.triangle, h.barycentric);
+    const auto& t = f.corners;
+    n = normalized(surface_normals_[t[0]] * f.weights[0] + surface_normals_[t[1]] * f.weights[1] +
+                   surface_normals_[t[2]] * f.weights[2]);
     if (sqr_norm(n) == 0) {
       const auto& P = surface_.positions();
       n = normalized(cross(P[t[1]] - P[t[0]], P[t[2]] - P[t[0]]));
@@ -2155,6 +2087,8 @@ class Simplifier {
 
   SimplifyOptions opt_;
   const std::atomic<bool>* cancel_;
+  // M, searched as few triangles as it allows (see split_surface_triangles).
+  SplitSurface split_;
   TriangleBvh surface_;
   double diag_ = 0;
   std::vector<Vec3> pos_, nrm_, surface_normals_;
