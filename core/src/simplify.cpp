@@ -326,12 +326,6 @@ class Simplifier {
   std::size_t extraordinary() const { return extraordinary_; }
   const SimplifyStats& stats() const { return stats_; }
 
-  // The face index of alive quad q in snapshot(): its rank among alive quads.
-  Index face_index_of(Index q) const {
-    Index rank = 0;
-    for (Index i = 0; i < q; ++i) rank += qalive_[i] ? 1 : 0;
-    return rank;
-  }
 
   // The alive quads in increasing id order (the order of snapshot()'s faces).
   std::vector<Index> alive_in_order() const {
@@ -2165,14 +2159,16 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
   if (options.track_points) {
     // Base faces are the alive quads in id order (snapshot's order).
     std::unordered_map<Index, Index> face;
-    r.point_map.reserve(s.tracked().size());
-    for (const auto& t : s.tracked()) {
-      if (t.quad == kInvalidIndex) {
+    const std::vector<Index> alive = s.alive_in_order();
+    for (std::size_t f = 0; f < alive.size(); ++f) face.emplace(alive[f], Index(f));
+    const auto tracked = s.tracked();
+    r.point_map.reserve(tracked.size());
+    for (const auto& t : tracked) {
+      const auto it = t.quad == kInvalidIndex ? face.end() : face.find(t.quad);
+      if (it == face.end()) {
         r.point_map.push_back({});
         continue;
       }
-      auto it = face.find(t.quad);
-      if (it == face.end()) it = face.emplace(t.quad, s.face_index_of(t.quad)).first;
       r.point_map.push_back({it->second, t.k, t.w0, t.w1});
     }
     r.tracked_transfers = s.tracked_transfers();
