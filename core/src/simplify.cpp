@@ -2,9 +2,14 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <cassert>
 #include <cmath>
 #include <cstdio>
+#include <exception>
+#include <functional>
+#include <memory>
+#include <thread>
 #include <unordered_map>
 #include <unordered_set>
 #include <utility>
@@ -18,6 +23,96 @@ namespace qmap {
 namespace {
 
 using Quad = std::array<Index, 4>;
+
+// A second thread that runs jobs of type Job in the order they are submitted
+// (a single-producer, single-consumer ring of reused slots). The producer
+// waits only when the ring is full or when it needs every job done (drain).
+// A job that throws stops the rest from running; the exception is rethrown
+// to the producer at its next submit or drain.
+template <class Job>
+class OrderedWorker {
+ public:
+  explicit OrderedWorker(std::function<void(Job&)> run) : run_(std::move(run)) {
+    thread_ = std::thread([this] { loop(); });
+  }
+  OrderedWorker(const OrderedWorker&) = delete;
+  OrderedWorker& operator=(const OrderedWorker&) = delete;
+  ~OrderedWorker() {
+    stop_.store(true);
+    wake();
+    thread_.join();
+  }
+
+  // Takes the job's contents (and gives back a used slot's, for reuse).
+  void submit(Job& job) {
+    const std::uint64_t h = head_.load(std::memory_order_relaxed);
+    while (h - tail_.load(std::memory_order_acquire) >= kSlots) {
+      rethrow_if_failed();
+      std::this_thread::yield();
+    }
+    rethrow_if_failed();
+    std::swap(slots_[h % kSlots], job);
+    head_.store(h + 1);
+    if (sleeping_.load()) wake();
+  }
+
+  // Returns once every submitted job has run.
+  void drain() {
+    const std::uint64_t h = head_.load(std::memory_order_relaxed);
+    while (tail_.load(std::memory_order_acquire) != h) {
+      rethrow_if_failed();
+      std::this_thread::yield();
+    }
+    rethrow_if_failed();
+  }
+
+ private:
+  static constexpr std::uint64_t kSlots = 256;
+
+  void rethrow_if_failed() {
+    if (failed_.load(std::memory_order_acquire)) std::rethrow_exception(error_);
+  }
+  void wake() {
+    wake_.fetch_add(1);
+    wake_.notify_one();
+  }
+  void loop() {
+    std::uint64_t t = 0;
+    for (;;) {
+      std::uint64_t h = head_.load(std::memory_order_acquire);
+      for (int spin = 0; h == t && spin < 4000 && !stop_.load(std::memory_order_relaxed); ++spin)
+        h = head_.load(std::memory_order_acquire);
+      if (h == t) {
+        if (stop_.load()) return;
+        // Sleep until the producer publishes (it wakes a sleeper) or stops.
+        const std::uint32_t w = wake_.load();
+        sleeping_.store(true);
+        if (head_.load() == t && !stop_.load()) wake_.wait(w);
+        sleeping_.store(false);
+        continue;
+      }
+      for (; t < h; ++t) {
+        if (!failed_.load(std::memory_order_relaxed)) {
+          try {
+            run_(slots_[t % kSlots]);
+          } catch (...) {
+            error_ = std::current_exception();
+            failed_.store(true, std::memory_order_release);
+          }
+        }
+        tail_.store(t + 1, std::memory_order_release);
+      }
+    }
+  }
+
+  std::function<void(Job&)> run_;
+  std::array<Job, kSlots> slots_;
+  std::atomic<std::uint64_t> head_{0}, tail_{0};
+  std::atomic<std::uint32_t> wake_{0};
+  std::atomic<bool> sleeping_{false}, stop_{false}, failed_{false};
+  std::exception_ptr error_;
+  std::thread thread_;
+};
 
 // A local change to the mesh, proposed before it is applied so that every
 // check runs on the result without an undo log.
@@ -308,7 +403,12 @@ class Simplifier {
     diag_ = bounding_box(m).diagonal();
     detect_boundary_corners();
     if (opt_.feature_angle > 0) detect_features();
-    if (opt_.track_points) init_tracking(m);
+    if (opt_.track_points) {
+      init_tracking(m);
+      if (opt_.threads > 1)
+        tracker_ = std::make_unique<OrderedWorker<TrackTask>>(
+            [this](TrackTask& t) { transfer_points(t); });
+    }
   }
 
   std::size_t feature_edge_count() const { return input_features_; }
@@ -325,7 +425,6 @@ class Simplifier {
   std::size_t alive_quads() const { return alive_quads_; }
   std::size_t extraordinary() const { return extraordinary_; }
   const SimplifyStats& stats() const { return stats_; }
-
 
   // The alive quads in increasing id order (the order of snapshot()'s faces).
   std::vector<Index> alive_in_order() const {
@@ -410,6 +509,7 @@ class Simplifier {
         if (alive_quads_ < next_boundary_check_) {
           next_boundary_check_ = alive_quads_ - alive_quads_ / 20;
           if (opt_.track_points && opt_.max_distance > 0) {
+            finish_tracking();
             tracked_distance_ = tracked_deviation();
             if (tracked_distance_ > opt_.max_distance) {
               stopped_by_distance_ = true;
@@ -1377,7 +1477,7 @@ class Simplifier {
       const std::int32_t s = v < group_old_slot_.size() ? group_old_slot_[v] : -1;
       return s >= 0 ? group_old_[s].second : pos_[v];
     };
-    transfer_points(old_pos);
+    submit_transfer(old_pos);
     for (const auto& [v, unused] : group_old_) {
       (void)unused;
       group_old_slot_[v] = -1;
@@ -1389,27 +1489,78 @@ class Simplifier {
     track_before_.assign(vq_[v].begin(), vq_[v].end());
     track_after_.assign(vq_[v].begin(), vq_[v].end());
     const auto old_pos = [&](Index w) { return w == v ? old_p : pos_[w]; };
-    transfer_points(old_pos);
+    submit_transfer(old_pos);
   }
 
+  // One transfer of tracked points, self-contained: the quads of the old
+  // side with their corners where they were, those of the new side where
+  // they are, each list sorted by quad id.
+  struct TrackQuad {
+    Index id;
+    Quad v;
+    std::array<Vec3, 4> p;
+  };
+  struct TrackTask {
+    std::vector<TrackQuad> before, after;
+  };
+
+  // The transfer from the quads in track_before_ (corners at old_pos) to
+  // those in track_after_ (at pos_), as a task.
+  template <class OldPos>
+  void submit_transfer(const OldPos& old_pos) {
+    std::vector<Index>& before = track_before_;
+    std::vector<Index>& after = track_after_;
+    std::sort(before.begin(), before.end());
+    before.erase(std::unique(before.begin(), before.end()), before.end());
+    std::sort(after.begin(), after.end());
+    after.erase(std::unique(after.begin(), after.end()), after.end());
+    TrackTask& t = track_task_;
+    t.before.resize(before.size());
+    t.after.resize(after.size());
+    for (std::size_t j = 0; j < before.size(); ++j) {
+      TrackQuad& e = t.before[j];
+      e.id = before[j];
+      e.v = quads_[before[j]];
+      for (int i = 0; i < 4; ++i) e.p[i] = old_pos(e.v[i]);
+    }
+    for (std::size_t j = 0; j < after.size(); ++j) {
+      TrackQuad& e = t.after[j];
+      e.id = after[j];
+      e.v = quads_[after[j]];
+      for (int i = 0; i < 4; ++i) e.p[i] = pos_[e.v[i]];
+    }
+    if (tracker_)
+      tracker_->submit(t);
+    else
+      transfer_points(t);
+  }
+
+ public:
+  // Every submitted transfer done: the tracked points are current.
+  void finish_tracking() {
+    if (tracker_) tracker_->drain();
+  }
+
+ private:
   // Both sides over the unit disk: the rim (the same vertices on both sides)
   // on the circle by the old side's arc length, every other node (corners and
   // centroids) at the mean-value combination of its neighbours (Floater:
   // bijective with a convex boundary). For regions no plane flattens.
-  template <class OldPos>
-  bool circle_embedding(const std::vector<Index>& before, const OldPos& old_pos,
-                        const std::vector<Index>& after,
-                        std::unordered_map<Index, std::array<Vec2, 5>>& s2,
+  bool circle_embedding(const TrackTask& task, std::unordered_map<Index, std::array<Vec2, 5>>& s2,
                         std::unordered_map<Index, std::array<Vec2, 5>>& t2) const {
-    auto cycle_of = [&](const std::vector<Index>& quads, std::vector<Index>& cycle) {
+    std::unordered_map<Index, Vec3> old_at;
+    for (const TrackQuad& e : task.before)
+      for (int k = 0; k < 4; ++k) old_at[e.v[k]] = e.p[k];
+    const auto old_pos = [&](Index v) { return old_at.at(v); };
+    auto cycle_of = [&](const std::vector<TrackQuad>& quads, std::vector<Index>& cycle) {
       std::unordered_set<std::uint64_t> directed;
-      for (Index q : quads)
+      for (const TrackQuad& e : quads)
         for (int k = 0; k < 4; ++k)
-          directed.insert((std::uint64_t(quads_[q][k]) << 32) | quads_[q][(k + 1) % 4]);
+          directed.insert((std::uint64_t(e.v[k]) << 32) | e.v[(k + 1) % 4]);
       std::unordered_map<Index, Index> next;
-      for (Index q : quads)
+      for (const TrackQuad& e : quads)
         for (int k = 0; k < 4; ++k) {
-          const Index a = quads_[q][k], b = quads_[q][(k + 1) % 4];
+          const Index a = e.v[k], b = e.v[(k + 1) % 4];
           if (directed.count((std::uint64_t(b) << 32) | a)) continue;
           if (!next.emplace(a, b).second) return false;
         }
@@ -1425,7 +1576,7 @@ class Simplifier {
       return cycle.size() == next.size();
     };
     std::vector<Index> sc, tc;
-    if (!cycle_of(before, sc) || !cycle_of(after, tc)) return false;
+    if (!cycle_of(task.before, sc) || !cycle_of(task.after, tc)) return false;
     if (sc.size() != tc.size()) return false;
     // Same rim: the same vertices in the same order.
     std::size_t shift = 0;
@@ -1445,24 +1596,23 @@ class Simplifier {
       }
     }
     // Mean-value embedding of one side; nodes: vertices, and ~quad for centroids.
-    auto embed = [&](const std::vector<Index>& quads, bool old_side,
+    auto embed = [&](const std::vector<TrackQuad>& quads,
                      std::unordered_map<Index, std::array<Vec2, 5>>& out) {
-      auto P = [&](Index v) { return old_side ? old_pos(v) : pos_[v]; };
       std::unordered_map<Index, Vec3> x;  // node -> 3D
       std::unordered_map<Index, std::vector<std::pair<Index, double>>> w;
       auto tan_half = [](const Vec3& u, const Vec3& v) {
         const double c = norm(cross(u, v)), d = norm(u) * norm(v) + dot(u, v);
         return d > 1e-300 ? c / d : 1e3;
       };
-      for (Index q : quads) {
+      for (const TrackQuad& e : quads) {
         Vec3 c;
-        for (int k = 0; k < 4; ++k) c += P(quads_[q][k]) * 0.25;
-        x[~q] = c;
-        for (int k = 0; k < 4; ++k) x[quads_[q][k]] = P(quads_[q][k]);
+        for (int k = 0; k < 4; ++k) c += e.p[k] * 0.25;
+        x[~e.id] = c;
+        for (int k = 0; k < 4; ++k) x[e.v[k]] = e.p[k];
       }
-      for (Index q : quads)
+      for (const TrackQuad& e : quads)
         for (int k = 0; k < 4; ++k) {
-          const Index tri[3] = {quads_[q][k], quads_[q][(k + 1) % 4], ~q};
+          const Index tri[3] = {e.v[k], e.v[(k + 1) % 4], ~e.id};
           for (int a = 0; a < 3; ++a) {
             if (rim.count(tri[a])) continue;
             const Index b = tri[(a + 1) % 3], c = tri[(a + 2) % 3];
@@ -1496,35 +1646,39 @@ class Simplifier {
         if (change < 1e-13) break;
       }
       out.clear();
-      for (Index q : quads) {
+      for (const TrackQuad& e : quads) {
         std::array<Vec2, 5> f;
-        for (int k = 0; k < 4; ++k) f[k] = pos[quads_[q][k]];
-        f[4] = pos[~q];
+        for (int k = 0; k < 4; ++k) f[k] = pos[e.v[k]];
+        f[4] = pos[~e.id];
         for (int k = 0; k < 4; ++k) {
           const Vec2 a = f[k], b = f[(k + 1) % 4], c = f[4];
           if ((b.u - a.u) * (c.v - a.v) - (b.v - a.v) * (c.u - a.u) <= 0) return false;
         }
-        out[q] = f;
+        out[e.id] = f;
       }
       return true;
     };
-    return embed(before, true, s2) && embed(after, false, t2);
+    return embed(task.before, s2) && embed(task.after, t2);
   }
 
-  // Moves the points hosted by the quads in track_before_ (old positions
-  // from `old_pos`) onto the quads in track_after_ (current positions). Both
-  // lists are sorted here; the buffers are members so that the millions of
-  // small transfers allocate nothing.
-  template <class OldPos>
-  void transfer_points(const OldPos& old_pos) {
-    if (tp_host_.size() < quads_.size()) tp_host_.resize(quads_.size());
-    // Sorted: the flattened quads are looked up by binary search.
-    std::vector<Index>& before = track_before_;
-    std::vector<Index>& after = track_after_;
-    std::sort(before.begin(), before.end());
-    before.erase(std::unique(before.begin(), before.end()), before.end());
-    std::sort(after.begin(), after.end());
-    after.erase(std::unique(after.begin(), after.end()), after.end());
+  // Moves the points hosted by the task's old quads onto its new ones. Reads
+  // nothing of the simplifier but the task and the points' own state; the
+  // buffers are members so that the millions of small transfers allocate
+  // nothing.
+  void transfer_points(const TrackTask& task) {
+    // Quad ids, sorted: the flattened quads are looked up by binary search.
+    std::vector<Index>& before = tw_before_;
+    std::vector<Index>& after = tw_after_;
+    before.resize(task.before.size());
+    after.resize(task.after.size());
+    for (std::size_t j = 0; j < before.size(); ++j) before[j] = task.before[j].id;
+    for (std::size_t j = 0; j < after.size(); ++j) after[j] = task.after[j].id;
+    {
+      Index top = 0;
+      if (!before.empty()) top = std::max(top, before.back() + 1);
+      if (!after.empty()) top = std::max(top, after.back() + 1);
+      if (tp_host_.size() < top) tp_host_.resize(std::max<std::size_t>(top, 2 * tp_host_.size()));
+    }
     auto slot = [](const std::vector<Index>& list, Index q) -> std::ptrdiff_t {
       const auto it = std::lower_bound(list.begin(), list.end(), q);
       return it != list.end() && *it == q ? it - list.begin() : -1;
@@ -1546,24 +1700,25 @@ class Simplifier {
     std::vector<std::ptrdiff_t>& same_slot = track_same_;
     same_slot.resize(before.size());
     for (std::size_t j = 0; j < before.size(); ++j) same_slot[j] = slot(after, before[j]);
-    // Sub-triangle corners (3D) of both sides.
-    auto corners = [&](Index q, bool old_side, Vec3 c[5]) {
-      for (int i = 0; i < 4; ++i) c[i] = old_side ? old_pos(quads_[q][i]) : pos_[quads_[q][i]];
+    // Sub-triangle corners (3D) of both sides, by slot.
+    auto corners = [&](std::size_t j, bool old_side, Vec3 c[5]) {
+      const TrackQuad& e = old_side ? task.before[j] : task.after[j];
+      for (int i = 0; i < 4; ++i) c[i] = e.p[i];
       c[4] = (c[0] + c[1] + c[2] + c[3]) * 0.25;
     };
     // The plane: the old side's, else the new side's, else both together.
     Vec3 n_before, n_after, origin;
     std::size_t count = 0;
-    for (Index q : before) {
+    for (std::size_t j = 0; j < before.size(); ++j) {
       Vec3 c[5];
-      corners(q, true, c);
+      corners(j, true, c);
       n_before += cross(c[2] - c[0], c[3] - c[1]);
       origin += c[4];
       ++count;
     }
-    for (Index q : after) {
+    for (std::size_t j = 0; j < after.size(); ++j) {
       Vec3 c[5];
-      corners(q, false, c);
+      corners(j, false, c);
       n_after += cross(c[2] - c[0], c[3] - c[1]);
     }
     origin = origin / double(count);
@@ -1587,7 +1742,7 @@ class Simplifier {
         const std::vector<Index>& list = side == 0 ? before : after;
         for (std::size_t j = 0; j < list.size() && valid; ++j) {
           Vec3 c[5];
-          corners(list[j], side == 0, c);
+          corners(j, side == 0, c);
           std::array<Vec2, 5>& f = (side == 0 ? s2 : t2)[j];
           for (int i = 0; i < 5; ++i) f[i] = flat(c[i]);
           for (int k = 0; k < 4 && valid; ++k) valid = area2(f[k], f[(k + 1) % 4], f[4]) > 0;
@@ -1597,7 +1752,7 @@ class Simplifier {
     }
     if (!valid) {
       std::unordered_map<Index, std::array<Vec2, 5>> ms, mt;
-      valid = circle_embedding(before, old_pos, after, ms, mt);
+      valid = circle_embedding(task, ms, mt);
       if (valid) {
         for (std::size_t j = 0; j < before.size(); ++j) s2[j] = ms.at(before[j]);
         for (std::size_t j = 0; j < after.size(); ++j) t2[j] = mt.at(after[j]);
@@ -1611,7 +1766,7 @@ class Simplifier {
       track_corners_.resize(after.size());
       track_spheres_.resize(after.size());
       for (std::size_t j = 0; j < after.size(); ++j) {
-        corners(after[j], false, track_corners_[j].data());
+        corners(j, false, track_corners_[j].data());
         double r = 0;
         for (int i = 0; i < 4; ++i)
           r = std::max(r, norm(track_corners_[j][i] - track_corners_[j][4]));
@@ -1650,7 +1805,7 @@ class Simplifier {
             for (int k = 0; k < 4; ++k) test(j, k);
       } else {
         Vec3 c[5];
-        corners(before[slot_before], true, c);
+        corners(slot_before, true, c);
         const Vec3 x = c[t.k] * t.w0 + c[(t.k + 1) % 4] * t.w1 + c[4] * wc;
         // The answer is the first sub-triangle, in `after` order, at the least
         // distance. A quad whose sphere lies farther than some sub-triangle
@@ -1697,7 +1852,8 @@ class Simplifier {
       const Vec3 x = pos_[Q[k]] * w0 + pos_[Q[(k + 1) % 4]] * w1 + c * (1 - w0 - w1);
       worst = std::max(worst, sqr_norm(x - surface_.positions()[v]));
     };
-    for (std::size_t q = 0; q < tp_host_.size(); ++q) {
+    // (tp_host_ grows ahead of quads_.)
+    for (std::size_t q = 0; q < std::min(tp_host_.size(), quads_.size()); ++q) {
       if (!qalive_[q] || tp_host_[q].empty()) continue;
       const Quad& Q = quads_[q];
       const Vec3 c = (pos_[Q[0]] + pos_[Q[1]] + pos_[Q[2]] + pos_[Q[3]]) * 0.25;
@@ -1727,6 +1883,8 @@ class Simplifier {
   std::vector<std::pair<Index, Vec3>> group_old_;  // (vertex, position before the group)
   std::vector<std::int32_t> group_old_slot_;       // vertex -> its entry, or -1
   std::vector<Index> track_before_, track_after_, track_added_;
+  TrackTask track_task_;
+  std::vector<Index> tw_before_, tw_after_;  // transfer_points' (the tracking side's)
   std::vector<std::pair<std::uint32_t, Hosted>> track_points_;
   std::vector<std::array<Vec2, 5>> track_s2_, track_t2_;
   std::vector<std::array<Vec3, 5>> track_corners_;
@@ -2126,6 +2284,8 @@ class Simplifier {
   std::vector<const Quad*> fan_buffer_;
   std::vector<std::pair<Index, Index>> feature_moves_;
   std::vector<std::vector<Index>> keyframe_ids_;
+  // Last: stopped and joined first, before the state its jobs use goes.
+  std::unique_ptr<OrderedWorker<TrackTask>> tracker_;
 };
 
 }  // namespace
@@ -2142,10 +2302,12 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
     throw OptionError("feature_angle", "feature_angle must be between 0 and 180 degrees");
   if (!(options.keyframe_distance > 0) || !std::isfinite(options.keyframe_distance))
     throw OptionError("keyframe_distance", "keyframe_distance must be a positive number");
+  if (options.threads < 1) throw OptionError("threads", "threads must be 1 or more");
   SimplifyResult r;
   r.input_quads = quads.num_faces();
   Simplifier s(quads, options, cancel);
   s.run(progress, r.stop_reason, r.target_reached);
+  s.finish_tracking();
   if (options.keep_keyframes) {
     r.keyframes.push_back(quads);
     for (PolyMesh& k : s.take_keyframes()) r.keyframes.push_back(std::move(k));

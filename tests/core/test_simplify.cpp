@@ -312,6 +312,47 @@ TEST_CASE("simplify: fandisk keeps its sharp edges at 40 degrees", "[simplify][s
     }
 }
 
+TEST_CASE("simplify: the point tracking on its own thread gives the same map", "[simplify]") {
+  // The remesh's settings: tracked points, a deviation stop.
+  const PolyMesh m = load_split("cow.obj");
+  SimplifyOptions o;
+  o.keep_keyframes = false;
+  o.track_points = true;
+  o.max_distance = 0.1;
+  o.threads = 1;
+  const SimplifyResult a = simplify_to_base_domain(m, o);
+  o.threads = 2;
+  const SimplifyResult b = simplify_to_base_domain(m, o);
+  CHECK(a.base.corner_vertex == b.base.corner_vertex);
+  CHECK(a.base.positions == b.base.positions);
+  CHECK(a.tracked_distance == b.tracked_distance);
+  CHECK(a.tracked_transfers == b.tracked_transfers);
+  CHECK(a.tracked_fallbacks == b.tracked_fallbacks);
+  REQUIRE(a.point_map.size() == b.point_map.size());
+  std::size_t same = 0, mapped = 0;
+  for (std::size_t i = 0; i < a.point_map.size(); ++i) {
+    const auto &x = a.point_map[i], &y = b.point_map[i];
+    same += x.face == y.face && x.k == y.k && x.w0 == y.w0 && x.w1 == y.w1;
+    mapped += x.face != kInvalidIndex;
+  }
+  CHECK(same == a.point_map.size());
+  CHECK(mapped == a.point_map.size());
+}
+
+TEST_CASE("simplify: a run tracking points on its own thread can be cancelled", "[simplify]") {
+  const PolyMesh m = load_split("spot.obj");
+  SimplifyOptions o;
+  o.keep_keyframes = false;
+  o.track_points = true;
+  std::atomic<bool> cancel{false};
+  const ProgressFn progress = [&](std::string_view, double fraction) {
+    if (fraction > 0.5) cancel = true;
+  };
+  CHECK_THROWS_AS(simplify_to_base_domain(m, o, progress, &cancel), CancelledError);
+  o.threads = 0;
+  CHECK_THROWS_AS(simplify_to_base_domain(m, o), OptionError);
+}
+
 TEST_CASE("simplify: progress is reported and a run can be cancelled midway", "[simplify]") {
   const PolyMesh m = load_split("spot.obj");
   std::vector<double> seen;
