@@ -1427,6 +1427,7 @@ class Simplifier {
     surface_vertices_ = m.num_vertices();
     tp_lost_.assign(m.num_vertices() + m.num_faces(), Tracked{kInvalidIndex, 0, 0, 0});
     tp_host_.assign(quads_.size(), {});
+    tp_dev_.assign(quads_.size(), 0.0);  // every point at its own vertex
     for (std::size_t v = 0; v < m.num_vertices(); ++v) {
       if (vq_[v].empty()) continue;
       const Index q = vq_[v].front();
@@ -1677,7 +1678,10 @@ class Simplifier {
       Index top = 0;
       if (!before.empty()) top = std::max(top, before.back() + 1);
       if (!after.empty()) top = std::max(top, after.back() + 1);
-      if (tp_host_.size() < top) tp_host_.resize(std::max<std::size_t>(top, 2 * tp_host_.size()));
+      if (tp_host_.size() < top) {
+        tp_host_.resize(std::max<std::size_t>(top, 2 * tp_host_.size()));
+        tp_dev_.resize(tp_host_.size(), 0.0);
+      }
     }
     auto slot = [](const std::vector<Index>& list, Index q) -> std::ptrdiff_t {
       const auto it = std::lower_bound(list.begin(), list.end(), q);
@@ -1773,9 +1777,12 @@ class Simplifier {
         track_spheres_[j] = r;
       }
     }
+    // Every quad of the new side gets its points now: its deviation anew.
+    for (Index q : after) tp_dev_[q] = 0;
     for (const auto& [slot_before, t] : pts) {
       const double wc = 1 - t.w0 - t.w1;
       Tracked best{after.front(), 0, 1, 0};
+      std::size_t best_j = 0;
       double score = -HUGE_VAL;
       if (valid) {
         const auto& f = s2[slot_before];
@@ -1792,6 +1799,7 @@ class Simplifier {
             double u0 = std::max(0.0, l0), u1 = std::max(0.0, l1), u2 = std::max(0.0, l2);
             const double sum = u0 + u1 + u2;
             best = {after[j], k, u0 / sum, u1 / sum};
+            best_j = j;
           }
         };
         // Most points stay in their quad (a smoothing move, a polychord's
@@ -1836,11 +1844,22 @@ class Simplifier {
             if (-h.sq_distance > score) {
               score = -h.sq_distance;
               best = {after[j], k, h.barycentric[0], h.barycentric[1]};
+              best_j = j;
             }
           }
         }
       }
       tp_host_[best.quad].push_back({t.id, best.k, best.w0, best.w1});
+      if (t.id < surface_vertices_) {
+        // Its distance from where it is on M, as tracked_deviation() measures
+        // it (the quad's corners stay as they are until its next transfer).
+        Vec3 c[5];
+        corners(best_j, false, c);
+        const Vec3 x =
+            c[best.k] * best.w0 + c[(best.k + 1) % 4] * best.w1 + c[4] * (1 - best.w0 - best.w1);
+        double& d = tp_dev_[best.quad];
+        d = std::max(d, sqr_norm(x - surface_.positions()[t.id]));
+      }
     }
   }
 
@@ -1852,17 +1871,9 @@ class Simplifier {
       const Vec3 x = pos_[Q[k]] * w0 + pos_[Q[(k + 1) % 4]] * w1 + c * (1 - w0 - w1);
       worst = std::max(worst, sqr_norm(x - surface_.positions()[v]));
     };
-    // (tp_host_ grows ahead of quads_.)
-    for (std::size_t q = 0; q < std::min(tp_host_.size(), quads_.size()); ++q) {
-      if (!qalive_[q] || tp_host_[q].empty()) continue;
-      const Quad& Q = quads_[q];
-      const Vec3 c = (pos_[Q[0]] + pos_[Q[1]] + pos_[Q[2]] + pos_[Q[3]]) * 0.25;
-      for (const Hosted& h : tp_host_[q]) {
-        if (h.id >= surface_vertices_) continue;
-        const Vec3 x = pos_[Q[h.k]] * h.w0 + pos_[Q[(h.k + 1) % 4]] * h.w1 + c * (1 - h.w0 - h.w1);
-        worst = std::max(worst, sqr_norm(x - surface_.positions()[h.id]));
-      }
-    }
+    // The hosted points: each quad's worst, kept by transfer_points.
+    for (Index q : alive_list_)
+      if (q < tp_dev_.size()) worst = std::max(worst, tp_dev_[q]);
     for (std::size_t v = 0; v < surface_vertices_; ++v) {
       const Tracked& t = tp_lost_[v];
       if (t.quad != kInvalidIndex) deviation(quads_[t.quad], t.k, t.w0, t.w1, Index(v));
@@ -1879,6 +1890,9 @@ class Simplifier {
   std::size_t surface_vertices_ = 0;
   std::vector<Tracked> tp_lost_;  // points no quad took (normally none)
   std::vector<std::vector<Hosted>> tp_host_;
+  // Per quad: the largest squared distance from a hosted vertex of M's
+  // tracked point to the vertex (tracked_deviation's part for that quad).
+  std::vector<double> tp_dev_;
   std::vector<std::ptrdiff_t> track_same_;
   std::vector<std::pair<Index, Vec3>> group_old_;  // (vertex, position before the group)
   std::vector<std::int32_t> group_old_slot_;       // vertex -> its entry, or -1
