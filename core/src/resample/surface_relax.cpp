@@ -156,7 +156,8 @@ SurfaceProjector::Hit SurfaceProjector::near(const Vec3& p, Index start, double 
   const double r2 = radius * radius;
   Hit best;
   double best_d2 = std::numeric_limits<double>::infinity();
-  std::vector<Index> queue{start};
+  std::vector<Index>& queue = queue_;
+  queue.assign(1, start);
   stamp_[start] = generation_;
   for (std::size_t head = 0; head < queue.size(); ++head) {
     if (queue.size() > 20000) return on_surface(p);
