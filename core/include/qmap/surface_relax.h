@@ -89,7 +89,7 @@ class SurfaceProjector {
   std::vector<Index> vt_start_, vt_;  // vertex -> triangles
   mutable std::vector<unsigned> stamp_;
   mutable unsigned generation_ = 0;
-  mutable std::vector<Index> queue_;  // near()'s, kept to allocate once
+  mutable std::vector<Index> queue_;            // near()'s, kept to allocate once
   std::vector<std::array<Index, 2>> segments_;  // curve edges (vertex pairs)
   std::vector<std::vector<Index>> vertex_segments_;
   std::vector<Index> polyline_;  // per segment

@@ -163,8 +163,19 @@ SurfaceProjector::Hit SurfaceProjector::near(const Vec3& p, Index start, double 
     if (queue.size() > 20000) return on_surface(p);
     const Index t = queue[head];
     const auto& tri = surface_.triangle(t);
-    const TrianglePoint c =
-        closest_point_on_triangle(p, points_[tri[0]], points_[tri[1]], points_[tri[2]]);
+    const Vec3 &a = points_[tri[0]], &b = points_[tri[1]], &c3 = points_[tri[2]];
+    if (head > 0) {
+      // A triangle whose box is farther than both the radius and the best so
+      // far is neither taken nor walked through: skip its exact distance.
+      double box2 = 0;
+      for (int k = 0; k < 3; ++k) {
+        const double lo = std::min({a[k], b[k], c3[k]}), hi = std::max({a[k], b[k], c3[k]});
+        const double e = p[k] < lo ? lo - p[k] : (p[k] > hi ? p[k] - hi : 0.0);
+        box2 += e * e;
+      }
+      if (box2 > r2 && box2 >= best_d2) continue;
+    }
+    const TrianglePoint c = closest_point_on_triangle(p, a, b, c3);
     if (c.sq_distance < best_d2) {
       best_d2 = c.sq_distance;
       best.point = c.point;
