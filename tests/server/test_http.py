@@ -343,15 +343,20 @@ class FastTest(ServerTestCase):
         # 413 before the body is read: a 4 MB Content-Length, only a few bytes sent.
         sock = socket.create_connection(("127.0.0.1", s.port), timeout=10)
         sock.sendall(b"POST /v1/jobs HTTP/1.1\r\nHost: x\r\nContent-Length: 4000000\r\n\r\nv 0 0 0\n")
-        reply = sock.recv(65536).decode()
+        # Headers and body may come in separate segments: read until the
+        # server closes the connection, which it does (the rest of the body
+        # is not read as further requests).
+        sock.settimeout(5)
+        raw = b""
+        while True:
+            chunk = sock.recv(65536)
+            if not chunk:
+                break
+            raw += chunk
+        sock.close()
+        reply = raw.decode()
         self.assertTrue(reply.startswith("HTTP/1.1 413"), reply)
         self.assertIn("payload_too_large", reply)
-        # The server then closes the connection (the rest of the body is not
-        # read as further requests).
-        sock.settimeout(5)
-        while sock.recv(65536):
-            pass
-        sock.close()
         # With "Expect: 100-continue" the refusal comes instead of the 100, so
         # the client never sends the body.
         sock = socket.create_connection(("127.0.0.1", s.port), timeout=10)

@@ -84,6 +84,9 @@ MapUntangleStats untangle_map(const BaseCharts& charts,
   // recount per sweep costs more than the sweep).
   std::vector<char> folded(tris.size(), 0);
   std::size_t folded_count = 0;
+  // Every triangle that got folded (some may have unfolded since): the
+  // sweeps start from these instead of scanning all triangles.
+  std::vector<Index> folded_list;
   auto refresh = [&](std::size_t t) {
     const Index a = node_base[tris[t][0]].quad;
     bool f = false;
@@ -93,32 +96,41 @@ MapUntangleStats untangle_map(const BaseCharts& charts,
       f = s && *s < 0;
     }
     folded_count += std::size_t(f) - std::size_t(folded[t]);
+    if (f && !folded[t]) folded_list.push_back(Index(t));
     folded[t] = f;
   };
   for (std::size_t t = 0; t < tris.size(); ++t) refresh(t);
 
   std::size_t best_flipped = folded_count;
   int stalled = 0;
-  std::vector<char> near(n, 0);
+  std::vector<Index> near, grown;
+  auto sort_unique = [](std::vector<Index>& list) {
+    std::sort(list.begin(), list.end());
+    list.erase(std::unique(list.begin(), list.end()), list.end());
+  };
   for (int sweep = 0; sweep < max_sweeps && folded_count > 0; ++sweep) {
     check_cancel(cancel);
     // Nodes of folded triangles, and after sweeps without progress their
-    // surroundings too (a fold may need its neighbourhood to give way).
-    std::fill(near.begin(), near.end(), 0);
-    for (std::size_t t = 0; t < tris.size(); ++t)
-      if (folded[t])
-        for (Index v : tris[t]) near[v] = 1;
+    // surroundings too (a fold may need its neighbourhood to give way), in
+    // increasing order.
+    sort_unique(folded_list);
+    folded_list.erase(
+        std::remove_if(folded_list.begin(), folded_list.end(), [&](Index t) { return !folded[t]; }),
+        folded_list.end());
+    near.clear();
+    for (Index t : folded_list)
+      for (Index v : tris[t]) near.push_back(v);
+    sort_unique(near);
     for (int ring = 0; ring < stalled / 2; ++ring) {
-      std::vector<char> grown = near;
-      for (std::size_t v = 0; v < n; ++v)
-        if (near[v])
-          for (Index k = start[v]; k < start[v + 1]; ++k)
-            for (Index w : tris[items[k]]) grown[w] = 1;
+      grown = near;
+      for (Index v : near)
+        for (Index k = start[v]; k < start[v + 1]; ++k)
+          for (Index w : tris[items[k]]) grown.push_back(w);
+      sort_unique(grown);
       near.swap(grown);
     }
-    for (std::size_t vi = 0; vi < n; ++vi) {
-      if (!near[vi] || (!fixed.empty() && fixed[vi])) continue;
-      const Index v = Index(vi);
+    for (const Index v : near) {
+      if (!fixed.empty() && fixed[v]) continue;
       const Index a = node_base[v].quad;
       if (a == kInvalidIndex) continue;
       // The mean of the neighbours in v's chart.
