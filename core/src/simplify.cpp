@@ -405,7 +405,8 @@ class Simplifier {
     if (opt_.feature_angle > 0) detect_features();
     if (opt_.track_points) {
       init_tracking(m);
-      if (opt_.threads > 1)
+      // (On a single core a second thread would only take turns.)
+      if (opt_.threads > 1 && std::thread::hardware_concurrency() != 1)
         tracker_ = std::make_unique<OrderedWorker<TrackTask>>(
             [this](TrackTask& t) { transfer_points(t); });
     }

@@ -64,7 +64,7 @@ struct SimplifyOptions {
   bool track_points = false;
   // With track_points: 2 runs the tracking on a second thread, fed in the
   // order of the operations (the same result, in less time on two cores);
-  // 1 keeps everything on the calling thread.
+  // 1 keeps everything on the calling thread (as does a single-core machine).
   int threads = 2;
   // With track_points and no other target: stop once the domain deviates
   // from M by more than this (relative to d_B; the largest distance from a
