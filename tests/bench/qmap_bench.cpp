@@ -194,30 +194,46 @@ int main(int argc, char** argv) {
     // Simplification to the coarsest domain (issue 3): each model in a child
     // process, so that its peak memory (max RSS, from wait4) is its own.
     std::printf(
-        "\nsimplify to the coarsest domain (keyframes kept; peak = max RSS of a process "
-        "that reads, splits and simplifies)\n");
+        "\nsimplify to the coarsest domain (keyframes kept; seconds: median of %d runs, each in "
+        "its own process; peak = the largest max RSS of a process that reads, splits and "
+        "simplifies)\n",
+        repeats);
     std::printf("%-22s %8s %6s %6s %6s %9s %8s %8s\n", "model", "quads", "base", "extra", "keyfr",
                 "seconds", "peak_MB", "inverted");
     std::fflush(stdout);
     for (const char* name : models) {
-      const auto [got, peak] = run_forked([&] {
-        qmap::PolyMesh mesh = qmap::read_mesh_file(data + "/" + name).mesh;
-        qmap::repair_mesh(mesh);
-        const qmap::PolyMesh quads = qmap::catmull_clark_split(mesh);
-        const auto t0 = std::chrono::steady_clock::now();
-        const qmap::SimplifyResult r = qmap::simplify_to_base_domain(quads);
-        const double t =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        char line[256];
-        std::snprintf(line, sizeof line, "%8zu %6zu %6zu %6zu %9.3f %zu", r.input_quads,
-                      r.base_quads, r.extraordinary, r.keyframes.size(), t,
-                      qmap::mesh_quality(r.base).inverted);
-        return std::string(line);
-      });
-      // Split off the trailing inverted count to print peak memory before it.
-      const auto sp = got.rfind(' ');
-      std::printf("%-22s %s %8.1f %8s\n", name, got.substr(0, sp).c_str(), peak,
-                  sp == std::string::npos ? "" : got.substr(sp + 1).c_str());
+      // Each run in its own process; the domain is the same every time
+      // (deterministic), the seconds are the median.
+      std::vector<double> times;
+      std::size_t quads = 0, base = 0, extra = 0, keyframes = 0, inverted = 0;
+      double peak = 0;
+      for (int run = 0; run < repeats; ++run) {
+        const auto [line, run_peak] = run_forked([&] {
+          qmap::PolyMesh mesh = qmap::read_mesh_file(data + "/" + name).mesh;
+          qmap::repair_mesh(mesh);
+          const qmap::PolyMesh split = qmap::catmull_clark_split(mesh);
+          const auto t0 = std::chrono::steady_clock::now();
+          const qmap::SimplifyResult r = qmap::simplify_to_base_domain(split);
+          const double t =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          char out[256];
+          std::snprintf(out, sizeof out, "%zu %zu %zu %zu %.6f %zu", r.input_quads, r.base_quads,
+                        r.extraordinary, r.keyframes.size(), t,
+                        qmap::mesh_quality(r.base).inverted);
+          return std::string(out);
+        });
+        double t = 0;
+        if (std::sscanf(line.c_str(), "%zu %zu %zu %zu %lf %zu", &quads, &base, &extra, &keyframes,
+                        &t, &inverted) != 6)
+          throw std::runtime_error("simplification of " + std::string(name) + " failed: " + line);
+        times.push_back(t);
+        peak = std::max(peak, run_peak);
+      }
+      std::sort(times.begin(), times.end());
+      const std::size_t n = times.size();
+      const double median = n % 2 ? times[n / 2] : (times[n / 2 - 1] + times[n / 2]) / 2;
+      std::printf("%-22s %8zu %6zu %6zu %6zu %9.3f %8.1f %8zu\n", name, quads, base, extra,
+                  keyframes, median, peak, inverted);
       std::fflush(stdout);
     }
     bench_table1(data, std::vector<const char*>(std::begin(models), std::end(models)));

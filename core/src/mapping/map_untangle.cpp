@@ -103,32 +103,41 @@ MapUntangleStats untangle_map(const BaseCharts& charts,
 
   std::size_t best_flipped = folded_count;
   int stalled = 0;
-  std::vector<Index> near, grown;
-  auto sort_unique = [](std::vector<Index>& list) {
-    std::sort(list.begin(), list.end());
-    list.erase(std::unique(list.begin(), list.end()), list.end());
+  // Nodes taken this sweep: in_near marks them (cleared after), `near`
+  // lists each once.
+  std::vector<char> in_near(n, 0);
+  std::vector<Index> near;
+  auto take = [&](Index v) {
+    if (in_near[v]) return;
+    in_near[v] = 1;
+    near.push_back(v);
   };
   for (int sweep = 0; sweep < max_sweeps && folded_count > 0; ++sweep) {
     check_cancel(cancel);
     // Nodes of folded triangles, and after sweeps without progress their
-    // surroundings too (a fold may need its neighbourhood to give way), in
-    // increasing order.
-    sort_unique(folded_list);
+    // surroundings too (a fold may need its neighbourhood to give way),
+    // visited in increasing order.
+    for (Index v : near) in_near[v] = 0;
+    near.clear();
+    // (A triangle unfolded since it was listed drops out; one folded again
+    // is listed twice.)
+    std::sort(folded_list.begin(), folded_list.end());
+    folded_list.erase(std::unique(folded_list.begin(), folded_list.end()), folded_list.end());
     folded_list.erase(
         std::remove_if(folded_list.begin(), folded_list.end(), [&](Index t) { return !folded[t]; }),
         folded_list.end());
-    near.clear();
     for (Index t : folded_list)
-      for (Index v : tris[t]) near.push_back(v);
-    sort_unique(near);
+      for (Index v : tris[t]) take(v);
+    // Each ring: the neighbours of the last ring's nodes.
+    std::size_t ring_start = 0;
     for (int ring = 0; ring < stalled / 2; ++ring) {
-      grown = near;
-      for (Index v : near)
-        for (Index k = start[v]; k < start[v + 1]; ++k)
-          for (Index w : tris[items[k]]) grown.push_back(w);
-      sort_unique(grown);
-      near.swap(grown);
+      const std::size_t ring_end = near.size();
+      for (std::size_t i = ring_start; i < ring_end; ++i)
+        for (Index k = start[near[i]]; k < start[near[i] + 1]; ++k)
+          for (Index w : tris[items[k]]) take(w);
+      ring_start = ring_end;
     }
+    std::sort(near.begin(), near.end());
     for (const Index v : near) {
       if (!fixed.empty() && fixed[v]) continue;
       const Index a = node_base[v].quad;
