@@ -127,6 +127,19 @@ class Server:
         return rc
 
 
+def read_until_closed(sock):
+    """Everything the server sends until it closes the connection (a reply
+    may come in several segments), then closes our end."""
+    raw = b""
+    while True:
+        chunk = sock.recv(65536)
+        if not chunk:
+            break
+        raw += chunk
+    sock.close()
+    return raw.decode()
+
+
 def multipart(fields):
     """fields: list of (name, filename or None, bytes). Returns (body, content type)."""
     boundary = "qmap-test-boundary-7d1f"
@@ -343,18 +356,10 @@ class FastTest(ServerTestCase):
         # 413 before the body is read: a 4 MB Content-Length, only a few bytes sent.
         sock = socket.create_connection(("127.0.0.1", s.port), timeout=10)
         sock.sendall(b"POST /v1/jobs HTTP/1.1\r\nHost: x\r\nContent-Length: 4000000\r\n\r\nv 0 0 0\n")
-        # Headers and body may come in separate segments: read until the
-        # server closes the connection, which it does (the rest of the body
-        # is not read as further requests).
+        # The server then closes the connection (the rest of the body is not
+        # read as further requests).
         sock.settimeout(5)
-        raw = b""
-        while True:
-            chunk = sock.recv(65536)
-            if not chunk:
-                break
-            raw += chunk
-        sock.close()
-        reply = raw.decode()
+        reply = read_until_closed(sock)
         self.assertTrue(reply.startswith("HTTP/1.1 413"), reply)
         self.assertIn("payload_too_large", reply)
         # With "Expect: 100-continue" the refusal comes instead of the 100, so
@@ -362,14 +367,8 @@ class FastTest(ServerTestCase):
         sock = socket.create_connection(("127.0.0.1", s.port), timeout=10)
         sock.sendall(b"POST /v1/jobs HTTP/1.1\r\nHost: x\r\nContent-Length: 4000000\r\n"
                      b"Expect: 100-continue\r\n\r\n")
-        reply = b""
-        while True:
-            chunk = sock.recv(65536)
-            if not chunk:
-                break
-            reply += chunk
-        sock.close()
-        head, _, body = reply.decode().partition("\r\n\r\n")
+        reply = read_until_closed(sock)
+        head, _, body = reply.partition("\r\n\r\n")
         self.assertTrue(head.startswith("HTTP/1.1 413"), reply)
         self.assertEqual(json.loads(body)["error"]["code"], "payload_too_large")
         # ... and a chunked upload (no Content-Length) stops being read past the limit.
