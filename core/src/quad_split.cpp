@@ -103,36 +103,29 @@ SplitSurface split_surface_triangles(const PolyMesh& m) {
   const auto& P = m.positions;
   for (std::size_t c = 0; c < nv; ++c) {
     if (count[c] != 3) continue;
-    // Chain the three quads around c: quad (c, m_i, v_i, m_{i+1}).
-    Index corner[3], mid[3];
-    int order[3] = {0, -1, -1};
-    bool ok = true;
-    for (int k = 0; k < 3 && ok; ++k) {
-      const auto [f, i] = at[c][order[k]];
+    // The three quads around c, each (c, in, corner, out), in their order
+    // around c: each one's `out` edge point is the next one's `in`.
+    struct Arm {
+      Index in, corner, out;
+    } arm[3];
+    for (int j = 0; j < 3; ++j) {
+      const auto [f, i] = at[c][j];
       const Index* v = m.face_vertices(f);
-      mid[k] = v[(i + 1) % 4];
-      corner[k] = v[(i + 2) % 4];
-      const Index next_mid = v[(i + 3) % 4];
-      if (k == 2) {
-        ok = next_mid == mid[0];
-        break;
-      }
-      ok = false;
-      for (int j = 0; j < 3; ++j) {
-        const auto [g, gi] = at[c][j];
-        if (m.face_vertices(g)[(gi + 1) % 4] == next_mid && j != order[0] && j != order[k]) {
-          order[k + 1] = j;
-          ok = true;
-        }
-      }
+      arm[j] = {v[(i + 1) % 4], v[(i + 2) % 4], v[(i + 3) % 4]};
     }
-    if (!ok || corner[0] == corner[1] || corner[1] == corner[2] || corner[0] == corner[2]) continue;
-    // Exact tiling: each m_i the midpoint of v_{i-1} v_i, c in their plane.
+    const int second = arm[1].in == arm[0].out ? 1 : 2, third = 3 - second;
+    const Arm fan[3] = {arm[0], arm[second], arm[third]};
+    if (fan[1].in != fan[0].out || fan[2].in != fan[1].out || fan[0].in != fan[2].out) continue;
+    const Index corner[3] = {fan[0].corner, fan[1].corner, fan[2].corner};
+    if (corner[0] == corner[1] || corner[1] == corner[2] || corner[0] == corner[2]) continue;
+    // Exact tiling: each edge point the midpoint of its two corners, c in
+    // their plane.
     const Vec3 &a = P[corner[0]], &b = P[corner[1]], &d = P[corner[2]];
     const double scale = std::max({norm(b - a), norm(d - b), norm(a - d)});
     const double eps = 1e-9 * scale;
+    bool ok = true;
     for (int k = 0; k < 3 && ok; ++k)
-      ok = norm(P[mid[k]] - (P[corner[(k + 2) % 3]] + P[corner[k]]) * 0.5) <= eps;
+      ok = norm(P[fan[k].out] - (P[corner[k]] + P[corner[(k + 1) % 3]]) * 0.5) <= eps;
     const Vec3 n = cross(b - a, d - a);
     if (!ok || !(norm(n) > 0)) continue;
     if (std::fabs(dot(P[c] - a, n)) > eps * norm(n)) continue;
@@ -141,8 +134,7 @@ SplitSurface split_surface_triangles(const PolyMesh& m) {
       ok = dot(cross(P[corner[k]] - P[c], P[corner[(k + 1) % 3]] - P[c]), n) > 0;
     if (!ok) continue;
     out.triangles.push_back({corner[0], corner[1], corner[2]});
-    // mid[k] lies between corner[k - 1] and corner[k].
-    out.fans.push_back({Index(c), {mid[1], mid[2], mid[0]}});
+    out.fans.push_back({Index(c), {fan[0].out, fan[1].out, fan[2].out}});
     for (int k = 0; k < 3; ++k) covered[at[c][k].first] = 1;
   }
   for (std::size_t f = 0; f < nf; ++f) {
