@@ -541,7 +541,13 @@ class FastTest(ServerTestCase):
         while s.request("GET", "/v1/jobs/" + job["id"])[0] != 404:
             self.assertLess(time.time(), end, "the finished job did not expire")
             time.sleep(0.2)
-        self.assertFalse(os.path.exists(os.path.join(s.data_dir, "jobs", job["id"])))
+        # The row goes first (a visible job always has its files), then the
+        # directory, on the retention thread: give that second step a moment.
+        job_dir = os.path.join(s.data_dir, "jobs", job["id"])
+        end = time.time() + 5
+        while os.path.exists(job_dir):
+            self.assertLess(time.time(), end, "the expired job's files stayed on disk")
+            time.sleep(0.05)
         self.assertEqual(s.stop(), 0)
 
     def test_kill_9_while_running_then_restart_finishes_and_results_are_identical(self):
