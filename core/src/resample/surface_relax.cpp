@@ -679,7 +679,8 @@ std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* can
     std::size_t moved_now = 0;
     for (std::size_t vi = 0; vi < nv; ++vi) {
       const Index v = Index(vi);
-      if (!bad[v] || role_[v] != kFree) continue;
+      if (!bad[v] || role_[v] == kFixed) continue;
+      const bool on_curve = role_[v] == kCurve;
       const Vec3 p = mesh_.positions[v];
       const double worst = ring_quality(v, p, normal_[v], -2.0);
       // Candidates: toward the neighbours' mean and toward each neighbour
@@ -699,29 +700,56 @@ std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* can
         for (int k = 0; k < 4; ++k)
           if (q[k] == v) targets.push_back(mesh_.positions[q[(k + 2) % 4]]);
       }
+      {
+        // And a compass of tangent directions at the ring's mean edge length:
+        // where every neighbour lies on one side (a thin part's tip), the
+        // way out of a fold may be toward none of them.
+        double r = 0;
+        for (Index w : nbr_[v]) r += norm(mesh_.positions[w] - p);
+        r /= double(std::max<std::size_t>(1, nbr_[v].size()));
+        const Vec3& n = normal_[v];
+        const Vec3 a = std::fabs(n.x) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
+        const Vec3 t1 = normalized(cross(n, a)), t2 = cross(n, t1);
+        for (int k = 0; k < 12; ++k) {
+          const double th = 6.283185307179586 * k / 12;
+          targets.push_back(p + (t1 * std::cos(th) + t2 * std::sin(th)) * r);
+        }
+      }
       double best = worst;
       Vec3 best_p = p, best_n = normal_[v];
-      Index best_host = host_[v];
+      Index best_host = host_[v], best_segment = segment_[v];
       for (const Vec3& t : targets)
         for (double step : {0.5, 0.25, 0.1}) {
           Vec3 d = t - p;
-          d = d - normal_[v] * dot(d, normal_[v]);
+          if (!on_curve) d = d - normal_[v] * dot(d, normal_[v]);
           const double len = norm(d);
           if (!(len > 0)) continue;
-          const SurfaceProjector::Hit h = surface_.near(p + d * step, host_[v], 2 * len * step);
-          if (!h.found() || dot(h.normal, normal_[v]) <= 0) continue;
+          // A boundary or feature vertex slides along its curve only.
+          Index segment = segment_[v];
+          SurfaceProjector::Hit h;
+          if (on_curve) {
+            const Vec3 c = surface_.on_curve(p + d * step, segment);
+            h = surface_.on_surface(c);
+            h.point = c;  // as try_move: on the curve, the surface's normal there
+            if (!h.found()) continue;
+          } else {
+            h = surface_.near(p + d * step, host_[v], 2 * len * step);
+            if (!h.found() || dot(h.normal, normal_[v]) <= 0) continue;
+          }
           const double q = ring_quality(v, h.point, h.normal, -2.0);
           if (q > best + 1e-9) {
             best = q;
             best_p = h.point;
             best_n = h.normal;
             best_host = h.triangle;
+            best_segment = segment;
           }
         }
       if (best > worst) {
         mesh_.positions[v] = best_p;
         normal_[v] = best_n;
         host_[v] = best_host;
+        segment_[v] = best_segment;
         ++moved_now;
       }
     }
