@@ -163,11 +163,12 @@ class SurfaceRelaxer {
   // left in the mesh.
   std::size_t untangle(int rings, int iterations, const std::atomic<bool>* cancel = nullptr);
 
-  // Hill-climbing on the worst quad: each free vertex of a folded or nearly
-  // folded quad (scaled Jacobian <= 0.05) moves to whichever of a few
-  // candidate positions (toward its neighbours, their mean, the far corners
-  // of its quads) raises the minimum quality of its ring most, if any does;
-  // up to `sweeps` sweeps. Returns the folded quads left.
+  // Hill-climbing on the worst quads: each vertex of a folded or nearly
+  // folded quad (scaled Jacobian <= 0.05) that may move (a boundary or
+  // feature vertex along its curve) goes to whichever of a few candidate
+  // positions (toward its neighbours, their mean, the far corners of its
+  // quads, a compass of tangent directions) improves its ring's graded_score
+  // most, if any does; up to `sweeps` sweeps. Returns the folded quads left.
   std::size_t raise_worst(int sweeps, const std::atomic<bool>* cancel = nullptr);
 
   // The surface triangle each vertex lies on.
@@ -178,6 +179,13 @@ class SurfaceRelaxer {
   double quality(Index f, Index v, const Vec3& p, const Vec3& n) const;
   double face_quality(Index f) const;  // quality() as the mesh stands
   double ring_quality(Index v, const Vec3& p, const Vec3& n, double stop_below) const;
+  // quality(), but graded where that is flat: a quad facing against its
+  // corners' normals scores in [-3, -1] by how far its worst corner turns
+  // against them, so a hill climb can leave such a fold step by step.
+  double graded_quality(Index f, Index v, const Vec3& p, const Vec3& n) const;
+  // The ring's worst graded quality, then (a tenth as much) the mean of the
+  // bad quads' ones: a move that mends one of two folds counts.
+  double graded_score(Index v, const Vec3& p, const Vec3& n) const;
   bool acceptable(Index v, const Vec3& p, const Vec3& n, double min_quality) const;
   // Moves v toward `target` (tangentially, then onto the surface or its
   // curve), trying step, step/2, step/4; false when every try is refused.

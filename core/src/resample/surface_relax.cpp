@@ -501,6 +501,39 @@ double SurfaceRelaxer::quality(Index f, Index v, const Vec3& p, const Vec3& n) c
   return quad_scaled_jacobian(P[0], P[1], P[2], P[3]);
 }
 
+double SurfaceRelaxer::graded_quality(Index f, Index v, const Vec3& p, const Vec3& n) const {
+  const double q = quality(f, v, p, n);
+  if (q > -1.0 || mesh_.face_size(f) != 4) return q;
+  const Index* c = mesh_.face_vertices(f);
+  Vec3 P[4], N{};
+  for (int k = 0; k < 4; ++k) {
+    P[k] = c[k] == v ? p : mesh_.positions[c[k]];
+    N = N + (c[k] == v ? n : normal_[c[k]]);
+  }
+  N = normalized(N);
+  double worst = 1;
+  for (int k = 0; k < 4; ++k) {
+    const Vec3 in = P[k] - P[(k + 3) % 4], out = P[(k + 1) % 4] - P[k];
+    const double l = norm(in) * norm(out);
+    worst = std::min(worst, l > 0 ? dot(cross(in, out), N) / l : -1.0);
+  }
+  return -2.0 + worst;
+}
+
+double SurfaceRelaxer::graded_score(Index v, const Vec3& p, const Vec3& n) const {
+  double worst = 1, bad_sum = 0;
+  int bad = 0;
+  for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) {
+    const double q = graded_quality(vf_[c], v, p, n);
+    worst = std::min(worst, q);
+    if (q <= 0.05) {
+      bad_sum += q;
+      ++bad;
+    }
+  }
+  return worst + (bad > 0 ? 0.1 * bad_sum / bad : 0.0);
+}
+
 double SurfaceRelaxer::face_quality(Index f) const {
   const Index v = mesh_.face_vertices(f)[0];
   return quality(f, v, mesh_.positions[v], normal_[v]);
@@ -682,7 +715,7 @@ std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* can
       if (!bad[v] || role_[v] == kFixed) continue;
       const bool on_curve = role_[v] == kCurve;
       const Vec3 p = mesh_.positions[v];
-      const double worst = ring_quality(v, p, normal_[v], -2.0);
+      const double worst = graded_score(v, p, normal_[v]);
       // Candidates: toward the neighbours' mean and toward each neighbour
       // and each ring quad's far corner, at a few step lengths; the one that
       // raises the ring's worst quad most is taken.
@@ -736,7 +769,7 @@ std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* can
             h = surface_.near(p + d * step, host_[v], 2 * len * step);
             if (!h.found() || dot(h.normal, normal_[v]) <= 0) continue;
           }
-          const double q = ring_quality(v, h.point, h.normal, -2.0);
+          const double q = graded_score(v, h.point, h.normal);
           if (q > best + 1e-9) {
             best = q;
             best_p = h.point;
