@@ -228,6 +228,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   // the domain leaves the input by more than base_tolerance.
   so.keep_keyframes = false;
   so.track_points = true;
+  so.corners_only_at_boundary_corners = true;
   if (options.base_quads == 0 && options.max_extraordinary < 0)
     so.max_distance = options.base_tolerance;
   SimplifyResult s = simplify_to_base_domain(quads, so, progress, cancel);

@@ -654,6 +654,10 @@ class Simplifier {
       for (const auto& [dead, survivor] : p.merged)
         if (survivor == v) was_boundary = was_boundary || boundary_[dead];
       if (s.boundary != was_boundary) return false;
+      // See SimplifyOptions::corners_only_at_boundary_corners.
+      if (opt_.corners_only_at_boundary_corners && s.boundary && s.quads == 1 &&
+          vq_[v].size() >= 2 && !boundary_corner_[v])
+        return false;
       // Interior valence 2 (a doublet) only as the transient of a collapse,
       // which removes it at once.
       if (!s.boundary && s.valence() < (allow_doublets ? 2u : 3u)) return false;

@@ -396,3 +396,40 @@ TEST_CASE("simplify: a torus keeps genus 1", "[simplify]") {
   check_guarantees(split, r.base);
   CHECK(r.base_quads < split.num_faces() / 10);
 }
+
+TEST_CASE("simplify: corners_only_at_boundary_corners makes no corner on a smooth boundary",
+          "[simplify]") {
+  // A 24 x 24 grid mapped onto a round disk: the boundary is a circle, with
+  // no corner; only the grid's four corner vertices lie in one quad.
+  PolyMesh m = test::grid(24);
+  for (Vec3& p : m.positions) {
+    const double x = p.x / 12 - 1, y = p.y / 12 - 1;
+    p = {x * std::sqrt(1 - y * y / 2), y * std::sqrt(1 - x * x / 2), 0};
+  }
+  // Boundary vertices in a single quad, by position.
+  const auto corners = [](const PolyMesh& mesh) {
+    const VertexValences val = vertex_valences(mesh);
+    std::vector<Vec3> out;
+    for (std::size_t v = 0; v < mesh.num_vertices(); ++v)
+      if (val.on_boundary[v] && val.valence[v] == 2) out.push_back(mesh.positions[v]);
+    return out;
+  };
+  const std::vector<Vec3> before = corners(m);
+  REQUIRE(before.size() == 4);
+  SimplifyOptions o;
+  o.keep_keyframes = false;
+  o.corners_only_at_boundary_corners = true;
+  const SimplifyResult r = simplify_to_base_domain(m, o);
+  check_guarantees(m, r.base);
+  CHECK(r.base_quads <= 20);
+  for (const Vec3& p : corners(r.base)) {
+    double nearest = HUGE_VAL;
+    for (const Vec3& q : before) nearest = std::min(nearest, norm(p - q));
+    CHECK(nearest < 1e-12);  // one of the input's own
+  }
+  // Without the option the coarsest domain takes corners anywhere.
+  o.corners_only_at_boundary_corners = false;
+  const SimplifyResult loose = simplify_to_base_domain(m, o);
+  INFO("base quads " << r.base_quads << " vs " << loose.base_quads);
+  CHECK(loose.base_quads < r.base_quads);
+}

@@ -79,6 +79,12 @@ struct SimplifyOptions {
   // Minimum corner quality (scaled Jacobian measured against the surface
   // normals at the quad's vertices) an operation may leave behind.
   double min_quality = 0.05;
+  // No operation leaves a boundary vertex in a single quad (a corner of the
+  // domain) where M's boundary has no corner (polyline corners at 5% of d_B):
+  // that quad's corner would be a straight angle, and the grid resampled
+  // into it degenerate there. The remesh asks for it; off by default, as it
+  // keeps open models' coarsest domains finer (camelhead 1 -> 20 quads).
+  bool corners_only_at_boundary_corners = false;
 };
 
 struct SimplifyStats {
