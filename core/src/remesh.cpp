@@ -414,6 +414,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     }
     // Then hill-climb on the worst quads that are left.
     relaxer.raise_worst(20, cancel);
+    if (li + 1 == sizes.size()) relaxer.mend_folds(20, cancel);
     hosts = relaxer.host_triangles();
     report("resample", 0.3 + 0.6 * double(li + 1) / double(sizes.size()));
     grid = std::move(g);

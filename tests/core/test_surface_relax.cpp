@@ -220,3 +220,37 @@ TEST_CASE("curve corners: a square's four, none on a round outline", "[relax]") 
     CHECK(round.curve_corners(round.polyline_of(0)).empty());
   }
 }
+
+TEST_CASE("raise_worst slides a boundary vertex back along its boundary", "[relax]") {
+  const PolyMesh surface = plane(20, 10.0);
+  const SurfaceProjector projector(surface, 0.0);
+  PolyMesh m = plane(4, 10.0);
+  // The boundary vertex (1, 0) slid along the edge y = 0 past (2, 0).
+  m.positions[1] = {6.0, 0, 0};
+  REQUIRE(mesh_quality(m).inverted > 0);
+  SurfaceRelaxer relaxer(m, projector, boundary_edges(m), {});
+  CHECK(relaxer.raise_worst(50) == 0);
+  CHECK(mesh_quality(m).inverted == 0);
+  CHECK(m.positions[1].y == Approx(0).margin(1e-12));  // still on its boundary
+  CHECK(m.positions[1].x < 5.0);
+}
+
+TEST_CASE("mend_folds unfolds what it can and leaves a sound mesh alone", "[relax]") {
+  const PolyMesh surface = plane(20, 10.0);
+  const SurfaceProjector projector(surface, 0.0);
+  PolyMesh m = plane(4, 10.0);
+  const PolyMesh sound = m;
+  {
+    SurfaceRelaxer relaxer(m, projector, boundary_edges(m), {});
+    CHECK(relaxer.mend_folds(20) == 0);
+    CHECK(m.positions == sound.positions);
+  }
+  m.positions[1 * 5 + 1] = {5.6, 5.4, 0};
+  m.positions[3 * 5 + 2] = {4.0, 4.5, 0};
+  const std::size_t before = mesh_quality(m).inverted;
+  REQUIRE(before > 0);
+  SurfaceRelaxer relaxer(m, projector, boundary_edges(m), {});
+  CHECK(relaxer.mend_folds(20) == 0);
+  CHECK(mesh_quality(m).inverted == 0);
+  for (const Vec3& p : m.positions) CHECK(p.z == Approx(0).margin(1e-12));
+}

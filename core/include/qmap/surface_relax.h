@@ -171,6 +171,14 @@ class SurfaceRelaxer {
   // most, if any does; up to `sweeps` sweeps. Returns the folded quads left.
   std::size_t raise_worst(int sweeps, const std::atomic<bool>* cancel = nullptr);
 
+  // Last resort on the folded quads left (quality <= 0): each corner that may
+  // move (a vertex cover() pinned included) goes to the candidate position,
+  // from a denser set than raise_worst's, that leaves fewer folded quads in
+  // its ring, or as many with a better worst one; never more. Meant for the
+  // finished mesh only (it trades the cover of a tip for an unfolded quad).
+  // Returns the folded quads left.
+  std::size_t mend_folds(int sweeps, const std::atomic<bool>* cancel = nullptr);
+
   // The surface triangle each vertex lies on.
   const std::vector<Index>& host_triangles() const { return host_; }
 
@@ -196,6 +204,7 @@ class SurfaceRelaxer {
   std::vector<Index> vf_start_, vf_;
   std::vector<std::vector<Index>> nbr_, curve_nbr_;
   std::vector<std::uint8_t> role_;
+  std::vector<std::uint8_t> covered_;  // pinned by cover()
   std::vector<Index> segment_;
   std::vector<Vec3> normal_;
   std::vector<Index> host_;

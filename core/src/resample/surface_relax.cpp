@@ -334,6 +334,7 @@ SurfaceRelaxer::SurfaceRelaxer(PolyMesh& mesh, const SurfaceProjector& surface,
     curve_nbr_[e[1]].push_back(e[0]);
   }
   role_.assign(nv, kFree);
+  covered_.assign(nv, 0);
   segment_.assign(nv, kInvalidIndex);
   normal_.resize(nv);
   host_.assign(nv, kInvalidIndex);
@@ -793,6 +794,119 @@ std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* can
   return folded;
 }
 
+std::size_t SurfaceRelaxer::mend_folds(int sweeps, const std::atomic<bool>* cancel) {
+  const std::size_t nf = mesh_.num_faces();
+  auto folded_faces = [&] {
+    std::vector<Index> out;
+    for (std::size_t f = 0; f < nf; ++f)
+      if (face_quality(Index(f)) <= 0) out.push_back(Index(f));
+    return out;
+  };
+  // The ring's folded quads and its worst graded quality at (p, n).
+  struct Score {
+    int folded = 0;
+    double worst = 1;
+    bool better_than(const Score& o) const {
+      return folded < o.folded || (folded == o.folded && worst > o.worst + 1e-9);
+    }
+  };
+  auto score = [&](Index v, const Vec3& p, const Vec3& n) {
+    Score s;
+    for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) {
+      const double q = graded_quality(vf_[c], v, p, n);
+      s.folded += q <= 0;
+      s.worst = std::min(s.worst, q);
+    }
+    return s;
+  };
+  std::vector<Index> folded = folded_faces();
+  for (int sweep = 0; sweep < sweeps && !folded.empty(); ++sweep) {
+    check_cancel(cancel);
+    std::vector<Index> corners;
+    for (Index f : folded) {
+      const Index* q = mesh_.face_vertices(f);
+      for (Index k = 0; k < mesh_.face_size(f); ++k) corners.push_back(q[k]);
+    }
+    std::sort(corners.begin(), corners.end());
+    corners.erase(std::unique(corners.begin(), corners.end()), corners.end());
+    std::size_t moved = 0;
+    for (Index v : corners) {
+      if (role_[v] == kFixed && !covered_[v]) continue;
+      const bool on_curve = role_[v] == kCurve;
+      const Vec3 p = mesh_.positions[v];
+      const Score before = score(v, p, normal_[v]);
+      if (before.folded == 0) continue;  // mended by a neighbour's move
+      // Candidates: every neighbour and far corner, their mean, and a
+      // compass of 24 tangent directions at three radii.
+      std::vector<Vec3> targets;
+      Vec3 mean{};
+      double r = 0;
+      for (Index w : nbr_[v]) {
+        mean = mean + mesh_.positions[w];
+        r += norm(mesh_.positions[w] - p);
+        targets.push_back(mesh_.positions[w]);
+      }
+      const double count = double(std::max<std::size_t>(1, nbr_[v].size()));
+      targets.push_back(mean * (1.0 / count));
+      r /= count;
+      for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) {
+        const Index* q = mesh_.face_vertices(vf_[c]);
+        if (mesh_.face_size(vf_[c]) != 4) continue;
+        for (int k = 0; k < 4; ++k)
+          if (q[k] == v) targets.push_back(mesh_.positions[q[(k + 2) % 4]]);
+      }
+      const Vec3& n = normal_[v];
+      const Vec3 a = std::fabs(n.x) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
+      const Vec3 t1 = normalized(cross(n, a)), t2 = cross(n, t1);
+      for (double radius : {r, 0.5 * r, 0.25 * r})
+        for (int k = 0; k < 24; ++k) {
+          const double th = 6.283185307179586 * k / 24;
+          targets.push_back(p + (t1 * std::cos(th) + t2 * std::sin(th)) * radius);
+        }
+      Score best = before;
+      Vec3 best_p = p, best_n = normal_[v];
+      Index best_host = host_[v], best_segment = segment_[v];
+      bool found = false;
+      for (const Vec3& t : targets)
+        for (double step : {1.0, 0.5, 0.25, 0.1}) {
+          Vec3 d = t - p;
+          if (!on_curve) d = d - n * dot(d, n);
+          const double len = norm(d);
+          if (!(len > 0)) continue;
+          Index segment = segment_[v];
+          SurfaceProjector::Hit h;
+          if (on_curve) {
+            const Vec3 c = surface_.on_curve(p + d * step, segment);
+            h = surface_.on_surface(c);
+            h.point = c;
+            if (!h.found()) continue;
+          } else {
+            h = surface_.near(p + d * step, host_[v], 2 * len * step);
+            if (!h.found() || dot(h.normal, n) <= 0) continue;
+          }
+          const Score s = score(v, h.point, h.normal);
+          if (s.better_than(best)) {
+            best = s;
+            best_p = h.point;
+            best_n = h.normal;
+            best_host = h.triangle;
+            best_segment = segment;
+            found = true;
+          }
+        }
+      if (!found) continue;
+      mesh_.positions[v] = best_p;
+      normal_[v] = best_n;
+      host_[v] = best_host;
+      segment_[v] = best_segment;
+      ++moved;
+    }
+    if (moved == 0) break;
+    folded = folded_faces();
+  }
+  return folded.size();
+}
+
 std::size_t SurfaceRelaxer::untangle(int rings, int iterations, const std::atomic<bool>* cancel) {
   const std::size_t nv = mesh_.num_vertices(), nf = mesh_.num_faces();
   auto folded = [&](Index f) { return face_quality(f) <= 0; };
@@ -932,6 +1046,7 @@ std::size_t SurfaceRelaxer::cover(const std::vector<Vec3>& points, double tolera
       normal_[v] = sh.normal;
       host_[v] = sh.triangle;
       role_[v] = kFixed;
+      covered_[v] = 1;
       touched[v] = 1;
       for (Index w : nbr_[v]) touched[w] = 1;
       ++pinned;
