@@ -1693,7 +1693,14 @@ class Simplifier {
     }
     // Every quad of the new side gets its points now: its deviation anew.
     for (Index q : after) tp_dev_[q] = 0;
-    for (const auto& [slot_before, t] : pts) {
+    const Vec3* surface_positions = surface_.positions().data();
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      // M's vertex positions are read in no order (a cache miss each): ask
+      // for the one a few points ahead now.
+      constexpr std::size_t kAhead = 8;
+      if (i + kAhead < pts.size() && pts[i + kAhead].second.id < surface_vertices_)
+        __builtin_prefetch(surface_positions + pts[i + kAhead].second.id);
+      const auto& [slot_before, t] = pts[i];
       const double wc = 1 - t.w0 - t.w1;
       Tracked best{after.front(), 0, 1, 0};
       std::size_t best_j = 0;
