@@ -33,10 +33,9 @@ class OrderedWorker {
   // Takes the job's contents (and gives back a used slot's, for reuse).
   void submit(Job& job) {
     const std::uint64_t h = head_.load(std::memory_order_relaxed);
-    while (h - tail_.load(std::memory_order_acquire) >= kSlots) {
-      rethrow_if_failed();
-      std::this_thread::yield();
-    }
+    // Full: sleep until the worker has emptied half the ring (spinning here
+    // would take the core, or its hyperthread, from the worker).
+    if (h - tail_.load(std::memory_order_acquire) >= kSlots) wait_until_outstanding(h, kSlots / 2);
     rethrow_if_failed();
     std::swap(slots_[h % kSlots], job);
     head_.store(h + 1);
@@ -45,16 +44,24 @@ class OrderedWorker {
 
   // Returns once every submitted job has run.
   void drain() {
-    const std::uint64_t h = head_.load(std::memory_order_relaxed);
-    while (tail_.load(std::memory_order_acquire) != h) {
-      rethrow_if_failed();
-      std::this_thread::yield();
-    }
+    wait_until_outstanding(head_.load(std::memory_order_relaxed), 0);
     rethrow_if_failed();
   }
 
  private:
   static constexpr std::uint64_t kSlots = 256;
+
+  // Blocks until at most `left` of the jobs up to `h` are still to run (or
+  // the worker failed: it runs no more jobs then, but still counts them).
+  void wait_until_outstanding(std::uint64_t h, std::uint64_t left) {
+    for (;;) {
+      producer_waiting_.store(true);
+      const std::uint64_t t = tail_.load();
+      if (h - t <= left) break;
+      tail_.wait(t);
+    }
+    producer_waiting_.store(false);
+  }
 
   void rethrow_if_failed() {
     if (failed_.load(std::memory_order_acquire)) std::rethrow_exception(error_);
@@ -87,7 +94,10 @@ class OrderedWorker {
             failed_.store(true, std::memory_order_release);
           }
         }
-        tail_.store(t + 1, std::memory_order_release);
+        tail_.store(t + 1);
+        // A waiting producer is woken every 32 jobs and at the last one it
+        // has published (what drain waits for).
+        if (((t + 1) % 32 == 0 || t + 1 == h) && producer_waiting_.load()) tail_.notify_one();
       }
     }
   }
@@ -96,7 +106,7 @@ class OrderedWorker {
   std::array<Job, kSlots> slots_;
   std::atomic<std::uint64_t> head_{0}, tail_{0};
   std::atomic<std::uint32_t> wake_{0};
-  std::atomic<bool> sleeping_{false}, stop_{false}, failed_{false};
+  std::atomic<bool> sleeping_{false}, stop_{false}, failed_{false}, producer_waiting_{false};
   std::exception_ptr error_;
   std::thread thread_;
 };
