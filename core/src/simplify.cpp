@@ -1617,7 +1617,13 @@ class Simplifier {
     // Each old quad's slot in `after` (a quad on both sides), or -1.
     std::vector<std::ptrdiff_t>& same_slot = track_same_;
     same_slot.resize(before.size());
-    for (std::size_t j = 0; j < before.size(); ++j) same_slot[j] = slot(after, before[j]);
+    for (std::size_t j = 0; j < before.size(); ++j) {
+      same_slot[j] = slot(after, before[j]);
+      // A quad that leaves hosts nothing again: give its list's memory back
+      // (cleared lists keep their capacity, and every quad ever made has
+      // one: on a 280k-triangle input that held 2 GB).
+      if (same_slot[j] < 0) std::vector<Hosted>().swap(tp_host_[before[j]]);
+    }
     // Sub-triangle corners (3D) of both sides, by slot.
     auto corners = [&](std::size_t j, bool old_side, Vec3 c[5]) {
       const TrackQuad& e = old_side ? task.before[j] : task.after[j];
