@@ -433,6 +433,7 @@ class Simplifier {
         ++stats_.rejected;
       }
     }
+    final_valence_pass();
     // With no target, the coarsest domain is what was asked for.
     target_reached = !has_target || reached() || stopped_by_distance_;
     if (stopped_by_distance_) {
@@ -2030,9 +2031,19 @@ class Simplifier {
     const int gain_b =
         base + valence_cost(y, valence_of(y)) + valence_cost(t, valence_of(t)) -
         (after_uw + valence_cost(y, valence_of(y) + 1) + valence_cost(t, valence_of(t) + 1));
+    // Irregular vertices among the four whose valences change, after minus
+    // before (the final pass takes no rotation that adds one).
+    const auto irregular_change = [&](Index p, Index q) {
+      const auto irr = [&](Index v, int val) { return val != (boundary_[v] ? 3 : 4) ? 1 : 0; };
+      return irr(u, vu - 1) + irr(w, vw - 1) + irr(p, valence_of(p) + 1) +
+             irr(q, valence_of(q) + 1) -
+             (irr(u, vu) + irr(w, vw) + irr(p, valence_of(p)) + irr(q, valence_of(q)));
+    };
     for (int option = 0; option < 2; ++option) {
       const bool use_a = (gain_a >= gain_b) == (option == 0);
       if ((use_a ? gain_a : gain_b) <= 0) continue;
+      if (rotate_keeps_count_ && (use_a ? irregular_change(x, z) : irregular_change(y, t)) > 0)
+        continue;
       if (use_a ? edge_exists(x, z) : edge_exists(y, t)) continue;  // would double an edge
       Proposal& p = proposal_;
       p.clear();
@@ -2085,6 +2096,37 @@ class Simplifier {
         if (Q[i] == a && (Q[(i + 1) % 4] == b || Q[(i + 3) % 4] == b)) return true;
     }
     return false;
+  }
+
+  // Edge rotations at every irregular vertex of the finished domain, until
+  // none helps: improve_valences_around only ever revisits the rings of the
+  // latest collapses, and smoothing since may have made a refused rotation
+  // valid.
+  void final_valence_pass() {
+    rotate_keeps_count_ = true;
+    std::vector<Index> nbrs;
+    for (int round = 0; round < 8; ++round) {
+      check_cancel(cancel_);
+      std::size_t applied = 0;
+      for (std::size_t s = 0; s < pos_.size(); ++s) {
+        const Index v = Index(s);
+        if (!valive_[v] || !irregular_[v]) continue;
+        nbrs.clear();
+        for (Index q : vq_[v]) {
+          const Quad& Q = quads_[q];
+          for (int i = 0; i < 4; ++i)
+            if (Q[i] == v) nbrs.push_back(Q[(i + 1) % 4]);
+        }
+        for (Index w : nbrs)
+          if (valive_[v] && valive_[w] && try_rotate(v, w)) {
+            ++applied;
+            maybe_commit_keyframe();
+            break;
+          }
+      }
+      if (applied == 0) break;
+    }
+    rotate_keeps_count_ = false;
   }
 
   void improve_valences_around(Index centre) {
@@ -2208,6 +2250,7 @@ class Simplifier {
   std::vector<double> input_volume_sign_;
   std::vector<std::pair<Quad, bool>> fold_fan_;
   Proposal smooth_proposal_;
+  bool rotate_keeps_count_ = false;  // see final_valence_pass()
   QuadHeap heap_;
   SimplifyStats stats_;
   Proposal proposal_;

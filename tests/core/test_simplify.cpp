@@ -433,3 +433,32 @@ TEST_CASE("simplify: corners_only_at_boundary_corners makes no corner on a smoot
   INFO("base quads " << r.base_quads << " vs " << loose.base_quads);
   CHECK(loose.base_quads < r.base_quads);
 }
+
+TEST_CASE("simplify: a finished domain gets the edge rotations that remove irregular vertices",
+          "[simplify]") {
+  // A 4 x 4 grid with one interior edge rotated: the hexagon of its two quads
+  // split the other way leaves four irregular vertices (two of valence 3,
+  // two of 5). A target met from the start means no collapse runs; the
+  // final pass alone must rotate the edge back.
+  PolyMesh g = test::grid(4);
+  auto id = [](int i, int j) { return Index(j * 5 + i); };
+  PolyMesh m;
+  m.positions = g.positions;
+  for (std::size_t f = 0; f < g.num_faces(); ++f) {
+    const Index* q = g.face_vertices(f);
+    if (q[0] == id(1, 1) || q[0] == id(2, 1)) continue;  // the two quads replaced
+    m.add_face({q[0], q[1], q[2], q[3]});
+  }
+  m.add_face({id(1, 1), id(2, 1), id(3, 1), id(3, 2)});
+  m.add_face({id(3, 2), id(2, 2), id(1, 2), id(1, 1)});
+  REQUIRE(mesh_quality(m).extraordinary.interior == 4);
+  SimplifyOptions o;
+  o.keep_keyframes = false;
+  o.base_quads = m.num_faces();
+  const SimplifyResult r = simplify_to_base_domain(m, o);
+  CHECK(r.base_quads == m.num_faces());
+  CHECK(r.stats.rotations >= 1);
+  CHECK(r.extraordinary == 0);
+  CHECK(mesh_quality(r.base).extraordinary.interior == 0);
+  check_guarantees(m, r.base, true);
+}
