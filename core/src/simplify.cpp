@@ -2031,19 +2031,10 @@ class Simplifier {
     const int gain_b =
         base + valence_cost(y, valence_of(y)) + valence_cost(t, valence_of(t)) -
         (after_uw + valence_cost(y, valence_of(y) + 1) + valence_cost(t, valence_of(t) + 1));
-    // Irregular vertices among the four whose valences change, after minus
-    // before (the final pass takes no rotation that adds one).
-    const auto irregular_change = [&](Index p, Index q) {
-      const auto irr = [&](Index v, int val) { return val != (boundary_[v] ? 3 : 4) ? 1 : 0; };
-      return irr(u, vu - 1) + irr(w, vw - 1) + irr(p, valence_of(p) + 1) +
-             irr(q, valence_of(q) + 1) -
-             (irr(u, vu) + irr(w, vw) + irr(p, valence_of(p)) + irr(q, valence_of(q)));
-    };
     for (int option = 0; option < 2; ++option) {
       const bool use_a = (gain_a >= gain_b) == (option == 0);
       if ((use_a ? gain_a : gain_b) <= 0) continue;
-      if (rotate_keeps_count_ && (use_a ? irregular_change(x, z) : irregular_change(y, t)) > 0)
-        continue;
+      if (rotate_keeps_count_ && adds_irregular(u, w, use_a ? x : y, use_a ? z : t)) continue;
       if (use_a ? edge_exists(x, z) : edge_exists(y, t)) continue;  // would double an edge
       Proposal& p = proposal_;
       p.clear();
@@ -2063,6 +2054,15 @@ class Simplifier {
       return true;
     }
     return false;
+  }
+
+  // Whether rotating edge (u, w) onto (p, q) leaves more irregular vertices
+  // among the four (the final pass takes no such rotation).
+  [[gnu::noinline]] bool adds_irregular(Index u, Index w, Index p, Index q) const {
+    const auto irr = [&](Index v, int val) { return val != (boundary_[v] ? 3 : 4) ? 1 : 0; };
+    const int vu = valence_of(u), vw = valence_of(w), vp = valence_of(p), vq = valence_of(q);
+    return irr(u, vu - 1) + irr(w, vw - 1) + irr(p, vp + 1) + irr(q, vq + 1) >
+           irr(u, vu) + irr(w, vw) + irr(p, vp) + irr(q, vq);
   }
 
   // ring_ = the centre and every vertex sharing a quad with it, sorted.
