@@ -21,6 +21,7 @@
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <initializer_list>
 #include <memory>
 #include <vector>
 
@@ -198,6 +199,16 @@ class SurfaceRelaxer {
   // Moves v toward `target` (tangentially, then onto the surface or its
   // curve), trying step, step/2, step/4; false when every try is refused.
   bool try_move(Index v, const Vec3& target, double step, double min_quality);
+  // Candidate targets for a hill-climbing move of v (raise_worst, mend_folds):
+  // its neighbours, their mean, its quads' far corners, and `directions`
+  // tangent directions at each of `radii` times its mean edge length.
+  std::vector<Vec3> move_targets(Index v, int directions,
+                                 std::initializer_list<double> radii) const;
+  // v moved `step` of the way toward `target` (tangentially, then onto the
+  // surface without changing sheet, or along its curve): false when there is
+  // no such point.
+  bool place_toward(Index v, const Vec3& target, double step, SurfaceProjector::Hit& h,
+                    Index& segment) const;
 
   PolyMesh& mesh_;
   const SurfaceProjector& surface_;

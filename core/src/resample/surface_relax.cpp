@@ -696,6 +696,61 @@ SurfaceRelaxStats SurfaceRelaxer::lloyd(const std::vector<Vec3>& samples,
   return stats;
 }
 
+std::vector<Vec3> SurfaceRelaxer::move_targets(Index v, int directions,
+                                               std::initializer_list<double> radii) const {
+  const Vec3 p = mesh_.positions[v];
+  // Toward each neighbour, their mean and each ring quad's far corner.
+  std::vector<Vec3> targets;
+  Vec3 mean{};
+  double r = 0;
+  for (Index w : nbr_[v]) {
+    mean = mean + mesh_.positions[w];
+    r += norm(mesh_.positions[w] - p);
+    targets.push_back(mesh_.positions[w]);
+  }
+  const double count = double(std::max<std::size_t>(1, nbr_[v].size()));
+  targets.push_back(mean * (1.0 / count));
+  r /= count;
+  for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) {
+    const Index* q = mesh_.face_vertices(vf_[c]);
+    if (mesh_.face_size(vf_[c]) != 4) continue;
+    for (int k = 0; k < 4; ++k)
+      if (q[k] == v) targets.push_back(mesh_.positions[q[(k + 2) % 4]]);
+  }
+  // And a compass of tangent directions at multiples of the ring's mean edge
+  // length: where every neighbour lies on one side (a thin part's tip), the
+  // way out of a fold may be toward none of them.
+  const Vec3& n = normal_[v];
+  const Vec3 a = std::fabs(n.x) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
+  const Vec3 t1 = normalized(cross(n, a)), t2 = cross(n, t1);
+  for (double radius : radii)
+    for (int k = 0; k < directions; ++k) {
+      const double th = 6.283185307179586 * k / directions;
+      targets.push_back(p + (t1 * std::cos(th) + t2 * std::sin(th)) * (radius * r));
+    }
+  return targets;
+}
+
+bool SurfaceRelaxer::place_toward(Index v, const Vec3& target, double step,
+                                  SurfaceProjector::Hit& h, Index& segment) const {
+  const Vec3 p = mesh_.positions[v];
+  Vec3 d = target - p;
+  const bool on_curve = role_[v] == kCurve;
+  if (!on_curve) d = d - normal_[v] * dot(d, normal_[v]);
+  const double len = norm(d);
+  if (!(len > 0)) return false;
+  if (on_curve) {
+    // A boundary or feature vertex slides along its curve only; as in
+    // try_move, the point on the curve with the surface's normal there.
+    const Vec3 c = surface_.on_curve(p + d * step, segment);
+    h = surface_.on_surface(c);
+    h.point = c;
+    return h.found();
+  }
+  h = surface_.near(p + d * step, host_[v], 2 * len * step);
+  return h.found() && dot(h.normal, normal_[v]) > 0;
+}
+
 std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* cancel) {
   const std::size_t nv = mesh_.num_vertices(), nf = mesh_.num_faces();
   for (int sweep = 0; sweep < sweeps; ++sweep) {
@@ -714,62 +769,19 @@ std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* can
     for (std::size_t vi = 0; vi < nv; ++vi) {
       const Index v = Index(vi);
       if (!bad[v] || role_[v] == kFixed) continue;
-      const bool on_curve = role_[v] == kCurve;
       const Vec3 p = mesh_.positions[v];
       const double worst = graded_score(v, p, normal_[v]);
-      // Candidates: toward the neighbours' mean and toward each neighbour
-      // and each ring quad's far corner, at a few step lengths; the one that
-      // raises the ring's worst quad most is taken.
-      std::vector<Vec3> targets;
-      Vec3 mean{};
-      for (Index w : nbr_[v]) {
-        mean = mean + mesh_.positions[w];
-        targets.push_back(mesh_.positions[w]);
-      }
-      targets.push_back(mean * (1.0 / double(std::max<std::size_t>(1, nbr_[v].size()))));
-      for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) {
-        const Index f = vf_[c];
-        const Index* q = mesh_.face_vertices(f);
-        if (mesh_.face_size(f) != 4) continue;
-        for (int k = 0; k < 4; ++k)
-          if (q[k] == v) targets.push_back(mesh_.positions[q[(k + 2) % 4]]);
-      }
-      {
-        // And a compass of tangent directions at the ring's mean edge length:
-        // where every neighbour lies on one side (a thin part's tip), the
-        // way out of a fold may be toward none of them.
-        double r = 0;
-        for (Index w : nbr_[v]) r += norm(mesh_.positions[w] - p);
-        r /= double(std::max<std::size_t>(1, nbr_[v].size()));
-        const Vec3& n = normal_[v];
-        const Vec3 a = std::fabs(n.x) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
-        const Vec3 t1 = normalized(cross(n, a)), t2 = cross(n, t1);
-        for (int k = 0; k < 12; ++k) {
-          const double th = 6.283185307179586 * k / 12;
-          targets.push_back(p + (t1 * std::cos(th) + t2 * std::sin(th)) * r);
-        }
-      }
+      // Candidates at a few step lengths; the one that raises the ring's
+      // score most is taken.
+      const std::vector<Vec3> targets = move_targets(v, 12, {1.0});
       double best = worst;
       Vec3 best_p = p, best_n = normal_[v];
       Index best_host = host_[v], best_segment = segment_[v];
       for (const Vec3& t : targets)
         for (double step : {0.5, 0.25, 0.1}) {
-          Vec3 d = t - p;
-          if (!on_curve) d = d - normal_[v] * dot(d, normal_[v]);
-          const double len = norm(d);
-          if (!(len > 0)) continue;
-          // A boundary or feature vertex slides along its curve only.
           Index segment = segment_[v];
           SurfaceProjector::Hit h;
-          if (on_curve) {
-            const Vec3 c = surface_.on_curve(p + d * step, segment);
-            h = surface_.on_surface(c);
-            h.point = c;  // as try_move: on the curve, the surface's normal there
-            if (!h.found()) continue;
-          } else {
-            h = surface_.near(p + d * step, host_[v], 2 * len * step);
-            if (!h.found() || dot(h.normal, normal_[v]) <= 0) continue;
-          }
+          if (!place_toward(v, t, step, h, segment)) continue;
           const double q = graded_score(v, h.point, h.normal);
           if (q > best + 1e-9) {
             best = q;
@@ -832,58 +844,21 @@ std::size_t SurfaceRelaxer::mend_folds(int sweeps, const std::atomic<bool>* canc
     std::size_t moved = 0;
     for (Index v : corners) {
       if (role_[v] == kFixed && !covered_[v]) continue;
-      const bool on_curve = role_[v] == kCurve;
       const Vec3 p = mesh_.positions[v];
       const Score before = score(v, p, normal_[v]);
       if (before.folded == 0) continue;  // mended by a neighbour's move
-      // Candidates: every neighbour and far corner, their mean, and a
-      // compass of 24 tangent directions at three radii.
-      std::vector<Vec3> targets;
-      Vec3 mean{};
-      double r = 0;
-      for (Index w : nbr_[v]) {
-        mean = mean + mesh_.positions[w];
-        r += norm(mesh_.positions[w] - p);
-        targets.push_back(mesh_.positions[w]);
-      }
-      const double count = double(std::max<std::size_t>(1, nbr_[v].size()));
-      targets.push_back(mean * (1.0 / count));
-      r /= count;
-      for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) {
-        const Index* q = mesh_.face_vertices(vf_[c]);
-        if (mesh_.face_size(vf_[c]) != 4) continue;
-        for (int k = 0; k < 4; ++k)
-          if (q[k] == v) targets.push_back(mesh_.positions[q[(k + 2) % 4]]);
-      }
-      const Vec3& n = normal_[v];
-      const Vec3 a = std::fabs(n.x) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
-      const Vec3 t1 = normalized(cross(n, a)), t2 = cross(n, t1);
-      for (double radius : {r, 0.5 * r, 0.25 * r})
-        for (int k = 0; k < 24; ++k) {
-          const double th = 6.283185307179586 * k / 24;
-          targets.push_back(p + (t1 * std::cos(th) + t2 * std::sin(th)) * radius);
-        }
+      // Candidates: as raise_worst's, with a compass of 24 tangent
+      // directions at three radii.
+      const std::vector<Vec3> targets = move_targets(v, 24, {1.0, 0.5, 0.25});
       Score best = before;
       Vec3 best_p = p, best_n = normal_[v];
       Index best_host = host_[v], best_segment = segment_[v];
       bool found = false;
       for (const Vec3& t : targets)
         for (double step : {1.0, 0.5, 0.25, 0.1}) {
-          Vec3 d = t - p;
-          if (!on_curve) d = d - n * dot(d, n);
-          const double len = norm(d);
-          if (!(len > 0)) continue;
           Index segment = segment_[v];
           SurfaceProjector::Hit h;
-          if (on_curve) {
-            const Vec3 c = surface_.on_curve(p + d * step, segment);
-            h = surface_.on_surface(c);
-            h.point = c;
-            if (!h.found()) continue;
-          } else {
-            h = surface_.near(p + d * step, host_[v], 2 * len * step);
-            if (!h.found() || dot(h.normal, n) <= 0) continue;
-          }
+          if (!place_toward(v, t, step, h, segment)) continue;
           const Score s = score(v, h.point, h.normal);
           if (s.better_than(best)) {
             best = s;
