@@ -2104,25 +2104,14 @@ class Simplifier {
   // valid.
   void final_valence_pass() {
     rotate_keeps_count_ = true;
-    std::vector<Index> nbrs;
     for (int round = 0; round < 8; ++round) {
       check_cancel(cancel_);
       std::size_t applied = 0;
       for (std::size_t s = 0; s < pos_.size(); ++s) {
         const Index v = Index(s);
-        if (!valive_[v] || !irregular_[v]) continue;
-        nbrs.clear();
-        for (Index q : vq_[v]) {
-          const Quad& Q = quads_[q];
-          for (int i = 0; i < 4; ++i)
-            if (Q[i] == v) nbrs.push_back(Q[(i + 1) % 4]);
-        }
-        for (Index w : nbrs)
-          if (valive_[v] && valive_[w] && try_rotate(v, w)) {
-            ++applied;
-            maybe_commit_keyframe();
-            break;
-          }
+        if (!valive_[v] || !irregular_[v] || !rotate_at(v)) continue;
+        ++applied;
+        maybe_commit_keyframe();
       }
       if (applied == 0) break;
     }
@@ -2132,18 +2121,23 @@ class Simplifier {
   void improve_valences_around(Index centre) {
     collect_ring(centre);
     const std::vector<Index> ring = ring_;
-    for (Index v : ring) {
-      if (!valive_[v] || !irregular_[v]) continue;
-      // Neighbours by edge: the next corner in each quad around v.
-      std::vector<Index> nbrs;
-      for (Index q : vq_[v]) {
-        const Quad& Q = quads_[q];
-        for (int i = 0; i < 4; ++i)
-          if (Q[i] == v) nbrs.push_back(Q[(i + 1) % 4]);
-      }
-      for (Index w : nbrs)
-        if (valive_[v] && valive_[w] && try_rotate(v, w)) break;
+    for (Index v : ring)
+      if (valive_[v] && irregular_[v]) rotate_at(v);
+  }
+
+  // The first edge rotation at v that applies, trying v's edges in order.
+  bool rotate_at(Index v) {
+    // Neighbours by edge: the next corner in each quad around v.
+    std::vector<Index>& nbrs = rotate_nbrs_;
+    nbrs.clear();
+    for (Index q : vq_[v]) {
+      const Quad& Q = quads_[q];
+      for (int i = 0; i < 4; ++i)
+        if (Q[i] == v) nbrs.push_back(Q[(i + 1) % 4]);
     }
+    for (Index w : nbrs)
+      if (valive_[v] && valive_[w] && try_rotate(v, w)) return true;
+    return false;
   }
 
   // Tangential relaxation of a vertex and its neighbours toward the centroid
@@ -2251,6 +2245,7 @@ class Simplifier {
   std::vector<std::pair<Quad, bool>> fold_fan_;
   Proposal smooth_proposal_;
   bool rotate_keeps_count_ = false;  // see final_valence_pass()
+  std::vector<Index> rotate_nbrs_;   // rotate_at()'s
   QuadHeap heap_;
   SimplifyStats stats_;
   Proposal proposal_;
