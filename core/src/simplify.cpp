@@ -434,6 +434,11 @@ class Simplifier {
       }
     }
     final_valence_pass();
+    if (opt_.track_points && opt_.max_distance > 0) {
+      // The deviation as the domain is handed on (the rotations moved points).
+      finish_tracking();
+      tracked_distance_ = tracked_deviation();
+    }
     // With no target, the coarsest domain is what was asked for.
     target_reached = !has_target || reached() || stopped_by_distance_;
     if (stopped_by_distance_) {
