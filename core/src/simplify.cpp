@@ -6,6 +6,7 @@
 #include <cassert>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <memory>
 #include <thread>
 #include <unordered_map>
@@ -233,6 +234,7 @@ struct HeapEntry {
 class QuadHeap {
  public:
   bool empty() const { return v_.empty(); }
+  void clear() { v_.clear(); }
   const HeapEntry& top() const { return v_.front(); }
   void push(const HeapEntry& e) {
     std::size_t i = v_.size();
@@ -269,13 +271,27 @@ class QuadHeap {
   std::vector<HeapEntry> v_;
 };
 
+// M as the simplifier projects onto it: its triangles (as few as the split
+// allows, see split_surface_triangles) in a BVH. Built once and shared,
+// read-only, by the two region simplifiers of the split phase (Embree's
+// point queries on a committed scene are thread-safe).
+struct InputSurface {
+  explicit InputSurface(const PolyMesh& m)
+      : split(split_surface_triangles(m)), bvh(m.positions, split.triangles) {}
+  SplitSurface split;
+  TriangleBvh bvh;
+};
+
 class Simplifier {
  public:
-  Simplifier(const PolyMesh& m, const SimplifyOptions& opt, const std::atomic<bool>* cancel)
-      : opt_(opt),
-        cancel_(cancel),
-        split_(split_surface_triangles(m)),
-        surface_(m.positions, split_.triangles) {
+  // `region` (optional): a label per quad of m; with it, this simplifier
+  // works only on the quads labelled `own` (the split phase, see
+  // simplify_to_base_domain): every other quad is frozen, and so is every
+  // vertex of a frozen quad (it neither moves nor goes).
+  Simplifier(const PolyMesh& m, const SimplifyOptions& opt, const std::atomic<bool>* cancel,
+             std::shared_ptr<const InputSurface> input,
+             const std::vector<std::uint8_t>* region = nullptr, std::uint8_t own = 0)
+      : opt_(opt), cancel_(cancel), input_(std::move(input)) {
     pos_ = m.positions;
     nrm_.resize(pos_.size());
     vq_.resize(pos_.size());
@@ -310,15 +326,51 @@ class Simplifier {
       extraordinary_ += irregular_[v];
     }
     diag_ = bounding_box(m).diagonal();
+    input_quads_ = std::max<std::size_t>(m.num_faces(), 2);
     detect_boundary_corners();
     if (opt_.feature_angle > 0) detect_features();
+    if (region) freeze(*region, own);
     if (opt_.track_points) {
       init_tracking(m);
-      // (On a single core a second thread would only take turns.)
-      if (opt_.threads > 1 && std::thread::hardware_concurrency() != 1)
-        tracker_ = std::make_unique<detail::OrderedWorker<TrackTask>>(
-            [this](TrackTask& t) { transfer_points(t); });
+      start_tracker();
     }
+  }
+
+  // The tracking thread, when options and the machine allow one.
+  void start_tracker() {
+    // (On a single core a second thread would only take turns.)
+    if (opt_.track_points && !tracker_.worker && opt_.threads > 1 &&
+        std::thread::hardware_concurrency() != 1)
+      tracker_.worker = std::make_unique<detail::OrderedWorker<TrackTask>>(
+          [this](TrackTask& t) { transfer_points(t); });
+  }
+  void set_threads(int threads) { opt_.threads = threads; }
+  std::size_t quad_ids() const { return quads_.size(); }
+  bool stopped_by_distance() const { return stopped_by_distance_; }
+  // A copy that goes on as the split phase's second half: what the original
+  // did so far is counted there, not twice.
+  void forget_history() {
+    stats_ = {};
+    track_transfers_ = 0;
+    track_fallbacks_ = 0;
+    keyframes_.clear();
+    keyframe_ids_.clear();
+  }
+
+  // Split phase: only the quads labelled `own` (by quad id; dead ones are
+  // ignored) may change from now on; every other quad is frozen, and so is
+  // every vertex of a frozen quad (it neither moves nor goes).
+  void freeze(const std::vector<std::uint8_t>& label, std::uint8_t own) {
+    qfrozen_.assign(quads_.size(), 0);
+    pinned_.assign(pos_.size(), 0);
+    frozen_quads_ = 0;
+    for (std::size_t q = 0; q < quads_.size(); ++q) {
+      if (!qalive_[q] || label[q] == own) continue;
+      qfrozen_[q] = 1;
+      ++frozen_quads_;
+      for (Index v : quads_[q]) pinned_[v] = 1;
+    }
+    round_start_alive_ = alive_quads_;
   }
 
   std::size_t feature_edge_count() const { return input_features_; }
@@ -337,16 +389,25 @@ class Simplifier {
   const SimplifyStats& stats() const { return stats_; }
 
   // The alive quads in increasing id order (the order of snapshot()'s faces).
-  std::vector<Index> alive_in_order() const {
-    std::vector<Index> ids = alive_list_;
+  // (`skip_frozen`: of this region only.)
+  std::vector<Index> alive_in_order(bool skip_frozen = false) const {
+    std::vector<Index> ids;
+    if (skip_frozen && !qfrozen_.empty()) {
+      ids.reserve(active_quads());
+      for (Index q : alive_list_)
+        if (q >= qfrozen_.size() || !qfrozen_[q]) ids.push_back(q);
+    } else {
+      ids = alive_list_;
+    }
     std::sort(ids.begin(), ids.end());
     return ids;
   }
 
-  PolyMesh snapshot(std::vector<Index>* remap_out = nullptr) const {
+  // The alive quads as a mesh (`skip_frozen`: only those of this region).
+  PolyMesh snapshot(std::vector<Index>* remap_out = nullptr, bool skip_frozen = false) const {
     PolyMesh out;
     std::vector<Index> remap(pos_.size(), kInvalidIndex);
-    const std::vector<Index> ids = alive_in_order();
+    const std::vector<Index> ids = alive_in_order(skip_frozen);
     out.face_start.reserve(ids.size() + 1);
     out.corner_vertex.reserve(4 * ids.size());
     for (Index q : ids) {
@@ -365,19 +426,109 @@ class Simplifier {
   }
 
   // Runs the simplification until a target is met or no operation applies.
+  // The quads an operation may still change (all of them outside the split
+  // phase: frozen quads never go).
+  std::size_t active_quads() const { return alive_quads_ - frozen_quads_; }
+
+  // The split phase: simplifies this region (see the constructor) until it
+  // has at most `target` quads or no operation applies in it, with the
+  // strictest judgement only (the whole domain sees the relaxed ones), and
+  // ends with its current state as a keyframe when keyframes are kept.
+  void run_region(std::size_t target, const ProgressFn& progress) {
+    split_target_ = std::max<std::size_t>(target, 1);
+    region_start_ = active_quads();
+    std::string unused_reason;
+    bool unused_reached = false;
+    run(progress, unused_reason, unused_reached);
+    if (opt_.keep_keyframes && changed_since_keyframe_) commit_keyframe();
+    finish_tracking();
+  }
+
+  // After the split phase, on region 1's simplifier: takes region 2's
+  // simplified quads, vertices and tracked points from `b`, and unfreezes
+  // everything. Both worked on copies of the same M, each changing only
+  // its own quads and the vertices no other quad has, so the union is
+  // what one simplifier doing both regions' operations would hold.
+  void absorb(Simplifier& b) {
+    finish_tracking();
+    b.finish_tracking();
+    // Both copies share the quad ids below this (the quads when the regions
+    // were frozen); B's newer quads get ids here, and tracked points follow.
+    const std::size_t input_quads = qfrozen_.size();
+    std::vector<std::pair<Index, Index>> added;  // (id in b, id here)
+    for (std::size_t q = 0; q < input_quads; ++q)
+      if (!b.qfrozen_[q] && !b.qalive_[q] && qalive_[q]) {
+        remove_quad(Index(q));
+        if (q < host_head_.size()) host_head_[q] = kInvalidIndex;
+      }
+    for (std::size_t v = 0; v < pos_.size(); ++v)
+      if (!b.pinned_[v]) {
+        pos_[v] = b.pos_[v];
+        nrm_[v] = b.nrm_[v];
+        valive_[v] = b.valive_[v];
+      }
+    for (Index q : b.alive_in_order())
+      if (q >= input_quads) added.push_back({q, add_quad(b.quads_[q])});
+    for (std::size_t v = 0; v < pos_.size(); ++v) {
+      assert(valive_[v] || vq_[v].empty());
+      update_vertex(Index(v));
+    }
+    if (opt_.track_points) {
+      tp_host_.resize(quads_.size());
+      tp_dev_.resize(quads_.size(), 0.0);
+      const auto take = [&](Index from, Index to) {
+        tp_host_[to] =
+            from < b.tp_host_.size() ? std::move(b.tp_host_[from]) : std::vector<Hosted>{};
+        tp_dev_[to] = from < b.tp_dev_.size() ? b.tp_dev_[from] : 0.0;
+      };
+      // This copy's lists for B's quads are M's, out of date: B's replace
+      // them (and those B removed host nothing here either).
+      for (std::size_t q = 0; q < input_quads; ++q) {
+        if (b.qfrozen_[q]) continue;
+        if (b.qalive_[q]) {
+          take(Index(q), Index(q));
+        } else {
+          std::vector<Hosted>().swap(tp_host_[q]);
+          tp_dev_[q] = 0;
+        }
+      }
+      for (const auto& [from, to] : added) take(from, to);
+      track_transfers_ += b.track_transfers_;
+      track_fallbacks_ += b.track_fallbacks_;
+    }
+    const SimplifyStats& o = b.stats_;
+    stats_.collapses += o.collapses;
+    stats_.doublets += o.doublets;
+    stats_.rotations += o.rotations;
+    stats_.polychords += o.polychords;
+    stats_.rejected += o.rejected;
+    stats_.smoothing_moves += o.smoothing_moves;
+    stats_.keyframes_by_distance += o.keyframes_by_distance;
+    stats_.keyframes_by_flip += o.keyframes_by_flip;
+    stopped_by_distance_ = stopped_by_distance_ || b.stopped_by_distance_;
+    qfrozen_.clear();
+    pinned_.clear();
+    frozen_quads_ = 0;
+    split_target_ = 0;
+    heap_.clear();
+  }
+
   void run(const ProgressFn& progress, std::string& stop_reason, bool& target_reached) {
-    const std::size_t start = alive_quads_;
     const bool has_target = opt_.base_quads > 0 || opt_.max_extraordinary >= 0;
-    auto reached = [&] { return target_met(); };
+    const bool split = split_target_ > 0;
+    auto reached = [&] { return split ? active_quads() <= split_target_ : target_met(); };
     std::size_t ops = 0;
     check_cancel(cancel_);
     if (opt_.keep_keyframes) start_keyframe();
-    next_boundary_check_ = alive_quads_ - alive_quads_ / 20;
+    next_boundary_check_ = active_quads() - active_quads() / 20;
     min_quality_ = opt_.min_quality;
+    heap_.clear();
     for (Index q : alive_list_) push_quad(q);
     std::size_t applied_since_refill = 0;
-    while (!reached()) {
+    // (A deviation stop in the split phase ends the whole run.)
+    while (!stopped_by_distance_ && !reached()) {
       if (heap_.empty()) {
+        if (split && applied_since_refill == 0) break;
         // Smoothing and rotations change the neighbourhoods of operations
         // that failed before: try everything again while that still helps.
         if (applied_since_refill == 0 && !try_polychords()) {
@@ -408,16 +559,21 @@ class Simplifier {
       if (!qalive_[e.quad] || (qversion_[e.quad] & 0x7fffffffu) != e.version()) continue;
       if ((++ops & 255) == 0) {
         check_cancel(cancel_);
+        // In the split phase, as if the other region went at the same pace.
+        const double alive =
+            split ? double(active_quads()) * double(round_start_alive_) / double(region_start_)
+                  : double(alive_quads_);
         if (progress)
-          progress("simplify", 1.0 - std::log(double(alive_quads_)) / std::log(double(start)));
+          progress("simplify",
+                   1.0 - std::log(std::max(alive, 1.0)) / std::log(double(input_quads_)));
       }
       if (try_collapse(e.quad, e.diagonal()) || try_collapse(e.quad, e.diagonal() ^ 1)) {
         ++applied_since_refill;
         maybe_commit_keyframe();
         // Diagonal collapses coarsen the interior only: every time the mesh
         // has lost another 5% of its quads, let the boundary catch up.
-        if (alive_quads_ < next_boundary_check_) {
-          next_boundary_check_ = alive_quads_ - alive_quads_ / 20;
+        if (active_quads() < next_boundary_check_) {
+          next_boundary_check_ = active_quads() - active_quads() / 20;
           if (opt_.track_points && opt_.max_distance > 0) {
             finish_tracking();
             tracked_distance_ = tracked_deviation();
@@ -433,6 +589,7 @@ class Simplifier {
         ++stats_.rejected;
       }
     }
+    if (split) return;
     final_valence_pass();
     if (opt_.track_points && opt_.max_distance > 0) {
       // The deviation as the domain is handed on (the rotations moved points).
@@ -585,7 +742,7 @@ class Simplifier {
   }
 
   void push_quad(Index q) {
-    if (!qalive_[q]) return;
+    if (!qalive_[q] || (q < qfrozen_.size() && qfrozen_[q])) return;
     // One entry per quad, keyed by its shorter diagonal (the collapse tries
     // that one first, then the other).
     const Quad& Q = quads_[q];
@@ -631,6 +788,7 @@ class Simplifier {
   // The topological half of valid(): depends on the quads only, not on the
   // positions, so candidates that differ only in positions check it once.
   bool valid_topology(const Proposal& p, bool allow_doublets) {
+    if (!qfrozen_.empty() && touches_frozen(p)) return false;
     // Vertices whose fans change.
     // (In no particular order: each is judged, and later updated, alone.)
     touched_.clear();
@@ -672,6 +830,9 @@ class Simplifier {
   }
 
   bool valid_geometry(const Proposal& p, bool relaxed) {
+    if (!pinned_.empty())
+      for (std::size_t i = 0; i < p.moved.size(); ++i)
+        if (pinned_[p.moved[i]] && !(p.moved_pos[i] == pos_[p.moved[i]])) return false;
     // Geometry: no quad folded over the surface, and none much worse than
     // what it replaces.
     double old_min = 1.0;
@@ -700,6 +861,17 @@ class Simplifier {
   // not fold onto itself), and a closed component keeps the sign of its
   // enclosed volume (it does not turn inside out).
   static constexpr double kMaxTurnCos = -0.99;  // about 162 degrees
+
+  // The split phase's rule: no operation removes a frozen quad or a vertex of
+  // one (a pinned vertex); valid_geometry() keeps pinned vertices in place.
+  bool touches_frozen(const Proposal& p) const {
+    for (Index q : p.removed)
+      if (q < qfrozen_.size() && qfrozen_[q]) return true;
+    for (Index v : p.dead)
+      if (pinned_[v]) return true;
+    return false;
+  }
+  bool is_pinned(Index v) const { return !pinned_.empty() && pinned_[v]; }
 
   Vec3 proposed_normal(const Proposal& p, const Quad& q) const {
     Vec3 x[4], n;
@@ -786,6 +958,7 @@ class Simplifier {
       nrm_[p.moved[i]] = p.moved_normal[i];
     }
     for (Index v : p.dead) valive_[v] = 0;
+    changed_since_keyframe_ = true;
     new_quads_.clear();
     for (const Quad& q : p.added) new_quads_.push_back(add_quad(q));
     if (log) log->added_ids = new_quads_;
@@ -812,17 +985,17 @@ class Simplifier {
     // to it than the bound: a small first search (exact whenever it finds
     // anything) visits far fewer BVH nodes.
     ClosestHit h;
-    if (bound < HUGE_VAL) h = surface_.closest_point(x, kFirstSearch * bound + 1e-12 * diag_);
-    if (!h.found()) h = surface_.closest_point(x, bound * (1 + 1e-9) + 1e-12 * diag_);
-    if (!h.found()) h = surface_.closest_point(x);
+    if (bound < HUGE_VAL) h = input_->bvh.closest_point(x, kFirstSearch * bound + 1e-12 * diag_);
+    if (!h.found()) h = input_->bvh.closest_point(x, bound * (1 + 1e-9) + 1e-12 * diag_);
+    if (!h.found()) h = input_->bvh.closest_point(x);
     p = h.point;
     // The normal field is M's, interpolated over M's own (fan) triangles.
-    const SplitSurface::Fine f = split_.fine(h.triangle, h.barycentric);
+    const SplitSurface::Fine f = input_->split.fine(h.triangle, h.barycentric);
     const auto& t = f.corners;
     n = normalized(surface_normals_[t[0]] * f.weights[0] + surface_normals_[t[1]] * f.weights[1] +
                    surface_normals_[t[2]] * f.weights[2]);
     if (sqr_norm(n) == 0) {
-      const auto& P = surface_.positions();
+      const auto& P = input_->bvh.positions();
       n = normalized(cross(P[t[1]] - P[t[0]], P[t[2]] - P[t[0]]));
     }
   }
@@ -1091,7 +1264,7 @@ class Simplifier {
     double interior = 0, boundary = 0;
     std::size_t ni = 0;
     std::vector<std::pair<double, std::pair<Index, int>>> starts;
-    for (Index q : alive_in_order()) {
+    for (Index q : alive_in_order(true)) {
       const Quad& Q = quads_[q];
       for (int i = 0; i < 4; ++i) {
         const double len = norm(pos_[Q[i]] - pos_[Q[(i + 1) % 4]]);
@@ -1175,11 +1348,11 @@ class Simplifier {
   bool try_collapse(Index q, std::uint8_t d) {
     const Quad Q = quads_[q];
     Index a = Q[d], c = Q[d + 2];
-    if (boundary_[a] && boundary_[c]) return false;
-    // A feature vertex survives in place; two never merge across a quad.
-    if (on_feature(a) && on_feature(c)) return false;
-    if ((boundary_[a] || on_feature(a)) && (boundary_[c] || on_feature(c))) return false;
-    if (boundary_[c] || on_feature(c)) std::swap(a, c);
+    // A boundary or feature vertex survives in place, as does a pinned one
+    // (split phase); two such never merge across a quad.
+    const auto fixed = [&](Index v) { return boundary_[v] || on_feature(v) || is_pinned(v); };
+    if (fixed(a) && fixed(c)) return false;
+    if (fixed(c)) std::swap(a, c);
     Proposal& p = proposal_;
     p.clear();
     p.removed.push_back(q);
@@ -1196,7 +1369,7 @@ class Simplifier {
     // more points along the diagonal are tried.
     cand_.clear();
     auto add = [&](const Vec3& x, Index v) { cand_.push_back({x, v}); };
-    const bool a_fixed = boundary_[a] || on_feature(a);
+    const bool a_fixed = fixed(a);
     if (a_fixed) {
       add(pos_[a], a);
     } else {
@@ -1384,12 +1557,14 @@ class Simplifier {
     for (Index q : added)
       if (qalive_[q]) after.push_back(q);
     // Quads that stayed but have a corner that moved (a polychord's
-    // survivors) changed shape: they belong to both sides.
+    // survivors) changed shape: they belong to both sides. (Not a frozen
+    // quad of the split phase: its corners never move, and its points
+    // belong to another region's simplifier.)
     for (const auto& [v, unused] : group_old_) {
       (void)unused;
       if (!valive_[v]) continue;
       for (Index q : vq_[v])
-        if (!was_added(q)) {
+        if (!was_added(q) && !(q < qfrozen_.size() && qfrozen_[q])) {
           before.push_back(q);
           after.push_back(q);
         }
@@ -1450,8 +1625,8 @@ class Simplifier {
       e.v = quads_[after[j]];
       for (int i = 0; i < 4; ++i) e.p[i] = pos_[e.v[i]];
     }
-    if (tracker_)
-      tracker_->submit(t);
+    if (tracker_.worker)
+      tracker_.worker->submit(t);
     else
       transfer_points(t);
   }
@@ -1459,7 +1634,7 @@ class Simplifier {
  public:
   // Every submitted transfer done: the tracked points are current.
   void finish_tracking() {
-    if (tracker_) tracker_->drain();
+    if (tracker_.worker) tracker_.worker->drain();
   }
 
  private:
@@ -1705,7 +1880,7 @@ class Simplifier {
     }
     // Every quad of the new side gets its points now: its deviation anew.
     for (Index q : after) tp_dev_[q] = 0;
-    const Vec3* surface_positions = surface_.positions().data();
+    const Vec3* surface_positions = input_->bvh.positions().data();
     for (std::size_t i = 0; i < pts.size(); ++i) {
       // M's vertex positions are read in no order (a cache miss each): ask
       // for the one a few points ahead now.
@@ -1791,7 +1966,7 @@ class Simplifier {
         const Vec3 x =
             c[best.k] * best.w0 + c[(best.k + 1) % 4] * best.w1 + c[4] * (1 - best.w0 - best.w1);
         double& d = tp_dev_[best.quad];
-        d = std::max(d, sqr_norm(x - surface_.positions()[t.id]));
+        d = std::max(d, sqr_norm(x - input_->bvh.positions()[t.id]));
       }
     }
   }
@@ -1802,7 +1977,7 @@ class Simplifier {
     const auto deviation = [&](const Quad& Q, int k, double w0, double w1, Index v) {
       const Vec3 c = (pos_[Q[0]] + pos_[Q[1]] + pos_[Q[2]] + pos_[Q[3]]) * 0.25;
       const Vec3 x = pos_[Q[k]] * w0 + pos_[Q[(k + 1) % 4]] * w1 + c * (1 - w0 - w1);
-      worst = std::max(worst, sqr_norm(x - surface_.positions()[v]));
+      worst = std::max(worst, sqr_norm(x - input_->bvh.positions()[v]));
     };
     // The hosted points: each quad's worst, kept by transfer_points.
     for (Index q : alive_list_)
@@ -1848,14 +2023,18 @@ class Simplifier {
   // projection of K^m would flip there), the current mesh becomes a keyframe.
 
   void start_keyframe() {
+    changed_since_keyframe_ = false;
     kf_pos_.clear();
     kf_nrm_.clear();
     // Dead quads' lists are empty already.
     if (host_head_.size() < quads_.size()) host_head_.resize(quads_.size(), kInvalidIndex);
-    // The keyframe's vertices (those of alive quads) in increasing order.
+    // The keyframe's vertices (those of alive quads) in increasing order. In
+    // the split phase only the region's: frozen quads never change, nor
+    // lose the points they host.
     kf_vertices_.clear();
     for (Index q : alive_list_) {
       host_head_[q] = kInvalidIndex;
+      if (q < qfrozen_.size() && qfrozen_[q]) continue;
       kf_vertices_.insert(kf_vertices_.end(), quads_[q].begin(), quads_[q].end());
     }
     std::sort(kf_vertices_.begin(), kf_vertices_.end());
@@ -1974,15 +2153,20 @@ class Simplifier {
     keyframe_due_ = false;
     ++(due_to_distance_ ? stats_.keyframes_by_distance : stats_.keyframes_by_flip);
     due_to_distance_ = false;
+    commit_keyframe();
+  }
+  // In the split phase a keyframe holds the region's quads only (see
+  // merge_region_keyframes).
+  void commit_keyframe() {
     std::vector<Index> remap;
-    keyframes_.push_back(snapshot(&remap));
+    keyframes_.push_back(snapshot(&remap, !qfrozen_.empty()));
     keyframe_ids_.push_back(ids_of(remap, keyframes_.back().num_vertices()));
     start_keyframe();
   }
 
  public:
-  std::vector<PolyMesh> take_keyframes() { return std::move(keyframes_); }
-  std::vector<std::vector<Index>> take_keyframe_ids() { return std::move(keyframe_ids_); }
+  std::vector<PolyMesh> take_keyframes() { return std::exchange(keyframes_, {}); }
+  std::vector<std::vector<Index>> take_keyframe_ids() { return std::exchange(keyframe_ids_, {}); }
   // The simplifier's vertex of each snapshot vertex (the inverse of a remap).
   static std::vector<Index> ids_of(const std::vector<Index>& remap, std::size_t n) {
     std::vector<Index> ids(n, kInvalidIndex);
@@ -2152,7 +2336,7 @@ class Simplifier {
   void smooth_around(Index centre) {
     collect_ring(centre);
     for (Index v : ring_) {
-      if (!valive_[v] || boundary_[v] || on_feature(v) || vq_[v].empty()) continue;
+      if (!valive_[v] || boundary_[v] || on_feature(v) || is_pinned(v) || vq_[v].empty()) continue;
       Vec3 target;
       for (Index q : vq_[v]) {
         const Quad& Q = quads_[q];
@@ -2215,15 +2399,20 @@ class Simplifier {
       // Heap keys of the quads around v go slightly stale; that only
       // perturbs the order of later collapses, not their checks.
       ++stats_.smoothing_moves;
+      changed_since_keyframe_ = true;
       if (opt_.track_points) track_move(v, old_p);
     }
   }
 
   SimplifyOptions opt_;
   const std::atomic<bool>* cancel_;
-  // M, searched as few triangles as it allows (see split_surface_triangles).
-  SplitSurface split_;
-  TriangleBvh surface_;
+  std::shared_ptr<const InputSurface> input_;
+  // Split phase (empty otherwise): frozen quads (by id; quads made later are
+  // never frozen), pinned vertices, and the region's target.
+  std::vector<std::uint8_t> qfrozen_, pinned_;
+  std::size_t frozen_quads_ = 0, split_target_ = 0, region_start_ = 0, round_start_alive_ = 0;
+  std::size_t input_quads_ = 2;
+  bool changed_since_keyframe_ = false;
   double diag_ = 0;
   std::vector<Vec3> pos_, nrm_, surface_normals_;
   std::vector<std::vector<Index>> vq_;
@@ -2269,8 +2458,153 @@ class Simplifier {
   std::vector<std::pair<Index, Index>> feature_moves_;
   std::vector<std::vector<Index>> keyframe_ids_;
   // Last: stopped and joined first, before the state its jobs use goes.
-  std::unique_ptr<detail::OrderedWorker<TrackTask>> tracker_;
+  // A copy of the simplifier (the split phase's second region) starts
+  // without one.
+  struct TrackerSlot {
+    std::unique_ptr<detail::OrderedWorker<TrackTask>> worker;
+    TrackerSlot() = default;
+    TrackerSlot(const TrackerSlot&) {}
+    TrackerSlot& operator=(const TrackerSlot&) = delete;
+  };
+  TrackerSlot tracker_;
 };
+
+// --- Split phase ------------------------------------------------------------
+// On a large M the finest levels hold most of the operations. They are run in
+// rounds of two independent simplifications, one per half of the domain (cut
+// by the plane through the median quad centroid, across the longest side of
+// the bounding box in the first round, the next longest in the second, ...),
+// on two threads. A band of quads along the cut is frozen in both halves, so
+// their changes never meet. Once each half is down to 1/kSplitFraction of its
+// quads, the first half's simplifier takes the second's state; the next round
+// cuts the merged domain again, and the run goes on over the whole domain
+// when it is too small to split (starting with the band, whose quads are the
+// smallest). The result does not depend on the number of threads: the halves
+// are independent and merged in a fixed order.
+
+constexpr std::size_t kSplitMinQuads = 50000;       // smaller inputs run whole
+constexpr std::size_t kSplitMinRoundQuads = 12000;  // later rounds: down to this size
+constexpr std::size_t kSplitFraction = 8;           // each half down to 1/8 of its quads
+constexpr int kBandRings = 2;                       // vertex rings frozen on each side of the cut
+
+// A label per face of m (a quad mesh): 1 or 2 for the halves, 0 for the band
+// between them. `round` picks the axis (longest side first).
+std::vector<std::uint8_t> split_regions(const PolyMesh& m, int round) {
+  const std::size_t n = m.num_faces();
+  const BoundingBox box = bounding_box(m);
+  const Vec3 extent = box.max - box.min;
+  std::array<std::pair<double, int>, 3> axes = {{{-extent.x, 0}, {-extent.y, 1}, {-extent.z, 2}}};
+  std::sort(axes.begin(), axes.end());
+  const int axis = axes[std::size_t(round) % 3].second;
+  std::vector<double> key(n);
+  for (std::size_t f = 0; f < n; ++f) {
+    const Index* v = m.face_vertices(f);
+    double c = 0;
+    for (int i = 0; i < 4; ++i) {
+      const Vec3& p = m.positions[v[i]];
+      c += axis == 0 ? p.x : (axis == 1 ? p.y : p.z);
+    }
+    key[f] = c;
+  }
+  std::vector<double> sorted = key;
+  std::nth_element(sorted.begin(), sorted.begin() + std::ptrdiff_t(n / 2), sorted.end());
+  const double median = sorted[n / 2];
+  std::vector<std::uint8_t> label(n);
+  for (std::size_t f = 0; f < n; ++f) label[f] = key[f] < median ? 1 : 2;
+  // The band: quads within kBandRings vertex rings of the cut.
+  std::vector<std::uint8_t> seen(m.num_vertices(), 0), marked(m.num_vertices(), 0);
+  for (std::size_t f = 0; f < n; ++f)
+    for (int i = 0; i < 4; ++i) seen[m.face_vertices(f)[i]] |= label[f];
+  for (std::size_t v = 0; v < marked.size(); ++v) marked[v] = seen[v] == 3;
+  for (int ring = 0; ring < kBandRings; ++ring) {
+    for (std::size_t f = 0; f < n; ++f) {
+      const Index* v = m.face_vertices(f);
+      if (marked[v[0]] || marked[v[1]] || marked[v[2]] || marked[v[3]]) label[f] = 0;
+    }
+    for (std::size_t f = 0; f < n; ++f)
+      if (label[f] == 0)
+        for (int i = 0; i < 4; ++i) marked[m.face_vertices(f)[i]] = 1;
+  }
+  return label;
+}
+
+// Appends `piece` (a mesh whose vertex i is simplifier vertex ids[i]) to
+// `out`, sharing the vertices already there (slot: simplifier vertex -> out's).
+void append_piece(PolyMesh& out, std::vector<Index>& out_ids, std::vector<Index>& slot,
+                  const PolyMesh& piece, const std::vector<Index>& ids) {
+  for (std::size_t f = 0; f < piece.num_faces(); ++f) {
+    const Index* v = piece.face_vertices(f);
+    for (Index i = 0; i < piece.face_size(f); ++i) {
+      Index& s = slot[ids[v[i]]];
+      if (s == kInvalidIndex) {
+        s = Index(out.positions.size());
+        out.positions.push_back(piece.positions[v[i]]);
+        out_ids.push_back(ids[v[i]]);
+      }
+      out.corner_vertex.push_back(s);
+    }
+    out.face_start.push_back(Index(out.corner_vertex.size()));
+  }
+}
+
+// The faces of m (whose vertex i is simplifier vertex m_ids[i]) with the
+// given label, as a piece for append_piece.
+PolyMesh region_of(const PolyMesh& m, const std::vector<Index>& m_ids,
+                   const std::vector<std::uint8_t>& label, std::uint8_t which,
+                   std::vector<Index>& ids) {
+  PolyMesh out;
+  std::vector<Index> slot(m.num_vertices(), kInvalidIndex);
+  ids.clear();
+  for (std::size_t f = 0; f < m.num_faces(); ++f) {
+    if (label[f] != which) continue;
+    const Index* v = m.face_vertices(f);
+    for (Index i = 0; i < m.face_size(f); ++i) {
+      Index& s = slot[v[i]];
+      if (s == kInvalidIndex) {
+        s = Index(out.positions.size());
+        out.positions.push_back(m.positions[v[i]]);
+        ids.push_back(m_ids[v[i]]);
+      }
+      out.corner_vertex.push_back(s);
+    }
+    out.face_start.push_back(Index(out.corner_vertex.size()));
+  }
+  return out;
+}
+
+// The keyframes of a split round for the whole domain: keyframe i is each
+// half's i-th (or its last, when it has fewer) with the band. Consecutive
+// ones differ in at most the two halves' consecutive keyframes, so every
+// step keeps the keyframe rule (within d, no flip) region by region. `start`
+// is the domain when the round began (already a keyframe), `vertices`
+// (simplifier vertex ids, >= every id) sizes the lookup.
+void merge_region_keyframes(const PolyMesh& start, const std::vector<Index>& start_ids,
+                            const std::vector<std::uint8_t>& label, std::size_t vertices,
+                            std::vector<PolyMesh> kf[2], std::vector<std::vector<Index>> ids[2],
+                            std::vector<PolyMesh>& out, std::vector<std::vector<Index>>& out_ids) {
+  std::vector<Index> band_ids;
+  const PolyMesh band = region_of(start, start_ids, label, 0, band_ids);
+  for (int h = 0; h < 2; ++h) {
+    // Each half's list starts with its part of `start`.
+    std::vector<Index> first_ids;
+    kf[h].insert(kf[h].begin(), region_of(start, start_ids, label, std::uint8_t(h + 1), first_ids));
+    ids[h].insert(ids[h].begin(), std::move(first_ids));
+  }
+  const std::size_t count = std::max(kf[0].size(), kf[1].size()) - 1;
+  std::vector<Index> slot(vertices, kInvalidIndex);
+  for (std::size_t i = 1; i <= count; ++i) {
+    PolyMesh k;
+    std::vector<Index> k_ids;
+    for (int h = 0; h < 2; ++h) {
+      const std::size_t j = std::min(i, kf[h].size() - 1);
+      append_piece(k, k_ids, slot, kf[h][j], ids[h][j]);
+    }
+    append_piece(k, k_ids, slot, band, band_ids);
+    for (Index v : k_ids) slot[v] = kInvalidIndex;
+    out.push_back(std::move(k));
+    out_ids.push_back(std::move(k_ids));
+  }
+}
 
 }  // namespace
 
@@ -2289,15 +2623,116 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
   if (options.threads < 1) throw OptionError("threads", "threads must be 1 or more");
   SimplifyResult r;
   r.input_quads = quads.num_faces();
-  Simplifier s(quads, options, cancel);
+  auto input = std::make_shared<const InputSurface>(quads);
+  std::unique_ptr<Simplifier> whole;
+  // The split phase's keyframes, for the whole domain.
+  std::vector<PolyMesh> split_keyframes;
+  std::vector<std::vector<Index>> split_keyframe_ids;
+  // Neither with feature curves (they would need merging too) nor with an
+  // extraordinary target (the halves cannot count the other's vertices).
+  if (quads.num_faces() >= kSplitMinQuads && options.feature_angle == 0 &&
+      options.max_extraordinary < 0) {
+    SimplifyOptions half_options = options;
+    half_options.threads = 1;  // the two halves take the two cores
+    const bool parallel = options.threads > 1 && std::thread::hardware_concurrency() != 1;
+    for (int round = 0;; ++round) {
+      const std::size_t alive = whole ? whole->alive_quads() : quads.num_faces();
+      if (round > 0 && (alive < kSplitMinRoundQuads || whole->stopped_by_distance() ||
+                        options.base_quads * 2 >= alive))
+        break;
+      // The domain as the round starts (M, or the last round's merged
+      // keyframe) and its labels, by face and by quad id.
+      PolyMesh snapshot;
+      std::vector<Index> start_ids, by_face;
+      if (whole) {
+        std::vector<Index> remap;
+        snapshot = whole->snapshot(&remap);
+        start_ids = Simplifier::ids_of(remap, snapshot.num_vertices());
+        by_face = whole->alive_in_order();
+      } else {
+        start_ids.resize(quads.num_vertices());
+        for (std::size_t v = 0; v < start_ids.size(); ++v) start_ids[v] = Index(v);
+      }
+      const PolyMesh& start = whole ? snapshot : quads;
+      const std::vector<std::uint8_t> label = split_regions(start, round);
+      std::vector<std::uint8_t> by_id;
+      if (whole) {
+        by_id.assign(whole->quad_ids(), 0);
+        for (std::size_t f = 0; f < by_face.size(); ++f) by_id[by_face[f]] = label[f];
+      }
+      const std::vector<std::uint8_t>& region = whole ? by_id : label;
+      std::size_t size[3] = {0, 0, 0};
+      for (std::uint8_t l : label) ++size[l];
+      // A base-quad target is never overshot: each half keeps at least that many.
+      const auto target = [&](int h) {
+        return std::max(size[h] / kSplitFraction, std::size_t(options.base_quads));
+      };
+      std::unique_ptr<Simplifier> other;
+      if (whole) {
+        // The second half starts as a copy of the whole domain.
+        other = std::make_unique<Simplifier>(*whole);
+        other->forget_history();
+        other->freeze(region, 2);
+        whole->freeze(region, 1);
+      }
+      std::exception_ptr failed;
+      const auto run_other = [&] {
+        try {
+          if (!other)
+            other = std::make_unique<Simplifier>(quads, half_options, cancel, input, &region, 2);
+          other->run_region(target(2), {});
+        } catch (...) {
+          failed = std::current_exception();
+        }
+      };
+      const auto run_whole = [&] {
+        if (!whole)
+          whole = std::make_unique<Simplifier>(quads, half_options, cancel, input, &region, 1);
+        whole->run_region(target(1), progress);
+      };
+      if (parallel) {
+        std::thread t(run_other);
+        try {
+          run_whole();
+        } catch (...) {
+          t.join();
+          throw;
+        }
+        t.join();
+      } else {
+        run_whole();
+        run_other();
+      }
+      if (failed) std::rethrow_exception(failed);
+      if (options.keep_keyframes) {
+        std::vector<PolyMesh> kf[2] = {whole->take_keyframes(), other->take_keyframes()};
+        std::vector<std::vector<Index>> ids[2] = {whole->take_keyframe_ids(),
+                                                  other->take_keyframe_ids()};
+        merge_region_keyframes(start, start_ids, label, quads.num_vertices(), kf, ids,
+                               split_keyframes, split_keyframe_ids);
+      }
+      whole->absorb(*other);
+      ++r.split_rounds;
+    }
+    whole->set_threads(options.threads);
+    whole->start_tracker();
+  } else {
+    whole = std::make_unique<Simplifier>(quads, options, cancel, input);
+  }
+  Simplifier& s = *whole;
   s.run(progress, r.stop_reason, r.target_reached);
   s.finish_tracking();
   if (options.keep_keyframes) {
     r.keyframes.push_back(quads);
+    r.keyframe_ids.push_back({});  // (identity, filled below)
+    for (std::size_t i = 0; i < split_keyframes.size(); ++i) {
+      r.keyframes.push_back(std::move(split_keyframes[i]));
+      r.keyframe_ids.push_back(std::move(split_keyframe_ids[i]));
+    }
     for (PolyMesh& k : s.take_keyframes()) r.keyframes.push_back(std::move(k));
     std::vector<Index> identity(quads.num_vertices());
     for (std::size_t v = 0; v < identity.size(); ++v) identity[v] = Index(v);
-    r.keyframe_ids.push_back(std::move(identity));
+    r.keyframe_ids.front() = std::move(identity);
     for (std::vector<Index>& ids : s.take_keyframe_ids()) r.keyframe_ids.push_back(std::move(ids));
   }
   std::vector<Index> remap;

@@ -119,7 +119,8 @@ json simplify_json(const SimplifyResult& r) {
             {"doublet_removals", r.stats.doublets},
             {"edge_rotations", r.stats.rotations},
             {"rejected", r.stats.rejected},
-            {"smoothing_moves", r.stats.smoothing_moves}}}};
+            {"smoothing_moves", r.stats.smoothing_moves},
+            {"split_rounds", r.split_rounds}}}};
 }
 
 }  // namespace qmap::app

@@ -462,3 +462,90 @@ TEST_CASE("simplify: a finished domain gets the edge rotations that remove irreg
   CHECK(mesh_quality(r.base).extraordinary.interior == 0);
   check_guarantees(m, r.base, true);
 }
+
+namespace {
+// Two results of the same input agree exactly: domain, keyframes, map.
+void check_same(const SimplifyResult& a, const SimplifyResult& b) {
+  CHECK(a.split_rounds == b.split_rounds);
+  CHECK(a.base.corner_vertex == b.base.corner_vertex);
+  CHECK(a.base.positions == b.base.positions);
+  REQUIRE(a.keyframes.size() == b.keyframes.size());
+  for (std::size_t k = 0; k < a.keyframes.size(); ++k) {
+    INFO("keyframe " << k);
+    CHECK(a.keyframes[k].corner_vertex == b.keyframes[k].corner_vertex);
+    CHECK(a.keyframes[k].positions == b.keyframes[k].positions);
+    CHECK(a.keyframe_ids[k] == b.keyframe_ids[k]);
+  }
+  REQUIRE(a.point_map.size() == b.point_map.size());
+  std::size_t same = 0;
+  for (std::size_t i = 0; i < a.point_map.size(); ++i) {
+    const auto &x = a.point_map[i], &y = b.point_map[i];
+    same += x.face == y.face && x.k == y.k && x.w0 == y.w0 && x.w1 == y.w1;
+  }
+  CHECK(same == a.point_map.size());
+}
+}  // namespace
+
+TEST_CASE("simplify: the split phase gives the same keyframe stack on one thread and on two",
+          "[simplify]") {
+  // 68k quads: above the split phase's threshold (two halves, then the whole).
+  const PolyMesh m = load_split("camelhead.off");
+  SimplifyOptions o;
+  o.threads = 1;
+  const SimplifyResult a = simplify_to_base_domain(m, o);
+  o.threads = 2;
+  const SimplifyResult b = simplify_to_base_domain(m, o);
+  CHECK(a.split_rounds >= 1);
+  check_same(a, b);
+  check_guarantees(m, b.base);
+  // The merged keyframes are whole domains: each one valid, none larger than
+  // the one before, K^M = M and K^0 = the base, ids for every vertex.
+  const TopologyReport t = analyze_topology(m);
+  REQUIRE(b.keyframes.size() >= 3);
+  CHECK(b.keyframes.front().corner_vertex == m.corner_vertex);
+  CHECK(b.keyframes.back().corner_vertex == b.base.corner_vertex);
+  CHECK(b.stats.keyframes_by_distance + b.stats.keyframes_by_flip + 2 + 2 * b.split_rounds >=
+        b.keyframes.size());
+  for (std::size_t k = 1; k < b.keyframes.size(); ++k) {
+    INFO("keyframe " << k);
+    const PolyMesh& K = b.keyframes[k];
+    CHECK(K.num_faces() <= b.keyframes[k - 1].num_faces());
+    CHECK(K.is_quad_only());
+    const TopologyReport tk = analyze_topology(K);
+    CHECK(tk.manifold());
+    CHECK(tk.consistently_oriented());
+    CHECK(tk.genus == t.genus);
+    CHECK(tk.boundary_loops == t.boundary_loops);
+    CHECK(tk.components == t.components);
+    REQUIRE(b.keyframe_ids[k].size() == K.num_vertices());
+    // A keyframe's vertex is the simplifier's vertex with that id.
+    std::size_t valid = 0;
+    for (Index id : b.keyframe_ids[k]) valid += id < m.num_vertices();
+    CHECK(valid == K.num_vertices());
+  }
+  // A small input runs whole.
+  CHECK(coarsest(load_split("decimated-knight.off")).split_rounds == 0);
+}
+
+TEST_CASE("simplify: the split phase tracks every point of M, on one thread as on two",
+          "[simplify]") {
+  // The remesh's settings: tracked points, a deviation stop.
+  const PolyMesh m = load_split("camelhead.off");
+  SimplifyOptions o;
+  o.keep_keyframes = false;
+  o.track_points = true;
+  o.max_distance = 0.1;
+  o.threads = 1;
+  const SimplifyResult a = simplify_to_base_domain(m, o);
+  o.threads = 2;
+  const SimplifyResult b = simplify_to_base_domain(m, o);
+  CHECK(a.split_rounds >= 1);
+  check_same(a, b);
+  CHECK(a.tracked_distance == b.tracked_distance);
+  CHECK(a.tracked_transfers == b.tracked_transfers);
+  // Every vertex and quad centroid of M is on the domain exactly once.
+  REQUIRE(b.point_map.size() == m.num_vertices() + m.num_faces());
+  std::size_t mapped = 0;
+  for (const auto& p : b.point_map) mapped += p.face < b.base.num_faces();
+  CHECK(mapped == b.point_map.size());
+}

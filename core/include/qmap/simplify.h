@@ -118,6 +118,10 @@ struct SimplifyResult {
   std::size_t tracked_fallbacks = 0;  // of them, regions mapped by closest point
   double tracked_distance = 0;        // the last deviation measured (relative to d_B)
   std::size_t input_quads = 0;
+  // Rounds of the split phase (two halves simplified on two threads, see
+  // simplify.cpp): 0 for inputs under 50,000 quads, with feature curves or
+  // with an extraordinary-vertex target.
+  std::size_t split_rounds = 0;
   std::size_t base_quads = 0;
   std::size_t extraordinary = 0;                         // of the base domain
   std::size_t feature_edges = 0;                         // of M, with feature_angle > 0
