@@ -2529,10 +2529,13 @@ std::vector<std::uint8_t> split_regions(const PolyMesh& m, int round) {
 }
 
 // Appends `piece` (a mesh whose vertex i is simplifier vertex ids[i]) to
-// `out`, sharing the vertices already there (slot: simplifier vertex -> out's).
+// `out`, sharing the vertices already there (slot: simplifier vertex -> out's);
+// with `label`, only the piece's faces labelled `which`.
 void append_piece(PolyMesh& out, std::vector<Index>& out_ids, std::vector<Index>& slot,
-                  const PolyMesh& piece, const std::vector<Index>& ids) {
+                  const PolyMesh& piece, const std::vector<Index>& ids,
+                  const std::vector<std::uint8_t>* label = nullptr, std::uint8_t which = 0) {
   for (std::size_t f = 0; f < piece.num_faces(); ++f) {
+    if (label && (*label)[f] != which) continue;
     const Index* v = piece.face_vertices(f);
     for (Index i = 0; i < piece.face_size(f); ++i) {
       Index& s = slot[ids[v[i]]];
@@ -2547,28 +2550,15 @@ void append_piece(PolyMesh& out, std::vector<Index>& out_ids, std::vector<Index>
   }
 }
 
-// The faces of m (whose vertex i is simplifier vertex m_ids[i]) with the
-// given label, as a piece for append_piece.
+// The faces of m (whose vertex i is simplifier vertex m_ids[i], all below
+// `vertices`) labelled `which`, as a piece for append_piece.
 PolyMesh region_of(const PolyMesh& m, const std::vector<Index>& m_ids,
-                   const std::vector<std::uint8_t>& label, std::uint8_t which,
+                   const std::vector<std::uint8_t>& label, std::uint8_t which, std::size_t vertices,
                    std::vector<Index>& ids) {
   PolyMesh out;
-  std::vector<Index> slot(m.num_vertices(), kInvalidIndex);
+  std::vector<Index> slot(vertices, kInvalidIndex);
   ids.clear();
-  for (std::size_t f = 0; f < m.num_faces(); ++f) {
-    if (label[f] != which) continue;
-    const Index* v = m.face_vertices(f);
-    for (Index i = 0; i < m.face_size(f); ++i) {
-      Index& s = slot[v[i]];
-      if (s == kInvalidIndex) {
-        s = Index(out.positions.size());
-        out.positions.push_back(m.positions[v[i]]);
-        ids.push_back(m_ids[v[i]]);
-      }
-      out.corner_vertex.push_back(s);
-    }
-    out.face_start.push_back(Index(out.corner_vertex.size()));
-  }
+  append_piece(out, ids, slot, m, m_ids, &label, which);
   return out;
 }
 
@@ -2583,11 +2573,12 @@ void merge_region_keyframes(const PolyMesh& start, const std::vector<Index>& sta
                             std::vector<PolyMesh> kf[2], std::vector<std::vector<Index>> ids[2],
                             std::vector<PolyMesh>& out, std::vector<std::vector<Index>>& out_ids) {
   std::vector<Index> band_ids;
-  const PolyMesh band = region_of(start, start_ids, label, 0, band_ids);
+  const PolyMesh band = region_of(start, start_ids, label, 0, vertices, band_ids);
   for (int h = 0; h < 2; ++h) {
     // Each half's list starts with its part of `start`.
     std::vector<Index> first_ids;
-    kf[h].insert(kf[h].begin(), region_of(start, start_ids, label, std::uint8_t(h + 1), first_ids));
+    kf[h].insert(kf[h].begin(),
+                 region_of(start, start_ids, label, std::uint8_t(h + 1), vertices, first_ids));
     ids[h].insert(ids[h].begin(), std::move(first_ids));
   }
   const std::size_t count = std::max(kf[0].size(), kf[1].size()) - 1;

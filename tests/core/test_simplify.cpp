@@ -312,6 +312,29 @@ TEST_CASE("simplify: fandisk keeps its sharp edges at 40 degrees", "[simplify][s
     }
 }
 
+namespace {
+// Two results of the same input agree exactly: domain, keyframes, map.
+void check_same(const SimplifyResult& a, const SimplifyResult& b) {
+  CHECK(a.split_rounds == b.split_rounds);
+  CHECK(a.base.corner_vertex == b.base.corner_vertex);
+  CHECK(a.base.positions == b.base.positions);
+  REQUIRE(a.keyframes.size() == b.keyframes.size());
+  for (std::size_t k = 0; k < a.keyframes.size(); ++k) {
+    INFO("keyframe " << k);
+    CHECK(a.keyframes[k].corner_vertex == b.keyframes[k].corner_vertex);
+    CHECK(a.keyframes[k].positions == b.keyframes[k].positions);
+    CHECK(a.keyframe_ids[k] == b.keyframe_ids[k]);
+  }
+  REQUIRE(a.point_map.size() == b.point_map.size());
+  std::size_t same = 0;
+  for (std::size_t i = 0; i < a.point_map.size(); ++i) {
+    const auto &x = a.point_map[i], &y = b.point_map[i];
+    same += x.face == y.face && x.k == y.k && x.w0 == y.w0 && x.w1 == y.w1;
+  }
+  CHECK(same == a.point_map.size());
+}
+}  // namespace
+
 TEST_CASE("simplify: the point tracking on its own thread gives the same map", "[simplify]") {
   // The remesh's settings: tracked points, a deviation stop.
   const PolyMesh m = load_split("cow.obj");
@@ -323,19 +346,12 @@ TEST_CASE("simplify: the point tracking on its own thread gives the same map", "
   const SimplifyResult a = simplify_to_base_domain(m, o);
   o.threads = 2;
   const SimplifyResult b = simplify_to_base_domain(m, o);
-  CHECK(a.base.corner_vertex == b.base.corner_vertex);
-  CHECK(a.base.positions == b.base.positions);
+  check_same(a, b);
   CHECK(a.tracked_distance == b.tracked_distance);
   CHECK(a.tracked_transfers == b.tracked_transfers);
   CHECK(a.tracked_fallbacks == b.tracked_fallbacks);
-  REQUIRE(a.point_map.size() == b.point_map.size());
-  std::size_t same = 0, mapped = 0;
-  for (std::size_t i = 0; i < a.point_map.size(); ++i) {
-    const auto &x = a.point_map[i], &y = b.point_map[i];
-    same += x.face == y.face && x.k == y.k && x.w0 == y.w0 && x.w1 == y.w1;
-    mapped += x.face != kInvalidIndex;
-  }
-  CHECK(same == a.point_map.size());
+  std::size_t mapped = 0;
+  for (const auto& p : a.point_map) mapped += p.face != kInvalidIndex;
   CHECK(mapped == a.point_map.size());
 }
 
@@ -462,29 +478,6 @@ TEST_CASE("simplify: a finished domain gets the edge rotations that remove irreg
   CHECK(mesh_quality(r.base).extraordinary.interior == 0);
   check_guarantees(m, r.base, true);
 }
-
-namespace {
-// Two results of the same input agree exactly: domain, keyframes, map.
-void check_same(const SimplifyResult& a, const SimplifyResult& b) {
-  CHECK(a.split_rounds == b.split_rounds);
-  CHECK(a.base.corner_vertex == b.base.corner_vertex);
-  CHECK(a.base.positions == b.base.positions);
-  REQUIRE(a.keyframes.size() == b.keyframes.size());
-  for (std::size_t k = 0; k < a.keyframes.size(); ++k) {
-    INFO("keyframe " << k);
-    CHECK(a.keyframes[k].corner_vertex == b.keyframes[k].corner_vertex);
-    CHECK(a.keyframes[k].positions == b.keyframes[k].positions);
-    CHECK(a.keyframe_ids[k] == b.keyframe_ids[k]);
-  }
-  REQUIRE(a.point_map.size() == b.point_map.size());
-  std::size_t same = 0;
-  for (std::size_t i = 0; i < a.point_map.size(); ++i) {
-    const auto &x = a.point_map[i], &y = b.point_map[i];
-    same += x.face == y.face && x.k == y.k && x.w0 == y.w0 && x.w1 == y.w1;
-  }
-  CHECK(same == a.point_map.size());
-}
-}  // namespace
 
 TEST_CASE("simplify: the split phase gives the same keyframe stack on one thread and on two",
           "[simplify]") {

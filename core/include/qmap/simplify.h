@@ -62,9 +62,11 @@ struct SimplifyOptions {
   // disk, see simplify.cpp), giving SimplifyResult::point_map. Work in
   // progress; off by default.
   bool track_points = false;
-  // With track_points: 2 runs the tracking on a second thread, fed in the
-  // order of the operations (the same result, in less time on two cores);
-  // 1 keeps everything on the calling thread (as does a single-core machine).
+  // 2: the split phase's two halves run on two threads (inputs of 50,000
+  // quads or more, see simplify.cpp), and with track_points the tracking of
+  // the whole-domain phase runs on a second thread, fed in the order of the
+  // operations. The same result as 1, in less time on two cores; 1 keeps
+  // everything on the calling thread (as does a single-core machine).
   int threads = 2;
   // With track_points and no other target: stop once the domain deviates
   // from M by more than this (relative to d_B; the largest distance from a
