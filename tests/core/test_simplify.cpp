@@ -6,6 +6,7 @@
 #include <map>
 #include <set>
 #include <string>
+#include <utility>
 
 #include "mesh_builders.h"
 #include "qmap/errors.h"
@@ -333,19 +334,24 @@ void check_same(const SimplifyResult& a, const SimplifyResult& b) {
   }
   CHECK(same == a.point_map.size());
 }
-}  // namespace
 
-TEST_CASE("simplify: the point tracking on its own thread gives the same map", "[simplify]") {
-  // The remesh's settings: tracked points, a deviation stop.
-  const PolyMesh m = load_split("cow.obj");
+// The remesh's settings (tracked points, a deviation stop) on one thread,
+// then on two.
+std::pair<SimplifyResult, SimplifyResult> tracked_on_one_and_two_threads(const PolyMesh& m) {
   SimplifyOptions o;
   o.keep_keyframes = false;
   o.track_points = true;
   o.max_distance = 0.1;
   o.threads = 1;
-  const SimplifyResult a = simplify_to_base_domain(m, o);
+  SimplifyResult a = simplify_to_base_domain(m, o);
   o.threads = 2;
-  const SimplifyResult b = simplify_to_base_domain(m, o);
+  return {std::move(a), simplify_to_base_domain(m, o)};
+}
+}  // namespace
+
+TEST_CASE("simplify: the point tracking on its own thread gives the same map", "[simplify]") {
+  const PolyMesh m = load_split("cow.obj");
+  const auto [a, b] = tracked_on_one_and_two_threads(m);
   check_same(a, b);
   CHECK(a.tracked_distance == b.tracked_distance);
   CHECK(a.tracked_transfers == b.tracked_transfers);
@@ -522,16 +528,8 @@ TEST_CASE("simplify: the split phase gives the same keyframe stack on one thread
 
 TEST_CASE("simplify: the split phase tracks every point of M, on one thread as on two",
           "[simplify]") {
-  // The remesh's settings: tracked points, a deviation stop.
   const PolyMesh m = load_split("camelhead.off");
-  SimplifyOptions o;
-  o.keep_keyframes = false;
-  o.track_points = true;
-  o.max_distance = 0.1;
-  o.threads = 1;
-  const SimplifyResult a = simplify_to_base_domain(m, o);
-  o.threads = 2;
-  const SimplifyResult b = simplify_to_base_domain(m, o);
+  const auto [a, b] = tracked_on_one_and_two_threads(m);
   CHECK(a.split_rounds >= 1);
   check_same(a, b);
   CHECK(a.tracked_distance == b.tracked_distance);
