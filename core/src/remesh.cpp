@@ -229,6 +229,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   so.keep_keyframes = false;
   so.track_points = true;
   so.corners_only_at_boundary_corners = true;
+  so.fine_level_rotations = true;  // (see the option)
   if (options.base_quads == 0 && options.max_extraordinary < 0)
     so.max_distance = options.base_tolerance;
   SimplifyResult s = simplify_to_base_domain(quads, so, progress, cancel);

@@ -2307,7 +2307,11 @@ class Simplifier {
     rotate_keeps_count_ = false;
   }
 
+  // Edge rotations toward valence 4 around the latest collapse; see
+  // SimplifyOptions::fine_level_rotations for the finest levels.
+  static constexpr std::size_t kRotationsFrom = 8;
   void improve_valences_around(Index centre) {
+    if (!opt_.fine_level_rotations && alive_quads_ > input_quads_ / kRotationsFrom) return;
     collect_ring(centre);
     const std::vector<Index> ring = ring_;
     for (Index v : ring)

@@ -87,6 +87,17 @@ struct SimplifyOptions {
   // into it degenerate there. The remesh asks for it; off by default, as it
   // keeps open models' coarsest domains finer (camelhead 1 -> 20 quads).
   bool corners_only_at_boundary_corners = false;
+  // Edge rotations toward valence 4 around each collapse also while the
+  // domain has more than 1/8 of M's quads. Off by default: at those finest
+  // levels a rotation is soon undone or overtaken by the next collapses
+  // nearby, and trying one at every irregular vertex around every collapse
+  // was a third of the work (the Bunny: 169k rotations for 162k collapses;
+  // without them 23k rotations, 142k collapses, and its coarsest domain in
+  // 4.1 s instead of 6.4 s, 13 quads / 9 extraordinary instead of 16 / 14).
+  // The remesh turns them on: its default domains, stopped by deviation,
+  // came out with better-shaped remeshes with them (median scaled Jacobian
+  // >= 0.95 on all ten test models against eight of ten without).
+  bool fine_level_rotations = false;
 };
 
 struct SimplifyStats {
