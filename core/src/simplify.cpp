@@ -392,13 +392,17 @@ class Simplifier {
   // (`skip_frozen`: of this region only.)
   std::vector<Index> alive_in_order(bool skip_frozen = false) const {
     std::vector<Index> ids;
-    if (skip_frozen && !qfrozen_.empty()) {
-      ids.reserve(active_quads());
-      for (Index q : alive_list_)
-        if (q >= qfrozen_.size() || !qfrozen_[q]) ids.push_back(q);
-    } else {
-      ids = alive_list_;
+    const bool filter = skip_frozen && !qfrozen_.empty();
+    const auto wanted = [&](Index q) { return !filter || q >= qfrozen_.size() || !qfrozen_[q]; };
+    ids.reserve(filter ? active_quads() : alive_quads_);
+    if (alive_list_.size() * 16 > quads_.size()) {
+      // Most ids alive (the fine levels): a scan is cheaper than a sort.
+      for (std::size_t q = 0; q < quads_.size(); ++q)
+        if (qalive_[q] && wanted(Index(q))) ids.push_back(Index(q));
+      return ids;
     }
+    for (Index q : alive_list_)
+      if (wanted(q)) ids.push_back(q);
     std::sort(ids.begin(), ids.end());
     return ids;
   }
@@ -2032,13 +2036,21 @@ class Simplifier {
     // the split phase only the region's: frozen quads never change, nor
     // lose the points they host.
     kf_vertices_.clear();
+    next_stamp();
     for (Index q : alive_list_) {
       host_head_[q] = kInvalidIndex;
       if (q < qfrozen_.size() && qfrozen_[q]) continue;
-      kf_vertices_.insert(kf_vertices_.end(), quads_[q].begin(), quads_[q].end());
+      for (Index v : quads_[q]) add_once(kf_vertices_, v);
     }
-    std::sort(kf_vertices_.begin(), kf_vertices_.end());
-    kf_vertices_.erase(std::unique(kf_vertices_.begin(), kf_vertices_.end()), kf_vertices_.end());
+    if (kf_vertices_.size() * 16 > pos_.size()) {
+      // Most vertices in it (the fine levels): a scan of the stamps is
+      // cheaper than a sort.
+      kf_vertices_.clear();
+      for (std::size_t v = 0; v < pos_.size(); ++v)
+        if (vstamp_[v] == stamp_) kf_vertices_.push_back(Index(v));
+    } else {
+      std::sort(kf_vertices_.begin(), kf_vertices_.end());
+    }
     host_next_.resize(kf_vertices_.size());
     for (Index v : kf_vertices_) {
       host_push(vq_[v].front(), Index(kf_pos_.size()));
