@@ -567,9 +567,10 @@ class Simplifier {
         const double alive =
             split ? double(active_quads()) * double(round_start_alive_) / double(region_start_)
                   : double(alive_quads_);
-        if (progress)
-          progress("simplify",
-                   1.0 - std::log(std::max(alive, 1.0)) / std::log(double(input_quads_)));
+        // Never backwards (a split round's estimate may run a little ahead).
+        progress_ = std::max(progress_,
+                             1.0 - std::log(std::max(alive, 1.0)) / std::log(double(input_quads_)));
+        if (progress) progress("simplify", progress_);
       }
       if (try_collapse(e.quad, e.diagonal()) || try_collapse(e.quad, e.diagonal() ^ 1)) {
         ++applied_since_refill;
@@ -2429,6 +2430,7 @@ class Simplifier {
   std::size_t frozen_quads_ = 0, split_target_ = 0, region_start_ = 0, round_start_alive_ = 0;
   std::size_t input_quads_ = 2;
   bool changed_since_keyframe_ = false;
+  double progress_ = 0;  // the last fraction reported
   double diag_ = 0;
   std::vector<Vec3> pos_, nrm_, surface_normals_;
   std::vector<std::vector<Index>> vq_;

@@ -298,6 +298,12 @@ int cmd_simplify(const Args& a) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   qmap::write_mesh_file(r.base, out);
   nlohmann::json j = qmap::app::simplify_json(r);
+  // The target asked for, beside what was reached (a target the topology
+  // cannot reach is not an error: "target_reached" says so).
+  nlohmann::json requested = nlohmann::json::object();
+  if (opt.base_quads > 0) requested["base_quads"] = opt.base_quads;
+  if (opt.max_extraordinary >= 0) requested["max_extraordinary"] = opt.max_extraordinary;
+  j["requested"] = requested;
   j["seconds"] = seconds;
   j["output"] = out;
   if (dir) {

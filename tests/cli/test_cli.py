@@ -140,6 +140,18 @@ class CliTest(unittest.TestCase):
         summary = json.loads(r.stdout)
         self.assertTrue(summary["target_reached"])
         self.assertLessEqual(summary["base_quads"], 2000)
+        self.assertEqual(summary["requested"], {"base_quads": 2000})
+
+    def test_simplify_unreachable_target(self):
+        # Six quads for a genus-3 model: not an error; both numbers reported.
+        model = os.path.join(DATA, "3holes.off")
+        r = run("simplify", model, "-o", self.path("b.obj"), "--base-quads", "6")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        summary = json.loads(r.stdout)
+        self.assertFalse(summary["target_reached"])
+        self.assertEqual(summary["requested"], {"base_quads": 6})
+        self.assertGreater(summary["base_quads"], 6)
+        self.assertIn("stopped before the target", summary["stop_reason"])
 
     def test_simplify_progress(self):
         model = os.path.join(DATA, "decimated-knight.off")

@@ -391,6 +391,38 @@ TEST_CASE("simplify: progress is reported and a run can be cancelled midway", "[
   CHECK(seen.back() < 1.0);  // it stopped before the end
 }
 
+TEST_CASE("simplify: a run in the split phase reports progress and can be cancelled",
+          "[simplify]") {
+  // camelhead: 68k quads, two halves on two threads; the calling thread
+  // reports progress, both check the flag.
+  const PolyMesh m = load_split("camelhead.off");
+  for (const double at : {0.1, 0.5}) {
+    INFO("cancelled at " << at);
+    std::vector<double> seen;
+    std::atomic<bool> cancel{false};
+    const ProgressFn progress = [&](std::string_view, double fraction) {
+      seen.push_back(fraction);
+      if (fraction > at) cancel = true;
+    };
+    SimplifyOptions o;
+    o.keep_keyframes = false;
+    CHECK_THROWS_AS(simplify_to_base_domain(m, o, progress, &cancel), CancelledError);
+    REQUIRE(seen.size() >= 2);
+    CHECK(std::is_sorted(seen.begin(), seen.end()));
+    CHECK(seen.back() > at);
+    CHECK(seen.back() < 1.0);
+  }
+  // Uncancelled, the fractions never go back and end at 1.
+  std::vector<double> seen;
+  const ProgressFn progress = [&](std::string_view, double f) { seen.push_back(f); };
+  SimplifyOptions o;
+  o.keep_keyframes = false;
+  CHECK(simplify_to_base_domain(m, o, progress).split_rounds >= 1);
+  CHECK(std::is_sorted(seen.begin(), seen.end()));
+  REQUIRE(!seen.empty());
+  CHECK(seen.back() == 1.0);
+}
+
 TEST_CASE("simplify: without a target the coarsest domain counts as reached", "[simplify]") {
   const SimplifyResult r =
       simplify_to_base_domain(catmull_clark_split(catmull_clark_split(test::cube())));
