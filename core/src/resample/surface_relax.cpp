@@ -849,13 +849,20 @@ std::size_t SurfaceRelaxer::mend_folds(int sweeps, const std::atomic<bool>* canc
       if (before.folded == 0) continue;  // mended by a neighbour's move
       // Candidates: as raise_worst's, with a compass of 24 tangent
       // directions at three radii.
-      const std::vector<Vec3> targets = move_targets(v, 24, {1.0, 0.5, 0.25});
+      constexpr int kDirections = 24;
+      const std::vector<Vec3> targets = move_targets(v, kDirections, {1.0, 0.5, 0.25});
+      // The compass at half and a quarter radius repeats, at steps 1 and
+      // 0.5, points already tried at a larger radius (the compass comes
+      // last, largest radius first): those are skipped.
+      const std::size_t repeats_from = targets.size() - 2 * kDirections;
       Score best = before;
       Vec3 best_p = p, best_n = normal_[v];
       Index best_host = host_[v], best_segment = segment_[v];
       bool found = false;
-      for (const Vec3& t : targets)
+      for (std::size_t i = 0; i < targets.size(); ++i) {
+        const Vec3& t = targets[i];
         for (double step : {1.0, 0.5, 0.25, 0.1}) {
+          if (i >= repeats_from && step >= 0.5) continue;
           Index segment = segment_[v];
           SurfaceProjector::Hit h;
           if (!place_toward(v, t, step, h, segment)) continue;
@@ -869,6 +876,7 @@ std::size_t SurfaceRelaxer::mend_folds(int sweeps, const std::atomic<bool>* canc
             found = true;
           }
         }
+      }
       if (!found) continue;
       mesh_.positions[v] = best_p;
       normal_[v] = best_n;
