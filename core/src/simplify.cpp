@@ -2672,9 +2672,16 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
       const std::vector<std::uint8_t>& region = whole ? by_id : label;
       std::size_t size[3] = {0, 0, 0};
       for (std::uint8_t l : label) ++size[l];
-      // A base-quad target is never overshot: each half keeps at least that many.
+      // A base-quad target is never overshot: each half keeps at least its
+      // share of it (by size), so the halves and the band hold at least the
+      // target between them.
       const auto target = [&](int h) {
-        return std::max(size[h] / kSplitFraction, std::size_t(options.base_quads));
+        std::size_t t = size[h] / kSplitFraction;
+        if (options.base_quads > 0) {
+          const std::size_t halves = std::max<std::size_t>(size[1] + size[2], 1);
+          t = std::max(t, (options.base_quads * size[h] + halves - 1) / halves);
+        }
+        return t;
       };
       std::unique_ptr<Simplifier> other;
       if (whole) {
@@ -2722,6 +2729,9 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
       }
       whole->absorb(*other);
       ++r.split_rounds;
+      // A round that took off less than 5% (the halves at their share of
+      // a target, or stuck) is the last.
+      if (whole->alive_quads() * 20 > alive * 19) break;
     }
     whole->set_threads(options.threads);
     whole->start_tracker();

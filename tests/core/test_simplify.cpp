@@ -558,6 +558,30 @@ TEST_CASE("simplify: the split phase gives the same keyframe stack on one thread
   CHECK(coarsest(load_split("decimated-knight.off")).split_rounds == 0);
 }
 
+TEST_CASE("simplify: the split phase keeps to the targets", "[simplify]") {
+  const PolyMesh m = load_split("camelhead.off");  // 68k quads
+  SimplifyOptions o;
+  o.keep_keyframes = false;
+  // A quad target inside the first round's range is met, not overshot.
+  o.base_quads = 20000;
+  SimplifyResult r = simplify_to_base_domain(m, o);
+  CHECK(r.split_rounds >= 1);
+  CHECK(r.target_reached);
+  CHECK(r.base_quads <= 20000);
+  CHECK(r.base_quads > 15000);
+  check_guarantees(m, r.base, true);
+  // An extraordinary-vertex target, or feature curves: no split.
+  o.base_quads = 0;
+  o.max_extraordinary = 50;
+  r = simplify_to_base_domain(m, o);
+  CHECK(r.split_rounds == 0);
+  CHECK(r.target_reached);
+  CHECK(r.extraordinary <= 50);
+  o.max_extraordinary = -1;
+  o.feature_angle = 60;
+  CHECK(simplify_to_base_domain(m, o).split_rounds == 0);
+}
+
 TEST_CASE("simplify: the split phase tracks every point of M, on one thread as on two",
           "[simplify]") {
   const PolyMesh m = load_split("camelhead.off");
