@@ -209,6 +209,27 @@ TEST_CASE("simplify: every shipped model keeps every guarantee", "[simplify][slo
   }
 }
 
+TEST_CASE("simplify: every keyframe of every shipped model keeps the guarantees",
+          "[simplify][slow]") {
+  // The intermediate domains (K^M .. K^0) as committed, split-phase merges
+  // included (the Bunny and camelhead take it).
+  for (const char* name :
+       {"stanford-bunny.obj", "fertility.off", "3holes.off", "fandisk.obj", "camelhead.off",
+        "cow.obj", "spot.obj", "horse_quad.obj", "suzanne.obj", "decimated-knight.off"}) {
+    INFO(name);
+    const PolyMesh m = load_split(name);
+    const SimplifyResult r = simplify_to_base_domain(m);
+    REQUIRE(r.keyframes.size() >= 2);
+    CHECK(r.keyframes.front().corner_vertex == m.corner_vertex);
+    CHECK(r.keyframes.back().corner_vertex == r.base.corner_vertex);
+    for (std::size_t k = 1; k < r.keyframes.size(); ++k) {
+      INFO("keyframe " << k);
+      check_guarantees(m, r.keyframes[k]);
+      CHECK(r.keyframes[k].num_faces() <= r.keyframes[k - 1].num_faces());
+    }
+  }
+}
+
 namespace {
 // Feature edges of a quad mesh by the dihedral angle between quad normals.
 std::vector<std::array<Index, 2>> dihedral_features(const PolyMesh& m, double degrees) {
