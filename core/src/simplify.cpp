@@ -513,8 +513,7 @@ class Simplifier {
     qfrozen_.clear();
     pinned_.clear();
     frozen_quads_ = 0;
-    split_target_ = 0;
-    heap_.clear();
+    split_target_ = 0;  // (run() refills the heap)
   }
 
   void run(const ProgressFn& progress, std::string& stop_reason, bool& target_reached) {

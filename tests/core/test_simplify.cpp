@@ -197,10 +197,16 @@ TEST_CASE("simplify: results are deterministic", "[simplify]") {
   CHECK(a.base.positions == b.base.positions);
 }
 
+namespace {
+const char* const kShippedModels[] = {"stanford-bunny.obj", "fertility.off",
+                                      "3holes.off",         "fandisk.obj",
+                                      "camelhead.off",      "cow.obj",
+                                      "spot.obj",           "horse_quad.obj",
+                                      "suzanne.obj",        "decimated-knight.off"};
+}  // namespace
+
 TEST_CASE("simplify: every shipped model keeps every guarantee", "[simplify][slow]") {
-  for (const char* name :
-       {"stanford-bunny.obj", "fertility.off", "3holes.off", "fandisk.obj", "camelhead.off",
-        "cow.obj", "spot.obj", "horse_quad.obj", "suzanne.obj", "decimated-knight.off"}) {
+  for (const char* name : kShippedModels) {
     INFO(name);
     const PolyMesh m = load_split(name);
     const SimplifyResult r = coarsest(m);
@@ -213,9 +219,7 @@ TEST_CASE("simplify: every keyframe of every shipped model keeps the guarantees"
           "[simplify][slow]") {
   // The intermediate domains (K^M .. K^0) as committed, split-phase merges
   // included (the Bunny and camelhead take it).
-  for (const char* name :
-       {"stanford-bunny.obj", "fertility.off", "3holes.off", "fandisk.obj", "camelhead.off",
-        "cow.obj", "spot.obj", "horse_quad.obj", "suzanne.obj", "decimated-knight.off"}) {
+  for (const char* name : kShippedModels) {
     INFO(name);
     const PolyMesh m = load_split(name);
     const SimplifyResult r = simplify_to_base_domain(m);
