@@ -209,10 +209,23 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   r.seconds.repair = seconds_since(t);
   check_cancel(cancel);
 
-  // Split.
+  // Inputs tessellated CAD-style (long, thin triangles over flat and ruled
+  // regions: a cylinder as one row of facets, a disc as a fan) get their long
+  // edges split first, so that no edge is longer than twice the remesh's
+  // cells (the surface stays the same; edge_refine.h). The quad split of a
+  // long, thin triangle is a sliver the simplifier can only keep, and a base
+  // domain of slivers carries no sound grid. Meshes with less than 10% of
+  // their area in such faces are left as they are.
   t = Clock::now();
   report("split", 0);
-  const PolyMesh quads = catmull_clark_split(original);
+  double area = 0;
+  for (std::size_t f = 0; f < original.num_faces(); ++f)
+    area += norm(face_vector_area(original, f));
+  EdgeRefineOptions eo;
+  eo.max_length = 2 * std::sqrt(area / double(std::max<std::size_t>(options.target_vertices, 8)));
+  eo.min_thin_fraction = 0.1;
+  const PolyMesh surface_mesh = refine_long_edges(original, eo, &r.refinement);
+  const PolyMesh quads = catmull_clark_split(surface_mesh);
   r.seconds.split = seconds_since(t);
   check_cancel(cancel);
 
@@ -398,7 +411,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
       const double tol = std::max(0.005 * diagonal,
                                   0.25 * edge_sum / double(std::max<std::size_t>(1, edge_count)));
       for (int round = 0; round < 6; ++round) {
-        const std::size_t moved = relaxer.cover(original.positions, tol, cancel);
+        const std::size_t moved = relaxer.cover(surface_mesh.positions, tol, cancel);
         if (moved == 0) break;
         ro.iterations = 8;
         relaxer.relax(ro, cancel);

@@ -246,6 +246,10 @@ json remesh_metrics_json(const RemeshResult& r, const RemeshOptions& options) {
              {"overlapping_faces", r.uv.overlapping_faces},
              {"texel_anisotropy",
               {{"median", r.uv.texel_anisotropy_median}, {"p95", r.uv.texel_anisotropy_p95}}}};
+  j["input_refinement"] = {{"thin_area_fraction", r.refinement.thin_fraction},
+                           {"split_edges", r.refinement.split_edges},
+                           {"flipped_edges", r.refinement.flipped_edges},
+                           {"triangulated_faces", r.refinement.triangulated_faces}};
   j["map"] = {{"folded_triangles_before_relaxation", r.map_flips_before},
               {"folded_triangles", r.map_flips_after}};
   j["options"] = remesh_options_json(options);

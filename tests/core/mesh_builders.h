@@ -57,6 +57,31 @@ inline PolyMesh uv_sphere(int segments, int rings) {
   return m;
 }
 
+// A closed cylinder (radius 1, height h) tessellated as CAD and STL exports
+// do: one row of `segments` long facets (two triangles each) around the
+// side and a fan of `segments` thin triangles on each cap, outward-facing.
+inline PolyMesh cad_cylinder(int segments, double h) {
+  PolyMesh m;
+  const double pi = 3.14159265358979323846;
+  for (int k = 0; k < 2; ++k)
+    for (int i = 0; i < segments; ++i) {
+      const double a = 2 * pi * i / segments;
+      m.positions.push_back({std::cos(a), std::sin(a), k * h});
+    }
+  const Index bottom = Index(m.positions.size()), top = bottom + 1;
+  m.positions.push_back({0, 0, 0});
+  m.positions.push_back({0, 0, h});
+  const Index n = Index(segments);
+  for (Index i = 0; i < n; ++i) {
+    const Index a = i, b = (i + 1) % n, c = n + (i + 1) % n, d = n + i;
+    m.add_face({a, b, c});
+    m.add_face({a, c, d});
+    m.add_face({bottom, b, a});
+    m.add_face({top, d, c});
+  }
+  return m;
+}
+
 // An n x n grid of unit quads in the plane z = 0 (a disk with one boundary).
 inline PolyMesh grid(int n) {
   PolyMesh m;

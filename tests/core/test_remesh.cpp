@@ -107,6 +107,27 @@ TEST_CASE("remesh: a UV sphere's 128-valent poles get a coarse base domain", "[r
   CHECK(r.metrics.hausdorff_over_diag < 0.01);
 }
 
+TEST_CASE("remesh: a CAD-style cylinder (long facets, fan caps) gets a sound grid", "[remesh]") {
+  // One row of 64 long facets and two 64-triangle fans: every face thin.
+  // Without the refinement of long edges the quad split's slivers stayed in
+  // the base domain (its median scaled Jacobian 0.07) and the remesh came
+  // out at median 0.11, Hausdorff/d_B 0.034 (default options, measured).
+  const PolyMesh cyl = test::cad_cylinder(64, 3.0);
+  RemeshOptions o;
+  o.target_vertices = 3000;
+  const RemeshResult r = remesh(cyl, o);
+  check_guarantees(cyl, r);
+  CHECK(r.refinement.thin_fraction == Approx(1.0));
+  CHECK(r.refinement.split_edges > 0);
+  CHECK(r.metrics.quality.inverted == 0);
+  CHECK(r.metrics.quality.scaled_jacobian.median > 0.9);
+  CHECK(r.metrics.hausdorff_over_diag < 0.02);
+  // A mesh without thin faces is left as it is.
+  const PolyMesh sphere = test::uv_sphere(24, 12);
+  const RemeshResult s = remesh(sphere, o);
+  CHECK(s.refinement.split_edges == 0);
+}
+
 TEST_CASE("remesh: every model at default options keeps its guarantees", "[remesh][slow]") {
   struct Floor {
     const char* file;

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "qmap/edge_refine.h"
 #include "qmap/mesh.h"
 #include "qmap/mesh_repair.h"
 #include "qmap/metrics.h"
@@ -73,6 +74,8 @@ struct RemeshResult {
   std::size_t base_extraordinary = 0;
   std::size_t keyframes = 0;
   RepairReport repairs;
+  // Long input edges split before the quad split (edge_refine.h).
+  EdgeRefineStats refinement;
   TopologyReport input_topology;
   RemeshMetrics metrics;
   UvReport uv;

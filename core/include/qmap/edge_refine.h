@@ -1,0 +1,46 @@
+#pragma once
+// Refinement of long edges before the quad split: every edge longer than a
+// bound is split at its midpoint, longest first (longest-edge bisection, so
+// the triangles it makes keep bounded angles), and the edges the splits made
+// are flipped to the Delaunay diagonal where both triangles lie in one plane.
+// The surface does not change: new vertices lie on the old edges and flips
+// happen only inside planes.
+//
+// Why: CAD and STL exports cover flat or ruled regions with long, thin
+// triangles (a cylinder as one row of facets, a disc as a fan). The quad
+// split turns each into thin quads, the simplifier's operations can only keep
+// or worsen such shapes, and the base domain came out of slivers (a
+// 64-segment cylinder: base domain median scaled Jacobian 0.07, remesh 0.11).
+// The remesh needs no input edge longer than about twice its own cells.
+
+#include <cstddef>
+
+#include "qmap/mesh.h"
+
+namespace qmap {
+
+struct EdgeRefineOptions {
+  double max_length = 0;  // edges longer than this are split (<= 0: none)
+  // Only when at least this fraction of the area lies in thin faces with a
+  // long edge (longest edge squared over area above 8: a triangle whose
+  // longest edge is more than 4 times its height on it); 0 = always.
+  double min_thin_fraction = 0;
+  double flat_deg = 1.0;                  // two triangles within this angle count as one plane
+  std::size_t max_vertices = 20'000'000;  // stop splitting beyond this many vertices
+};
+
+struct EdgeRefineStats {
+  double thin_fraction = 0;  // of the area, in thin faces with a long edge
+  std::size_t split_edges = 0;
+  std::size_t flipped_edges = 0;
+  std::size_t triangulated_faces = 0;  // polygons with a long edge, cut into triangles
+};
+
+// Faces with no long edge are kept as they are (polygons too); a polygon with
+// a long edge is cut into triangles around its vertex average first. Per-corner texture
+// coordinates are not kept when anything changes. Throws InvalidMeshError on
+// a face index out of range.
+PolyMesh refine_long_edges(const PolyMesh& mesh, const EdgeRefineOptions& options,
+                           EdgeRefineStats* stats = nullptr);
+
+}  // namespace qmap
