@@ -29,6 +29,26 @@ double seconds_since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
+// A base domain whose quads have a median scaled Jacobian under this is
+// made again at half the tolerance (at most kBaseRetries times). The test
+// models' domains score 0.71 to 0.82.
+constexpr double kMinBaseMedianQuality = 0.5;
+constexpr int kBaseRetries = 2;
+
+double base_median_scaled_jacobian(const PolyMesh& base) {
+  std::vector<double> q;
+  q.reserve(base.num_faces());
+  for (std::size_t f = 0; f < base.num_faces(); ++f) {
+    if (base.face_size(f) != 4) continue;
+    const Index* v = base.face_vertices(f);
+    q.push_back(quad_scaled_jacobian(base.positions[v[0]], base.positions[v[1]],
+                                     base.positions[v[2]], base.positions[v[3]]));
+  }
+  if (q.empty()) return 1.0;
+  std::nth_element(q.begin(), q.begin() + long(q.size() / 2), q.end());
+  return q[q.size() / 2];
+}
+
 // Most vertices a remesh may have: 2^level grids on a large base domain grow
 // fast, and the result must fit in memory and in a response.
 constexpr std::size_t kMaxOutputVertices = 20'000'000;
@@ -243,9 +263,30 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   so.track_points = true;
   so.corners_only_at_boundary_corners = true;
   so.fine_level_rotations = true;  // (see the option)
-  if (options.base_quads == 0 && options.max_extraordinary < 0)
-    so.max_distance = options.base_tolerance;
+  const bool by_tolerance = options.base_quads == 0 && options.max_extraordinary < 0;
+  if (by_tolerance) so.max_distance = options.base_tolerance;
   SimplifyResult s = simplify_to_base_domain(quads, so, progress, cancel);
+  r.base_tolerance = so.max_distance;
+  // A tolerance relative to d_B lets thin parts (a tube much thinner than
+  // the whole, a plate) be cut across; the base domain then comes out of
+  // slivers, and no grid on it is sound (a torus with tube radius 0.05 of
+  // its size: base median scaled Jacobian 0.33, remesh 0.56 with 29
+  // inverted quads; at a quarter of the tolerance 0.69 and 0.968). Such a
+  // domain is made again at half the tolerance, up to twice.
+  for (int retry = 0; by_tolerance && retry < kBaseRetries; ++retry) {
+    const double median = base_median_scaled_jacobian(s.base);
+    if (!(median < kMinBaseMedianQuality)) break;
+    char text[200];
+    std::snprintf(text, sizeof text,
+                  "the base domain at base_tolerance %.3g was made of thin quads (median scaled "
+                  "Jacobian %.2f, under %.2f): simplified again at %.3g",
+                  so.max_distance, median, kMinBaseMedianQuality, so.max_distance / 2);
+    r.warnings.push_back(text);
+    so.max_distance /= 2;
+    s = simplify_to_base_domain(quads, so, progress, cancel);
+    r.base_tolerance = so.max_distance;
+    ++r.base_retries;
+  }
   r.seconds.simplify = seconds_since(t);
   r.base = s.base;
   r.base_quads = s.base_quads;

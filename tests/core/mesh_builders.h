@@ -82,6 +82,24 @@ inline PolyMesh cad_cylinder(int segments, double h) {
   return m;
 }
 
+// A torus of quads around the z axis: radius R to the tube's centre, tube
+// radius r, nu quads around the axis and nv around the tube, outward-facing.
+inline PolyMesh quad_torus(double R, double r, int nu, int nv) {
+  PolyMesh m;
+  const double pi = 3.14159265358979323846;
+  for (int i = 0; i < nu; ++i)
+    for (int j = 0; j < nv; ++j) {
+      const double u = 2 * pi * i / nu, v = 2 * pi * j / nv;
+      m.positions.push_back({(R + r * std::cos(v)) * std::cos(u),
+                             (R + r * std::cos(v)) * std::sin(u), r * std::sin(v)});
+    }
+  auto id = [&](int i, int j) { return Index((i % nu) * nv + (j % nv)); };
+  for (int i = 0; i < nu; ++i)
+    for (int j = 0; j < nv; ++j)
+      m.add_face({id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)});
+  return m;
+}
+
 // An n x n grid of unit quads in the plane z = 0 (a disk with one boundary).
 inline PolyMesh grid(int n) {
   PolyMesh m;

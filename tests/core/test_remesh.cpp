@@ -128,6 +128,31 @@ TEST_CASE("remesh: a CAD-style cylinder (long facets, fan caps) gets a sound gri
   CHECK(s.refinement.split_edges == 0);
 }
 
+TEST_CASE("remesh: a thin torus is not cut across its hole", "[remesh]") {
+  // Tube radius 0.1 on a ring of radius 2: 10% of d_B is wider than the tube,
+  // so at the default tolerance the base domain's quads spanned the hole
+  // (base median scaled Jacobian 0.33; remesh 0.56 with 29 inverted quads,
+  // Hausdorff 0.033 d_B). The domain is made again at half the tolerance
+  // while its quads are that thin.
+  const PolyMesh torus = test::quad_torus(2.0, 0.1, 120, 12);
+  RemeshOptions o;
+  const RemeshResult r = remesh(torus, o);
+  check_guarantees(torus, r);
+  CHECK(r.base_retries >= 1);
+  CHECK(r.base_tolerance < o.base_tolerance);
+  CHECK(r.metrics.quality.scaled_jacobian.median > 0.9);
+  CHECK(r.metrics.quality.inverted <= 2);
+  CHECK(r.metrics.hausdorff_over_diag < 0.03);
+  bool said = false;
+  for (const std::string& w : r.warnings)
+    said = said || w.find("simplified again") != std::string::npos;
+  CHECK(said);
+  // A torus of ordinary proportions is made once, at the tolerance asked for.
+  const RemeshResult plain = remesh(test::quad_torus(2.0, 0.5, 48, 16), o);
+  CHECK(plain.base_retries == 0);
+  CHECK(plain.base_tolerance == o.base_tolerance);
+}
+
 TEST_CASE("remesh: every model at default options keeps its guarantees", "[remesh][slow]") {
   struct Floor {
     const char* file;

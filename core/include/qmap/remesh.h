@@ -81,6 +81,11 @@ struct RemeshResult {
   UvReport uv;
   StageTimes seconds;
   std::string simplify_stop_reason;
+  // The deviation tolerance the base domain was made with (0 with an
+  // explicit target): base_tolerance, or less after retries (a domain of
+  // thin quads is made again at half the tolerance, see remesh.cpp).
+  double base_tolerance = 0;
+  int base_retries = 0;
   // Sub-triangles of M whose image on the base domain is folded, before and
   // after the map's relaxation (map_untangle.h).
   std::size_t map_flips_before = 0, map_flips_after = 0;
