@@ -33,7 +33,7 @@ double seconds_since(Clock::time_point t) {
 // made again at half the tolerance (at most kBaseRetries times). The test
 // models' domains score 0.71 to 0.82.
 constexpr double kMinBaseMedianQuality = 0.5;
-constexpr int kBaseRetries = 2;
+constexpr int kBaseRetries = 4;
 
 double base_median_scaled_jacobian(const PolyMesh& base) {
   std::vector<double> q;
@@ -272,7 +272,9 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   // slivers, and no grid on it is sound (a torus with tube radius 0.05 of
   // its size: base median scaled Jacobian 0.33, remesh 0.56 with 29
   // inverted quads; at a quarter of the tolerance 0.69 and 0.968). Such a
-  // domain is made again at half the tolerance, up to twice.
+  // domain is made again at half the tolerance, up to four times (a 100:1
+  // tube needs all four: median 0.37 with 49 inverted quads before, 0.957
+  // and none after, its simplification then 26 s of the 29).
   for (int retry = 0; by_tolerance && retry < kBaseRetries; ++retry) {
     const double median = base_median_scaled_jacobian(s.base);
     if (!(median < kMinBaseMedianQuality)) break;
