@@ -231,7 +231,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
 
   // Inputs tessellated CAD-style (long, thin triangles over flat and ruled
   // regions: a cylinder as one row of facets, a disc as a fan) get their long
-  // edges split first, so that no edge is longer than twice the remesh's
+  // edges split first, so that no edge is longer than three times the remesh's
   // cells (the surface stays the same; edge_refine.h). The quad split of a
   // long, thin triangle is a sliver the simplifier can only keep, and a base
   // domain of slivers carries no sound grid. Meshes with less than 10% of
@@ -242,7 +242,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   for (std::size_t f = 0; f < original.num_faces(); ++f)
     area += norm(face_vector_area(original, f));
   EdgeRefineOptions eo;
-  eo.max_length = 2 * std::sqrt(area / double(std::max<std::size_t>(options.target_vertices, 8)));
+  eo.max_length = 3 * std::sqrt(area / double(std::max<std::size_t>(options.target_vertices, 8)));
   eo.min_thin_fraction = 0.1;
   const PolyMesh surface_mesh = refine_long_edges(original, eo, &r.refinement);
   const PolyMesh quads = catmull_clark_split(surface_mesh);

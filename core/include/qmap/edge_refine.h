@@ -11,7 +11,7 @@
 // split turns each into thin quads, the simplifier's operations can only keep
 // or worsen such shapes, and the base domain came out of slivers (a
 // 64-segment cylinder: base domain median scaled Jacobian 0.07, remesh 0.11).
-// The remesh needs no input edge longer than about twice its own cells.
+// The remesh needs no input edge longer than a few of its own cells (three).
 
 #include <cstddef>
 
