@@ -265,12 +265,23 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   so.fine_level_rotations = true;  // (see the option)
   const bool by_tolerance = options.base_quads == 0 && options.max_extraordinary < 0;
   if (by_tolerance) so.max_distance = options.base_tolerance;
-  SimplifyResult s = simplify_to_base_domain(quads, so, progress, cancel);
+  // (Progress never goes back: a retry's bar holds until it passes the
+  // fraction the attempt before reached.)
+  double reached = 0;
+  const ProgressFn held = [&](std::string_view stage, double f) {
+    if (!progress) return;
+    if (stage == "simplify") {
+      reached = std::max(reached, f);
+      f = reached;
+    }
+    progress(stage, f);
+  };
+  SimplifyResult s = simplify_to_base_domain(quads, so, held, cancel);
   r.base_tolerance = so.max_distance;
   // A tolerance relative to d_B lets thin parts (a tube much thinner than
   // the whole, a plate) be cut across; the base domain then comes out of
-  // slivers, and no grid on it is sound (a torus with tube radius 0.05 of
-  // its size: base median scaled Jacobian 0.33, remesh 0.56 with 29
+  // slivers, and no grid on it is sound (a torus of tube radius 0.1 on a
+  // ring of radius 2: base median scaled Jacobian 0.33, remesh 0.56 with 29
   // inverted quads; at a quarter of the tolerance 0.69 and 0.968). Such a
   // domain is made again at half the tolerance, up to four times (a 100:1
   // tube needs all four: median 0.37 with 49 inverted quads before, 0.957
@@ -285,7 +296,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
                   so.max_distance, median, kMinBaseMedianQuality, so.max_distance / 2);
     r.warnings.push_back(text);
     so.max_distance /= 2;
-    s = simplify_to_base_domain(quads, so, progress, cancel);
+    s = simplify_to_base_domain(quads, so, held, cancel);
     r.base_tolerance = so.max_distance;
     ++r.base_retries;
   }

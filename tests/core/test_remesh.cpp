@@ -136,7 +136,14 @@ TEST_CASE("remesh: a thin torus is not cut across its hole", "[remesh]") {
   // while its quads are that thin.
   const PolyMesh torus = test::quad_torus(2.0, 0.1, 120, 12);
   RemeshOptions o;
-  const RemeshResult r = remesh(torus, o);
+  double last = 0;
+  bool backwards = false;
+  const RemeshResult r = remesh(torus, o, [&](std::string_view stage, double f) {
+    if (stage != "simplify") return;
+    backwards = backwards || f < last;
+    last = f;
+  });
+  CHECK_FALSE(backwards);  // the retries' progress holds, never goes back
   check_guarantees(torus, r);
   CHECK(r.base_retries >= 1);
   CHECK(r.base_tolerance < o.base_tolerance);
