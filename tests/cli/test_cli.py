@@ -174,6 +174,37 @@ class CliTest(unittest.TestCase):
             self.assertEqual(r.returncode, 2, (args, r.stderr))
             self.assertIn(needle, r.stderr)
 
+    def test_remesh_cad_style_input(self):
+        # A 48-facet STL-style cylinder (one row of long facets, fan caps):
+        # its long edges are split before the quad split, and the metrics
+        # say so (input_refinement); the grid comes out sound.
+        import math
+        cyl = self.path("cyl.obj")
+        n, h = 48, 3.0
+        with open(cyl, "w") as f:
+            for z in (0.0, h):
+                for i in range(n):
+                    a = 2 * math.pi * i / n
+                    f.write("v %.9g %.9g %.9g\n" % (math.cos(a), math.sin(a), z))
+            f.write("v 0 0 0\nv 0 0 %g\n" % h)
+            for i in range(n):
+                a, b, c, d = i + 1, (i + 1) % n + 1, n + (i + 1) % n + 1, n + i + 1
+                f.write("f %d %d %d\nf %d %d %d\n" % (a, b, c, a, c, d))
+                f.write("f %d %d %d\nf %d %d %d\n" % (2 * n + 1, b, a, 2 * n + 2, d, c))
+        metrics = self.path("cyl.json")
+        r = run("remesh", cyl, "-o", self.path("cyl_r.obj"), "--metrics", metrics,
+                "--target-vertices", "2000")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        with open(metrics) as f:
+            m = json.load(f)
+        jsonschema.validate(m, schema("metrics.schema.json"))
+        self.assertGreater(m["input_refinement"]["thin_area_fraction"], 0.9)
+        self.assertGreater(m["input_refinement"]["split_edges"], 0)
+        self.assertEqual(m["base_domain"]["retries"], 0)
+        self.assertEqual(m["base_domain"]["tolerance"], 0.1)
+        self.assertEqual(m["scaled_jacobian"]["inverted"], 0)
+        self.assertGreater(m["scaled_jacobian"]["median"], 0.9)
+
     def test_remesh(self):
         model = os.path.join(DATA, "decimated-knight.off")
         out, base, metrics = self.path("r.obj"), self.path("b.obj"), self.path("m.json")
