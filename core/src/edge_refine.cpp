@@ -44,11 +44,10 @@ struct Triangles {
       if (list.empty()) on_edge.erase(it);
     }
   }
-  Index add(const std::array<Index, 3>& t) {
+  void add(const std::array<Index, 3>& t) {
     tri.push_back(t);
     alive.push_back(1);
     link(Index(tri.size() - 1));
-    return Index(tri.size() - 1);
   }
   void remove(Index t) {
     unlink(t);
@@ -170,9 +169,8 @@ PolyMesh refine_long_edges(const PolyMesh& mesh, const EdgeRefineOptions& option
       std::array<Index, 3> c = T.tri[t];
       while (edge_key(c[0], c[1]) != key) c = {c[1], c[2], c[0]};
       T.remove(t);
-      const Index t1 = T.add({c[0], m, c[2]}), t2 = T.add({m, c[1], c[2]});
-      (void)t1;
-      (void)t2;
+      T.add({c[0], m, c[2]});
+      T.add({m, c[1], c[2]});
       push(m, c[2]);
       push(c[0], m);
       push(m, c[1]);

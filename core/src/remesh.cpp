@@ -35,20 +35,6 @@ double seconds_since(Clock::time_point t) {
 constexpr double kMinBaseMedianQuality = 0.5;
 constexpr int kBaseRetries = 4;
 
-double base_median_scaled_jacobian(const PolyMesh& base) {
-  std::vector<double> q;
-  q.reserve(base.num_faces());
-  for (std::size_t f = 0; f < base.num_faces(); ++f) {
-    if (base.face_size(f) != 4) continue;
-    const Index* v = base.face_vertices(f);
-    q.push_back(quad_scaled_jacobian(base.positions[v[0]], base.positions[v[1]],
-                                     base.positions[v[2]], base.positions[v[3]]));
-  }
-  if (q.empty()) return 1.0;
-  std::nth_element(q.begin(), q.begin() + long(q.size() / 2), q.end());
-  return q[q.size() / 2];
-}
-
 // Most vertices a remesh may have: 2^level grids on a large base domain grow
 // fast, and the result must fit in memory and in a response.
 constexpr std::size_t kMaxOutputVertices = 20'000'000;
@@ -287,7 +273,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   // tube needs all four: median 0.37 with 49 inverted quads before, 0.957
   // and none after, its simplification then 26 s of the 29).
   for (int retry = 0; by_tolerance && retry < kBaseRetries; ++retry) {
-    const double median = base_median_scaled_jacobian(s.base);
+    const double median = mesh_quality(s.base).scaled_jacobian.median;
     if (!(median < kMinBaseMedianQuality)) break;
     char text[200];
     std::snprintf(text, sizeof text,
