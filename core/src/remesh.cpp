@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <string>
 
+#include "edge_index.h"
 #include "qmap/backproject.h"
 #include "qmap/base_charts.h"
 #include "qmap/base_grid.h"
@@ -34,6 +35,31 @@ double seconds_since(Clock::time_point t) {
 // models' domains score 0.71 to 0.82.
 constexpr double kMinBaseMedianQuality = 0.5;
 constexpr int kBaseRetries = 4;
+
+// The bounding box diagonal of the input's largest part (by area; parts are
+// sets of faces sharing vertices). The deviation tolerance is measured
+// against it, so that far-off debris (a scan's floating speck) does not
+// loosen it for the rest: with d_B itself, the Bunny with a speck far away
+// went to 30 base quads and kept 38 inverted quads.
+double largest_part_diagonal(const PolyMesh& m) {
+  detail::DisjointSets sets(m.num_vertices());
+  for (std::size_t f = 0; f < m.num_faces(); ++f) {
+    const Index* v = m.face_vertices(f);
+    for (Index k = 1; k < m.face_size(f); ++k) sets.unite(v[0], v[k]);
+  }
+  std::vector<double> area(m.num_vertices(), 0.0);
+  std::vector<BoundingBox> box(m.num_vertices());
+  for (std::size_t f = 0; f < m.num_faces(); ++f) {
+    if (m.face_size(f) == 0) continue;
+    const Index root = sets.find(m.face_vertices(f)[0]);
+    area[root] += norm(face_vector_area(m, f));
+    for (Index k = 0; k < m.face_size(f); ++k) box[root].extend(m.positions[m.face_vertices(f)[k]]);
+  }
+  std::size_t best = 0;
+  for (std::size_t v = 0; v < area.size(); ++v)
+    if (area[v] > area[best]) best = v;
+  return area.empty() ? 0.0 : box[best].diagonal();
+}
 
 // Most vertices a remesh may have: 2^level grids on a large base domain grow
 // fast, and the result must fit in memory and in a response.
@@ -250,7 +276,13 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   so.corners_only_at_boundary_corners = true;
   so.fine_level_rotations = true;  // (see the option)
   const bool by_tolerance = options.base_quads == 0 && options.max_extraordinary < 0;
-  if (by_tolerance) so.max_distance = options.base_tolerance;
+  if (by_tolerance) {
+    // (max_distance is relative to d_B: the tolerance, scaled to the
+    // largest part's diagonal.)
+    const double whole = bounding_box(quads).diagonal();
+    const double part = largest_part_diagonal(quads);
+    so.max_distance = options.base_tolerance * (whole > 0 && part > 0 ? part / whole : 1.0);
+  }
   // (Progress never goes back: a retry's bar holds until it passes the
   // fraction the attempt before reached.)
   double reached = 0;

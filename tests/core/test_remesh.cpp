@@ -160,6 +160,33 @@ TEST_CASE("remesh: a thin torus is not cut across its hole", "[remesh]") {
   CHECK(plain.base_tolerance == o.base_tolerance);
 }
 
+TEST_CASE("remesh: far-off debris does not loosen the tolerance for the main part", "[remesh]") {
+  // The Bunny and a speck (a sphere of radius 0.005) one unit away: d_B is
+  // 4.5 times the Bunny's diagonal, and at 10% of d_B the Bunny went to 30
+  // base quads and kept 38 inverted quads (median scaled Jacobian 0.90).
+  // The tolerance is measured against the largest part's diagonal instead.
+  PolyMesh m = read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/stanford-bunny.obj").mesh;
+  const double bunny = bounding_box(m).diagonal();
+  const PolyMesh speck = test::uv_sphere(8, 4);
+  const Index offset = Index(m.num_vertices());
+  for (const Vec3& p : speck.positions) m.positions.push_back(p * 0.005 + Vec3{1, 0, 0});
+  for (std::size_t f = 0; f < speck.num_faces(); ++f) {
+    std::vector<Index> face;
+    for (Index k = 0; k < speck.face_size(f); ++k)
+      face.push_back(speck.face_vertices(f)[k] + offset);
+    m.add_face(face);
+  }
+  const double whole = bounding_box(m).diagonal();
+  REQUIRE(whole > 4 * bunny);
+  const RemeshResult r = remesh(m);
+  check_guarantees(m, r);
+  CHECK(r.base_tolerance == Approx(0.1 * bunny / whole).epsilon(1e-6));
+  CHECK(r.metrics.quality.inverted <= 3);
+  CHECK(r.metrics.quality.scaled_jacobian.median > 0.95);
+  // On the Bunny's scale, as close as the Bunny's own remesh.
+  CHECK(r.metrics.hausdorff_over_diag * whole / bunny < 0.1);
+}
+
 TEST_CASE("remesh: every model at default options keeps its guarantees", "[remesh][slow]") {
   struct Floor {
     const char* file;
