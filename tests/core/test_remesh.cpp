@@ -162,9 +162,10 @@ TEST_CASE("remesh: a thin torus is not cut across its hole", "[remesh]") {
 
 TEST_CASE("remesh: far-off debris does not loosen the tolerance for the main part", "[remesh]") {
   // The Bunny and a speck (a sphere of radius 0.005) one unit away: d_B is
-  // 4.5 times the Bunny's diagonal, and at 10% of d_B the Bunny went to 30
-  // base quads and kept 38 inverted quads (median scaled Jacobian 0.90).
-  // The tolerance is measured against the largest part's diagonal instead.
+  // 4.5 times the Bunny's diagonal, and at 10% of d_B this remesh kept 12
+  // inverted quads, median scaled Jacobian 0.84, Hausdorff 13% of the
+  // Bunny's diagonal (checked with the old tolerance). The tolerance is
+  // measured against the largest part's diagonal instead.
   PolyMesh m = read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/stanford-bunny.obj").mesh;
   const double bunny = bounding_box(m).diagonal();
   const PolyMesh speck = test::uv_sphere(8, 4);
