@@ -3,8 +3,10 @@
 // bound is split at its midpoint, longest first (longest-edge bisection, so
 // the triangles it makes keep bounded angles), and the edges the splits made
 // are flipped to the Delaunay diagonal where both triangles lie in one plane.
-// The surface does not change: new vertices lie on the old edges and flips
-// happen only inside planes.
+// The surface does not change: new vertices lie on the old edges, flips
+// happen only inside planes, and a polygon with a long edge is cut around
+// its vertex average, as the quad split would cut it (exact for a planar
+// polygon).
 //
 // Why: CAD and STL exports cover flat or ruled regions with long, thin
 // triangles (a cylinder as one row of facets, a disc as a fan). The quad
