@@ -40,6 +40,22 @@ void check_guarantees(const PolyMesh& input, const RemeshResult& r) {
   for (const Vec3& p : r.remesh.positions)
     worst = std::max(worst, surface.closest_point(p).distance());
   CHECK(worst <= 1e-9 * r.metrics.diagonal);
+  // No quad with two corners all but merged: its shortest edge is not under
+  // 1/2000 of its longest (camelhead's remesh had edges of 1e-9 of the
+  // mean, between grid vertices the relaxation had moved together, before
+  // the relaxation counted such quads as degenerate).
+  double thinnest = 1;
+  for (std::size_t f = 0; f < r.remesh.num_faces(); ++f) {
+    const Index* q = r.remesh.face_vertices(f);
+    double lo = HUGE_VAL, hi = 0;
+    for (int k = 0; k < 4; ++k) {
+      const double l = norm(r.remesh.positions[q[(k + 1) % 4]] - r.remesh.positions[q[k]]);
+      lo = std::min(lo, l);
+      hi = std::max(hi, l);
+    }
+    thinnest = std::min(thinnest, hi > 0 ? lo / hi : 0.0);
+  }
+  CHECK(thinnest >= 5e-4);
   // approximate means inverted quads are left, and a warning says so.
   CHECK(r.approximate == (r.metrics.quality.inverted > 0));
 }

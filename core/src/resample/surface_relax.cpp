@@ -16,6 +16,10 @@ namespace qmap {
 
 namespace {
 
+// The shortest edge of a quad over its longest, squared, below which the
+// quad counts as degenerate (see SurfaceRelaxer::quality).
+constexpr double kMinEdgeRatio2 = 1e-6;
+
 double sq_distance_to_segment(const Vec3& p, const Vec3& a, const Vec3& b, Vec3* closest) {
   const Vec3 ab = b - a;
   const double l = sqr_norm(ab);
@@ -499,6 +503,16 @@ double SurfaceRelaxer::quality(Index f, Index v, const Vec3& p, const Vec3& n) c
   }
   const Vec3 a = cross((P[1] - P[0]) + (P[2] - P[3]), (P[2] - P[1]) + (P[3] - P[0]));
   if (dot(a, N) <= 0) return -1.0;
+  // An edge a thousand times shorter than the longest: two corners all but
+  // merged, a triangle in disguise whose corners can still score well (the
+  // scaled Jacobian sees directions only). It counts as degenerate.
+  double shortest = HUGE_VAL, longest = 0;
+  for (int k = 0; k < 4; ++k) {
+    const double l = sqr_norm(P[(k + 1) % 4] - P[k]);
+    shortest = std::min(shortest, l);
+    longest = std::max(longest, l);
+  }
+  if (shortest < kMinEdgeRatio2 * longest) return 0.0;
   return quad_scaled_jacobian(P[0], P[1], P[2], P[3]);
 }
 
