@@ -223,24 +223,22 @@ void validate(const RemeshOptions& o) {
     throw OptionError("bad_option", "option 'keyframe_distance' must be in (0, 1]");
 }
 
-RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const ProgressFn& progress,
-                    const std::atomic<bool>* cancel) {
+BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
+                           const ProgressFn& progress, const std::atomic<bool>* cancel) {
   validate(options);
-  const auto t_start = Clock::now();
   auto report = [&](std::string_view stage, double f) {
     if (progress) progress(stage, f);
   };
-  RemeshResult r;
+  BaseMap b;
 
   // Repair.
   auto t = Clock::now();
   report("repair", 0);
-  PolyMesh original = input;
-  r.repairs = repair_mesh(original);
-  r.input_topology = analyze_topology(original);
-  r.seconds.repair = seconds_since(t);
+  b.original = input;
+  b.repairs = repair_mesh(b.original);
+  b.input_topology = analyze_topology(b.original);
+  b.seconds.repair = seconds_since(t);
   check_cancel(cancel);
-
   // Inputs tessellated CAD-style (long, thin triangles over flat and ruled
   // regions: a cylinder as one row of facets, a disc as a fan) get their long
   // edges split first, so that no edge is longer than three times the remesh's
@@ -251,14 +249,15 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   t = Clock::now();
   report("split", 0);
   double area = 0;
-  for (std::size_t f = 0; f < original.num_faces(); ++f)
-    area += norm(face_vector_area(original, f));
+  for (std::size_t f = 0; f < b.original.num_faces(); ++f)
+    area += norm(face_vector_area(b.original, f));
   EdgeRefineOptions eo;
   eo.max_length = 3 * std::sqrt(area / double(std::max<std::size_t>(options.target_vertices, 8)));
   eo.min_thin_fraction = 0.1;
-  const PolyMesh surface_mesh = refine_long_edges(original, eo, &r.refinement);
-  const PolyMesh quads = catmull_clark_split(surface_mesh);
-  r.seconds.split = seconds_since(t);
+  b.surface = refine_long_edges(b.original, eo, &b.refinement);
+  b.quads = catmull_clark_split(b.surface);
+  const PolyMesh& quads = b.quads;
+  b.seconds.split = seconds_since(t);
   check_cancel(cancel);
 
   // Simplify.
@@ -294,8 +293,9 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     }
     progress(stage, f);
   };
-  SimplifyResult s = simplify_to_base_domain(quads, so, held, cancel);
-  r.base_tolerance = so.max_distance;
+  SimplifyResult& s = b.simplified;
+  s = simplify_to_base_domain(quads, so, held, cancel);
+  b.base_tolerance = so.max_distance;
   // A tolerance relative to d_B lets thin parts (a tube much thinner than
   // the whole, a plate) be cut across; the base domain then comes out of
   // slivers, and no grid on it is sound (a torus of tube radius 0.1 on a
@@ -312,24 +312,82 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
                   "the base domain at base_tolerance %.3g was made of thin quads (median scaled "
                   "Jacobian %.2f, under %.2f): simplified again at %.3g",
                   so.max_distance, median, kMinBaseMedianQuality, so.max_distance / 2);
-    r.warnings.push_back(text);
+    b.warnings.push_back(text);
     so.max_distance /= 2;
     s = simplify_to_base_domain(quads, so, held, cancel);
-    r.base_tolerance = so.max_distance;
-    ++r.base_retries;
+    b.base_tolerance = so.max_distance;
+    ++b.base_retries;
   }
-  r.seconds.simplify = seconds_since(t);
+  b.seconds.simplify = seconds_since(t);
+  if (!s.target_reached)
+    b.warnings.push_back("the base domain target was not reached: " + s.stop_reason);
+
+  // The map: every node of M (its vertices, then its quad centroids) at the
+  // base point the tracking left it, and M's sub-triangles between them.
+  t = Clock::now();
+  report("map", 0);
+  const std::size_t nv = quads.num_vertices(), nf = quads.num_faces();
+  b.node_position = quads.positions;
+  b.node_base.assign(nv + nf, BasePoint{});
+  b.triangles.reserve(4 * nf);
+  for (std::size_t f = 0; f < nf; ++f) {
+    const Index* q = quads.face_vertices(f);
+    b.node_position.push_back((quads.positions[q[0]] + quads.positions[q[1]] +
+                               quads.positions[q[2]] + quads.positions[q[3]]) *
+                              0.25);
+    for (int k = 0; k < 4; ++k) b.triangles.push_back({q[k], q[(k + 1) % 4], Index(nv + f)});
+  }
+  for (std::size_t i = 0; i < s.point_map.size(); ++i) {
+    const SimplifyResult::BaseLocation& l = s.point_map[i];
+    if (l.face == kInvalidIndex) continue;
+    const Vec2 uv = subtriangle_uv(l.k, l.w0, l.w1, 1 - l.w0 - l.w1);
+    b.node_base[i] = {l.face, std::clamp(uv.u, 0.0, 1.0), std::clamp(uv.v, 0.0, 1.0)};
+  }
+  // Straight triangles between tracked images fold where the map squeezes
+  // M hard; relax those nodes in the base charts (M's boundary stays).
+  // (The map itself is built inside the simplification, stage I; this
+  // relaxation is reported as the map stage, II.)
+  {
+    const BaseCharts charts(s.base);
+    std::vector<char> fixed(b.node_base.size(), 0);
+    const VertexValences val = vertex_valences(quads);
+    for (std::size_t v = 0; v < nv; ++v) fixed[v] = val.on_boundary[v];
+    b.relaxation = untangle_map(charts, b.triangles, b.node_base, fixed, 300, cancel);
+  }
+  b.seconds.map = seconds_since(t);
+  return b;
+}
+
+RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const ProgressFn& progress,
+                    const std::atomic<bool>* cancel) {
+  const auto t_start = Clock::now();
+  auto report = [&](std::string_view stage, double f) {
+    if (progress) progress(stage, f);
+  };
+  BaseMap bm = map_to_base_domain(input, options, progress, cancel);
+  const PolyMesh& original = bm.original;
+  const PolyMesh& surface_mesh = bm.surface;
+  const PolyMesh& quads = bm.quads;
+  const SimplifyResult& s = bm.simplified;
+  RemeshResult r;
+  r.repairs = bm.repairs;
+  r.input_topology = bm.input_topology;
+  r.refinement = bm.refinement;
+  r.base_tolerance = bm.base_tolerance;
+  r.base_retries = bm.base_retries;
+  r.warnings = bm.warnings;
+  r.seconds = bm.seconds;
   r.base = s.base;
   r.base_quads = s.base_quads;
   r.base_extraordinary = s.extraordinary;
   r.keyframes = s.keyframes.size();
   r.simplify_stop_reason = s.stop_reason;
-  if (!s.target_reached)
-    r.warnings.push_back("the base domain target was not reached: " + s.stop_reason);
+  r.map_flips_before = bm.relaxation.before.flipped;
+  r.map_flips_after = bm.relaxation.after.flipped;
 
   // Resample: R^0 located in the image of M on the base domain (exact
   // backward projection: every vertex lies on M).
-  t = Clock::now();
+  auto t = Clock::now();
   report("resample", 0);
   const BaseChords chords = base_chords(r.base);
   if (options.level > 0) {
@@ -340,41 +398,10 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
                                           " vertices on this base domain; choose a lower level");
   }
   std::size_t outside = 0, reprojection_fallbacks = 0;
-  const std::size_t nv = quads.num_vertices(), nf = quads.num_faces();
-  std::vector<Vec3> node_pos(quads.positions);
-  std::vector<BasePoint> node_base(nv + nf);
-  std::vector<std::array<Index, 3>> tris;
-  tris.reserve(4 * nf);
-  for (std::size_t f = 0; f < nf; ++f) {
-    const Index* q = quads.face_vertices(f);
-    node_pos.push_back((quads.positions[q[0]] + quads.positions[q[1]] + quads.positions[q[2]] +
-                        quads.positions[q[3]]) *
-                       0.25);
-    for (int k = 0; k < 4; ++k) tris.push_back({q[k], q[(k + 1) % 4], Index(nv + f)});
-  }
-  for (std::size_t i = 0; i < s.point_map.size(); ++i) {
-    const SimplifyResult::BaseLocation& l = s.point_map[i];
-    if (l.face == kInvalidIndex) continue;
-    const Vec2 uv = subtriangle_uv(l.k, l.w0, l.w1, 1 - l.w0 - l.w1);
-    node_base[i] = {l.face, std::clamp(uv.u, 0.0, 1.0), std::clamp(uv.v, 0.0, 1.0)};
-  }
   const BaseCharts base_charts(r.base);
-  // Straight triangles between tracked images fold where the map squeezes
-  // M hard; relax those nodes in the base charts (M's boundary stays).
-  // (The map itself is built inside the simplification, stage I; this
-  // relaxation is reported as the map stage, II.)
-  {
-    const auto t_map = Clock::now();
-    report("map", 0);
-    std::vector<char> fixed(node_base.size(), 0);
-    const VertexValences val = vertex_valences(quads);
-    for (std::size_t v = 0; v < nv; ++v) fixed[v] = val.on_boundary[v];
-    const MapUntangleStats ms = untangle_map(base_charts, tris, node_base, fixed, 300, cancel);
-    r.map_flips_before = ms.before.flipped;
-    r.map_flips_after = ms.after.flipped;
-    r.seconds.map = seconds_since(t_map);
-    report("resample", 0);
-  }
+  std::vector<Vec3>& node_pos = bm.node_position;
+  const std::vector<BasePoint>& node_base = bm.node_base;
+  const std::vector<std::array<Index, 3>>& tris = bm.triangles;
   // Cells per chord of the base domain: 2^level on every chord when a level
   // is asked for (the paper's semi-regular R^0), else sized for the target.
   const std::vector<std::size_t> finest =
@@ -519,7 +546,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     r.warnings.push_back(std::to_string(reprojection_fallbacks) +
                          " refined grid vertices could not be projected from the coarser grid "
                          "and were placed through the map instead");
-  r.seconds.resample = seconds_since(t) - r.seconds.map;
+  r.seconds.resample = seconds_since(t);
 
   // UV atlas: one chart per base quad, a rectangle as long and as wide as
   // the quad's grid is on the surface (the mean length of its rows of cells

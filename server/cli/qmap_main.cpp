@@ -21,10 +21,10 @@
 #include <string>
 #include <vector>
 
+#include "qmap/base_grid.h"
 #include "qmap/errors.h"
 #include "qmap/io/read_mesh.h"
 #include "qmap/io/write_mesh.h"
-#include "qmap/keyframe_map.h"
 #include "qmap/mesh_repair.h"
 #include "qmap/metrics.h"
 #include "qmap/quad_split.h"
@@ -35,7 +35,7 @@
 
 namespace {
 
-constexpr int kExitOk = 0, kExitInternal = 1, kExitUsage = 2, kExitInput = 3;
+constexpr int kExitOk = 0, kExitInternal = 1, kExitUsage = 2, kExitInput = 3, kExitFolded = 4;
 
 const char* kUsage =
     "usage: qmap <command> [options]\n"
@@ -50,9 +50,10 @@ const char* kUsage =
     "          [--base-quads N | --max-extraordinary N]   domain (paper 3.1, 3.2); JSON summary\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--keyframes-dir DIR]\n"
     "          [--progress | --no-progress]   (a bar on stderr; default: when a terminal)\n"
-    "  map IN -o MAPPED [--base BASE]     debugging view of the keyframe map (work in progress):\n"
-    "          [--base-quads N | --max-extraordinary N]   M with every vertex at its image on\n"
-    "          [--feature-angle DEG] [--keyframe-distance D]   the base domain; JSON summary\n"
+    "  map IN -o MAPPED [--base BASE]     the map remesh uses, as a debugging view: M with every\n"
+    "          [--base-quads N | --max-extraordinary N]   vertex at its image on the base\n"
+    "          [--feature-angle DEG] [--keyframe-distance D] [--base-tolerance T]   domain;\n"
+    "          [--allow-folds] [--progress | --no-progress]   JSON summary\n"
     "  remesh IN -o OUT                   the whole pipeline: quad remesh with UVs + metrics\n"
     "          [--base-quads N | --max-extraordinary N] [--target-vertices N | --level L]\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--metrics FILE] [--base FILE]\n"
@@ -60,7 +61,8 @@ const char* kUsage =
     "\n"
     "formats read: OBJ, OFF, PLY (ascii/binary), STL (ascii/binary), Draco (.drc);\n"
     "detected from the content. Written: by the extension of OUT (.obj .off .ply .stl .drc).\n"
-    "exit codes: 0 ok, 1 internal error or output not writable, 2 bad usage, 3 invalid input.\n";
+    "exit codes: 0 ok, 1 internal error or output not writable, 2 bad usage, 3 invalid input,\n"
+    "4 the map is folded (map without --allow-folds; its outputs are written).\n";
 
 struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
@@ -320,58 +322,80 @@ int cmd_simplify(const Args& a) {
   return kExitOk;
 }
 
-// The keyframe map's debugging view (issue 4; the map is work in progress and
-// remesh does not use it yet): M with every vertex moved to its image on the
-// base domain, and a JSON summary of the levels.
+// The map of the input onto its base domain, exactly as `qmap remesh` makes
+// it (qmap::map_to_base_domain): M with every vertex moved to its image on
+// the base domain, a debugging view for MeshLab or Blender next to --base,
+// and a JSON summary. A map with folded sub-triangles left after the
+// relaxation is not bijective: the outputs are written for inspection and
+// the exit code says so (kExitFolded), unless --allow-folds.
 int cmd_map(const Args& a) {
   if (a.positional.size() != 1) throw UsageError("map needs exactly one input file");
   const std::string out = need_output(a, "map");
-  const qmap::SimplifyOptions opt = simplify_options(a);
-  const Loaded l = load(a.positional[0]);
-  print_repairs(l.repairs);
-  const auto t0 = std::chrono::steady_clock::now();
-  const qmap::PolyMesh m = qmap::catmull_clark_split(l.read.mesh);
-  const qmap::SimplifyResult r = qmap::simplify_to_base_domain(m, opt);
-  const auto t1 = std::chrono::steady_clock::now();
-  const qmap::BaseCharts charts(r.base);
-  const qmap::KeyframeMap map = qmap::map_keyframes(r.keyframes, r.keyframe_ids, charts);
-  const auto t2 = std::chrono::steady_clock::now();
-  qmap::PolyMesh image = m;
-  for (std::size_t v = 0; v < image.num_vertices(); ++v)
-    if (map.vertex[v].quad != qmap::kInvalidIndex)
-      image.positions[v] = qmap::base_position(r.base, map.vertex[v]);
-  qmap::write_mesh_file(image, out);
-  if (auto base = a.get("--base")) qmap::write_mesh_file(r.base, *base);
-  std::size_t changed = 0, regions = 0, planar = 0, fallback = 0, largest = 0, iterations = 0;
-  for (const qmap::MapLevelStats& s : map.levels) {
-    changed += s.changed_quads;
-    regions += s.regions;
-    planar += s.planar_regions;
-    fallback += s.fallback_regions;
-    largest = std::max(largest, s.largest_region);
-    iterations += s.solver_iterations;
+  qmap::RemeshOptions opt;
+  for (const char* name : {"base-quads", "max-extraordinary", "feature-angle", "keyframe-distance",
+                           "base-tolerance"}) {
+    if (auto v = a.get(std::string("--") + name)) {
+      std::string key = name;
+      std::replace(key.begin(), key.end(), '-', '_');
+      qmap::app::set_remesh_option(opt, key, *v);
+    }
   }
-  const nlohmann::json j = {{"input_quads", m.num_faces()},
-                            {"base_quads", r.base_quads},
-                            {"keyframes", r.keyframes.size()},
-                            {"levels",
-                             {{"changed_quads", changed},
-                              {"regions", regions},
-                              {"planar_regions", planar},
-                              {"fallback_regions", fallback},
-                              {"largest_region_quads", largest},
-                              {"solver_iterations", iterations}}},
-                            {"image",
-                             {{"folded_triangles", map.folded_triangles},
-                              {"triangles", 4 * m.num_faces()},
-                              {"unfolded_triangles", map.unfolded_triangles},
-                              {"area", map.image_area}}},
-                            {"work_in_progress", true},
-                            {"seconds",
-                             {{"simplify", std::chrono::duration<double>(t1 - t0).count()},
-                              {"map", std::chrono::duration<double>(t2 - t1).count()}}},
-                            {"output", out}};
+  qmap::validate(opt);
+  const qmap::ReadResult in = qmap::read_mesh_file(a.positional[0]);
+  for (const std::string& w : in.warnings) std::cerr << "qmap: warning: " << w << "\n";
+  std::optional<ProgressBar> bar(a);
+  const qmap::BaseMap m = qmap::map_to_base_domain(in.mesh, opt, bar->fn());
+  bar.reset();
+  for (const std::string& w : m.warnings) std::cerr << "qmap: warning: " << w << "\n";
+  const qmap::PolyMesh& base = m.simplified.base;
+  qmap::PolyMesh image = m.quads;
+  std::size_t unmapped = 0;
+  for (std::size_t v = 0; v < image.num_vertices(); ++v) {
+    if (m.node_base[v].quad == qmap::kInvalidIndex)
+      ++unmapped;
+    else
+      image.positions[v] = qmap::base_position(base, m.node_base[v]);
+  }
+  qmap::write_mesh_file(image, out);
+  if (auto b = a.get("--base")) qmap::write_mesh_file(base, *b);
+  const qmap::MapUntangleStats& rel = m.relaxation;
+  const bool folded = rel.after.flipped > 0;
+  nlohmann::json j = {{"input_quads", m.quads.num_faces()},
+                      {"base_quads", m.simplified.base_quads},
+                      {"base_extraordinary", m.simplified.extraordinary},
+                      {"base_tolerance", m.base_tolerance},
+                      {"base_retries", m.base_retries},
+                      {"nodes", m.node_base.size()},
+                      {"unmapped_vertices", unmapped},
+                      {"triangles", m.triangles.size()},
+                      {"map",
+                       {{"folded_triangles_before_relaxation", rel.before.flipped},
+                        {"folded_triangles", rel.after.flipped},
+                        // Sub-triangles whose corners lie in base quads too far apart to
+                        // unfold into one chart (around a base vertex): not checked.
+                        {"unchecked_triangles", rel.after.unchecked},
+                        {"relaxation_sweeps", rel.sweeps},
+                        {"relaxation_moves", rel.moves},
+                        // Only when every sub-triangle was checked and none is folded.
+                        {"bijective", !folded && rel.after.unchecked == 0 && unmapped == 0}}},
+                      {"seconds",
+                       {{"repair", m.seconds.repair},
+                        {"split", m.seconds.split},
+                        {"simplify", m.seconds.simplify},
+                        {"map", m.seconds.map}}},
+                      {"warnings", m.warnings},
+                      {"output", out}};
   std::cout << j.dump(2) << "\n";
+  if (folded && !a.has("--allow-folds")) {
+    std::cerr << "qmap: error: mapping_failed: " << rel.after.flipped << " of "
+              << m.triangles.size()
+              << " sub-triangles of M are still folded on the base domain after the map's "
+                 "relaxation ("
+              << rel.before.flipped
+              << " before it), so this map is not bijective there; the outputs were written "
+                 "for inspection (--allow-folds exits 0)\n";
+    return kExitFolded;
+  }
   return kExitOk;
 }
 
@@ -439,8 +463,8 @@ int main(int argc, char** argv) {
     if (cmd == "map")
       return cmd_map(parse_args(argc, argv,
                                 {"-o", "--base", "--base-quads", "--max-extraordinary",
-                                 "--keyframe-distance", "--feature-angle"},
-                                {}));
+                                 "--keyframe-distance", "--feature-angle", "--base-tolerance"},
+                                {"--allow-folds", "--progress", "--no-progress"}));
     if (cmd == "remesh")
       return cmd_remesh(parse_args(
           argc, argv,

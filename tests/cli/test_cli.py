@@ -21,6 +21,21 @@ def run(*args):
     return subprocess.run([QMAP, *args], capture_output=True, text=True, timeout=120)
 
 
+def read_obj(path):
+    """Vertices and faces (vertex indices, 0-based) of an OBJ file."""
+    verts, faces = [], []
+    with open(path) as f:
+        for line in f:
+            t = line.split()
+            if not t:
+                continue
+            if t[0] == "v":
+                verts.append(tuple(float(x) for x in t[1:4]))
+            elif t[0] == "f":
+                faces.append([int(x.split("/")[0]) - 1 for x in t[1:]])
+    return verts, faces
+
+
 def schema(name):
     with open(os.path.join(PROTO, name)) as f:
         return json.load(f)
@@ -272,23 +287,52 @@ class CliTest(unittest.TestCase):
     def test_map_debug_view(self):
         model = os.path.join(DATA, "decimated-knight.off")
         out, base = self.path("mapped.obj"), self.path("base.obj")
-        # About 100 base quads, one of issue 4's sizes (at the coarsest, 6
-        # quads, the keyframe map still falls back on a region).
+        # About 100 base quads, one of issue 4's sizes. The map still has
+        # folded sub-triangles there: exit code 4 with the outputs written,
+        # 0 with --allow-folds.
         r = run("map", model, "-o", out, "--base", base, "--base-quads", "100")
-        self.assertEqual(r.returncode, 0, r.stderr)
+        self.assertEqual(r.returncode, 4, r.stderr)
+        self.assertIn("mapping_failed", r.stderr)
         j = json.loads(r.stdout)
-        self.assertTrue(j["work_in_progress"])
+        self.assertGreater(j["map"]["folded_triangles"], 0)
+        self.assertIn(str(j["map"]["folded_triangles"]) + " of 12000 sub-triangles", r.stderr)
+        self.assertFalse(j["map"]["bijective"])
         self.assertLessEqual(j["base_quads"], 100)
         self.assertEqual(j["input_quads"], 3000)
-        self.assertGreater(j["keyframes"], 1)
-        self.assertEqual(j["image"]["triangles"], 4 * 3000)
-        self.assertEqual(j["levels"]["fallback_regions"], 0)
-        with open(out) as f:
-            self.assertEqual(sum(1 for l in f if l.startswith("f ")), 3000)
+        self.assertEqual(j["nodes"], 3002 + 3000)
+        self.assertEqual(j["unmapped_vertices"], 0)
+        self.assertEqual(j["triangles"], 4 * 3000)
+        self.assertLess(j["map"]["folded_triangles"],
+                        j["map"]["folded_triangles_before_relaxation"])
+        # M itself, every vertex on the base domain: as many vertices and
+        # faces as the quad split, each vertex within the base's box.
+        mapped = read_obj(out)
+        self.assertEqual(len(mapped[0]), 3002)
+        self.assertEqual(len(mapped[1]), 3000)
+        bv, _ = read_obj(base)
+        for axis in range(3):
+            lo, hi = min(p[axis] for p in bv), max(p[axis] for p in bv)
+            pad = 1e-9 * (hi - lo + 1)
+            self.assertTrue(all(lo - pad <= p[axis] <= hi + pad for p in mapped[0]))
         r = run("info", base, "--json")
         self.assertEqual(json.loads(r.stdout)["faces_by_size"], {"4": j["base_quads"]})
+        # The same map as the remesh's: the remesh's base domain at the
+        # same options is this one.
+        rb = self.path("rbase.obj")
+        r = run("remesh", model, "-o", self.path("r.obj"), "--base", rb, "--base-quads", "100",
+                "--target-vertices", "500", "--metrics", self.path("m.json"))
+        self.assertEqual(r.returncode, 0, r.stderr)
+        with open(rb) as f1, open(base) as f2:
+            self.assertEqual(f1.read(), f2.read())
+        with open(self.path("m.json")) as f:
+            m = json.load(f)
+        self.assertEqual(m["map"]["folded_triangles"], j["map"]["folded_triangles"])
+        r = run("map", model, "-o", out, "--base-quads", "100", "--allow-folds")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        self.assertEqual(json.loads(r.stdout)["map"], j["map"])  # deterministic
         r = run("map", model, "-o", out, "--base-quads", "5", "--max-extraordinary", "5")
         self.assertEqual(r.returncode, 2)
+        self.assertIn("exclude", r.stderr)
 
     def test_remesh_bad_options(self):
         model = os.path.join(DATA, "decimated-knight.off")

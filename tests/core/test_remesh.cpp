@@ -8,7 +8,9 @@
 #include <string>
 
 #include "mesh_builders.h"
+#include "qmap/base_charts.h"
 #include "qmap/io/read_mesh.h"
+#include "qmap/map_untangle.h"
 #include "qmap/mesh_repair.h"
 #include "qmap/raycast/embree_scene.h"
 #include "qmap/remesh.h"
@@ -78,6 +80,60 @@ TEST_CASE("remesh: a cube with its edges as features becomes a grid on its faces
   CHECK(r.metrics.hausdorff_over_diag < 1e-6);
   CHECK(r.remesh.num_vertices() > 300);
   CHECK(r.remesh.num_vertices() < 1200);
+}
+
+TEST_CASE("map_to_base_domain: every node of M mapped once, the relaxation's figures its own",
+          "[remesh][map]") {
+  // The first half of remesh(), which `qmap map` shows: at about 100 base
+  // quads (one of issue 4's sizes) on the knight.
+  const PolyMesh knight =
+      read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/decimated-knight.off").mesh;
+  RemeshOptions o;
+  o.base_quads = 100;
+  const BaseMap m = map_to_base_domain(knight, o);
+  const std::size_t nv = m.quads.num_vertices(), nf = m.quads.num_faces();
+  REQUIRE(m.node_base.size() == nv + nf);
+  REQUIRE(m.node_position.size() == nv + nf);
+  REQUIRE(m.triangles.size() == 4 * nf);
+  CHECK(m.simplified.base_quads <= 100);
+  for (const BasePoint& p : m.node_base) {
+    REQUIRE(p.quad < m.simplified.base_quads);
+    REQUIRE((p.u >= 0 && p.u <= 1 && p.v >= 0 && p.v <= 1));
+  }
+  for (std::size_t v = 0; v < nv; ++v) REQUIRE(m.node_position[v] == m.quads.positions[v]);
+  // The counts reported are the map's: a recount gives them, and the
+  // relaxation removed folds (it cannot yet remove them all: issue 4).
+  const MapFlips now = count_map_flips(BaseCharts(m.simplified.base), m.triangles, m.node_base);
+  CHECK(now.flipped == m.relaxation.after.flipped);
+  CHECK(now.unchecked == m.relaxation.after.unchecked);
+  CHECK(m.relaxation.after.flipped < m.relaxation.before.flipped);
+  // Deterministic.
+  const BaseMap again = map_to_base_domain(knight, o);
+  bool same = again.node_base.size() == m.node_base.size();
+  for (std::size_t i = 0; same && i < m.node_base.size(); ++i)
+    same = again.node_base[i].quad == m.node_base[i].quad &&
+           again.node_base[i].u == m.node_base[i].u && again.node_base[i].v == m.node_base[i].v;
+  CHECK(same);
+}
+
+TEST_CASE("map_to_base_domain: on a flat grid the map is the identity but near its folds",
+          "[remesh][map]") {
+  // Tracking keeps every node where it is in space when the surface is
+  // flat, so each node's base point is its own position on the base domain
+  // (which lies in the same plane). The straight sub-triangles between those
+  // images can still fold where a base quad is badly shaped (its four
+  // sub-triangles then parameterise it very unevenly): on this grid 15
+  // before the relaxation, which moves only the nodes around them.
+  const BaseMap m = map_to_base_domain(test::grid(16));
+  CHECK(m.relaxation.after.flipped < m.relaxation.before.flipped);
+  std::size_t identical = 0;
+  for (std::size_t i = 0; i < m.node_base.size(); ++i) {
+    const Vec3 x = base_position(m.simplified.base, m.node_base[i]);
+    REQUIRE(std::fabs(x.z) < 1e-12);
+    REQUIRE((x.x > -1e-9 && x.x < 16 + 1e-9 && x.y > -1e-9 && x.y < 16 + 1e-9));
+    identical += norm(x - m.node_position[i]) < 1e-9;
+  }
+  CHECK(identical >= m.node_base.size() * 9 / 10);
 }
 
 TEST_CASE("remesh: a flat rectangle keeps its corners", "[remesh]") {

@@ -7,12 +7,15 @@
 // The option names below are the public ones: the CLI flags (with dashes),
 // the server's query parameters and the Python client's keywords use them.
 
+#include <array>
 #include <atomic>
 #include <cstddef>
 #include <string>
 #include <vector>
 
+#include "qmap/base_grid.h"
 #include "qmap/edge_refine.h"
+#include "qmap/map_untangle.h"
 #include "qmap/mesh.h"
 #include "qmap/mesh_repair.h"
 #include "qmap/metrics.h"
@@ -95,6 +98,34 @@ struct RemeshResult {
   bool approximate = false;
   std::vector<std::string> warnings;
 };
+
+// The first half of remesh(): repair, long-edge refinement, quad split, the
+// base domain (made again when it comes out of thin quads) and the map of M
+// onto it, relaxed. remesh() resamples through it; `qmap map` shows it.
+struct BaseMap {
+  PolyMesh original;          // the input after repair
+  PolyMesh surface;           // after long-edge refinement (the same surface)
+  PolyMesh quads;             // M: the quad split of `surface`
+  SimplifyResult simplified;  // the base domain M^0 and the tracked points
+  // M's nodes: its vertices, then its quad centroids; each quad's four
+  // sub-triangles (corner k, corner k+1, centroid), the map's elements.
+  std::vector<Vec3> node_position;
+  std::vector<BasePoint> node_base;  // the map: every node's base point
+  std::vector<std::array<Index, 3>> triangles;
+  MapUntangleStats relaxation;  // folded sub-triangles before and after
+  RepairReport repairs;
+  TopologyReport input_topology;
+  EdgeRefineStats refinement;
+  double base_tolerance = 0;  // as in RemeshResult
+  int base_retries = 0;
+  std::vector<std::string> warnings;
+  StageTimes seconds;  // repair, split, simplify, map
+};
+
+// Progress stages "repair", "split", "simplify", "map"; throws as remesh().
+BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options = {},
+                           const ProgressFn& progress = {},
+                           const std::atomic<bool>* cancel = nullptr);
 
 // `input` is any polygon mesh as read (it is repaired first). Progress stages:
 // "repair", "split", "simplify", "map", "resample", "metrics". Throws the
