@@ -8,7 +8,6 @@
 #include <cstdio>
 #include <exception>
 #include <memory>
-#include <span>
 #include <thread>
 #include <unordered_map>
 #include <unordered_set>
@@ -1885,7 +1884,6 @@ class Simplifier {
     }
     // Every quad of the new side gets its points now: its deviation anew.
     for (Index q : after) tp_dev_[q] = 0;
-    track_grid_.built = false;
     const Vec3* surface_positions = input_->bvh.positions().data();
     for (std::size_t i = 0; i < pts.size(); ++i) {
       // M's vertex positions are read in no order (a cache miss each): ask
@@ -1922,21 +1920,6 @@ class Simplifier {
         const std::ptrdiff_t same = same_slot[slot_before];
         if (same >= 0)
           for (int dk = 0; dk < 4 && score < 0; ++dk) test(std::size_t(same), (t.k + dk) % 4);
-        if (score < 0 && after.size() >= kTrackGridMinQuads) {
-          // The sub-triangles that can hold x, in the order of the search
-          // below: the same answer when one holds x (the others' smallest
-          // weight is negative), found without testing every quad.
-          if (!track_grid_.built) build_track_grid(t2);
-          const double score_before = score;
-          const Tracked best_before = best;
-          const std::size_t best_j_before = best_j;
-          for (const std::uint32_t c : track_grid_.candidates(x)) test(c / 4, int(c % 4));
-          if (score < 0) {  // in none: the full search, from where it was
-            score = score_before;
-            best = best_before;
-            best_j = best_j_before;
-          }
-        }
         if (score < 0)
           for (std::size_t j = 0; j < after.size(); ++j)
             for (int k = 0; k < 4; ++k) test(j, k);
@@ -2030,75 +2013,6 @@ class Simplifier {
   std::vector<Index> tw_before_, tw_after_;  // transfer_points' (the tracking side's)
   std::vector<std::pair<std::uint32_t, Hosted>> track_points_;
   std::vector<std::array<Vec2, 5>> track_s2_, track_t2_;
-  // A uniform grid over the new side's flattened sub-triangles (their
-  // bounding boxes, padded by rounding), built when a transfer's points
-  // leave their quads and the new side is large (a polychord's ring has
-  // hundreds of quads and tens of thousands of points: testing every
-  // sub-triangle for each was a quarter of the Bunny's simplification).
-  static constexpr std::size_t kTrackGridMinQuads = 16;
-  struct TrackGrid {
-    bool built = false;
-    double u0 = 0, v0 = 0, inv = 0;  // origin and 1 / cell size
-    std::size_t nu = 0, nv = 0;
-    std::vector<std::uint32_t> start, items;  // CSR: cell -> 4 j + k, ascending
-    static constexpr std::uint32_t kNone = ~std::uint32_t(0);
-    std::size_t cell(double x, std::size_t n, double o) const {
-      const double c = std::floor((x - o) * inv);
-      return c <= 0 ? 0 : std::min(n - 1, std::size_t(c));
-    }
-    // The sub-triangles whose padded boxes hold x (empty outside the grid).
-    std::span<const std::uint32_t> candidates(const Vec2& x) const {
-      const double fu = (x.u - u0) * inv, fv = (x.v - v0) * inv;
-      if (!(fu >= 0 && fv >= 0 && fu < double(nu) && fv < double(nv))) return {};
-      const std::size_t c = cell(x.u, nu, u0) + nu * cell(x.v, nv, v0);
-      return {items.data() + start[c], items.data() + start[c + 1]};
-    }
-  };
-  TrackGrid track_grid_;
-  std::vector<std::array<std::size_t, 4>> track_grid_boxes_;
-  void build_track_grid(const std::vector<std::array<Vec2, 5>>& t2) {
-    TrackGrid& g = track_grid_;
-    double u_min = HUGE_VAL, v_min = HUGE_VAL, u_max = -HUGE_VAL, v_max = -HUGE_VAL;
-    for (const auto& f : t2)
-      for (const Vec2& p : f) {
-        u_min = std::min(u_min, p.u);
-        v_min = std::min(v_min, p.v);
-        u_max = std::max(u_max, p.u);
-        v_max = std::max(v_max, p.v);
-      }
-    const double extent = std::max(u_max - u_min, v_max - v_min);
-    const double pad = 1e-9 * extent + 1e-300;
-    const std::size_t side = std::max<std::size_t>(1, std::size_t(std::sqrt(double(t2.size()))));
-    g.u0 = u_min - 2 * pad;
-    g.v0 = v_min - 2 * pad;
-    const double size = (extent + 4 * pad) / double(side);
-    g.inv = 1 / size;
-    g.nu = std::max<std::size_t>(1, std::size_t(std::ceil((u_max - g.u0 + 2 * pad) * g.inv)));
-    g.nv = std::max<std::size_t>(1, std::size_t(std::ceil((v_max - g.v0 + 2 * pad) * g.inv)));
-    g.start.assign(g.nu * g.nv + 1, 0);
-    track_grid_boxes_.resize(4 * t2.size());
-    for (std::size_t j = 0; j < t2.size(); ++j)
-      for (int k = 0; k < 4; ++k) {
-        const Vec2 a = t2[j][k], b = t2[j][(k + 1) % 4], c = t2[j][4];
-        std::array<std::size_t, 4>& box = track_grid_boxes_[4 * j + k];
-        box = {g.cell(std::min({a.u, b.u, c.u}) - pad, g.nu, g.u0),
-               g.cell(std::min({a.v, b.v, c.v}) - pad, g.nv, g.v0),
-               g.cell(std::max({a.u, b.u, c.u}) + pad, g.nu, g.u0),
-               g.cell(std::max({a.v, b.v, c.v}) + pad, g.nv, g.v0)};
-        for (std::size_t y = box[1]; y <= box[3]; ++y)
-          for (std::size_t x = box[0]; x <= box[2]; ++x) ++g.start[x + g.nu * y + 1];
-      }
-    for (std::size_t c = 0; c + 1 < g.start.size(); ++c) g.start[c + 1] += g.start[c];
-    g.items.resize(g.start.back());
-    std::vector<std::uint32_t> fill(g.start.begin(), g.start.end() - 1);
-    for (std::size_t i = 0; i < track_grid_boxes_.size(); ++i) {
-      const std::array<std::size_t, 4>& box = track_grid_boxes_[i];
-      for (std::size_t y = box[1]; y <= box[3]; ++y)
-        for (std::size_t x = box[0]; x <= box[2]; ++x)
-          g.items[fill[x + g.nu * y]++] = std::uint32_t(i);
-    }
-    g.built = true;
-  }
   std::vector<std::array<Vec3, 5>> track_corners_;
   std::vector<double> track_spheres_;
   std::size_t track_transfers_ = 0, track_fallbacks_ = 0;
