@@ -15,6 +15,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <initializer_list>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -322,6 +323,21 @@ int cmd_simplify(const Args& a) {
   return kExitOk;
 }
 
+// The remesh options given as flags: the core's option names with dashes
+// (the server's query parameters and the Python client use the same names
+// with underscores).
+qmap::RemeshOptions remesh_options(const Args& a, std::initializer_list<const char*> names) {
+  qmap::RemeshOptions opt;
+  for (const char* name : names) {
+    if (auto v = a.get(std::string("--") + name)) {
+      std::string key = name;
+      std::replace(key.begin(), key.end(), '-', '_');
+      qmap::app::set_remesh_option(opt, key, *v);
+    }
+  }
+  return opt;
+}
+
 // The map of the input onto its base domain, exactly as `qmap remesh` makes
 // it (qmap::map_to_base_domain): M with every vertex moved to its image on
 // the base domain, a debugging view for MeshLab or Blender next to --base,
@@ -331,15 +347,9 @@ int cmd_simplify(const Args& a) {
 int cmd_map(const Args& a) {
   if (a.positional.size() != 1) throw UsageError("map needs exactly one input file");
   const std::string out = need_output(a, "map");
-  qmap::RemeshOptions opt;
-  for (const char* name : {"base-quads", "max-extraordinary", "feature-angle", "keyframe-distance",
-                           "base-tolerance"}) {
-    if (auto v = a.get(std::string("--") + name)) {
-      std::string key = name;
-      std::replace(key.begin(), key.end(), '-', '_');
-      qmap::app::set_remesh_option(opt, key, *v);
-    }
-  }
+  const qmap::RemeshOptions opt = remesh_options(
+      a,
+      {"base-quads", "max-extraordinary", "feature-angle", "keyframe-distance", "base-tolerance"});
   qmap::validate(opt);
   const qmap::ReadResult in = qmap::read_mesh_file(a.positional[0]);
   for (const std::string& w : in.warnings) std::cerr << "qmap: warning: " << w << "\n";
@@ -402,17 +412,9 @@ int cmd_map(const Args& a) {
 int cmd_remesh(const Args& a) {
   if (a.positional.size() != 1) throw UsageError("remesh needs exactly one input file");
   const std::string out = need_output(a, "remesh");
-  qmap::RemeshOptions opt;
-  // The flags are the core's option names with dashes (the server's query
-  // parameters and the Python client use the same names with underscores).
-  for (const char* name : {"base-quads", "max-extraordinary", "target-vertices", "level",
-                           "feature-angle", "keyframe-distance", "base-tolerance"}) {
-    if (auto v = a.get(std::string("--") + name)) {
-      std::string key = name;
-      std::replace(key.begin(), key.end(), '-', '_');
-      qmap::app::set_remesh_option(opt, key, *v);
-    }
-  }
+  const qmap::RemeshOptions opt =
+      remesh_options(a, {"base-quads", "max-extraordinary", "target-vertices", "level",
+                         "feature-angle", "keyframe-distance", "base-tolerance"});
   if (a.has("--target-vertices") && a.has("--level"))
     throw UsageError("give --target-vertices or --level, not both");
   qmap::validate(opt);
