@@ -353,6 +353,27 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
     const VertexValences val = vertex_valences(quads);
     for (std::size_t v = 0; v < nv; ++v) fixed[v] = val.on_boundary[v];
     b.relaxation = untangle_map(charts, b.triangles, b.node_base, fixed, 300, cancel);
+    // A fold-free map by construction where a layout can be traced; the
+    // relaxed tracked map stays where none is found (said in the warnings).
+    b.tracked = b.node_base;
+    LayoutMapOptions lo;
+    lo.threads = options.threads;
+    const LayoutFeatures features{s.input_feature_edges, s.base_feature_edges};
+    b.layout =
+        layout_map(s.base, charts, b.node_position, b.node_base, b.triangles, features, lo, cancel);
+    // (The layout's count is exact, each sub-triangle in its own region's
+    // square; count_map_flips unfolds charts the short way round a base
+    // vertex, which can misjudge a triangle there.)
+    b.flips = b.layout.bijective ? MapFlips{} : count_map_flips(charts, b.triangles, b.node_base);
+    if (!b.layout.bijective)
+      b.warnings.push_back(
+          "no fold-free map: " +
+          (b.layout.failure.empty()
+               ? std::to_string(b.layout.flipped + b.layout.degenerate) +
+                     " sub-triangles came out flipped or flat in the layout's embedding"
+               : "the layout of M along the base edges failed (" + b.layout.failure + ")") +
+          "; the tracked map is used, with " + std::to_string(b.flips.flipped) +
+          " folded sub-triangles");
   }
   b.seconds.map = seconds_since(t);
   return b;
@@ -384,6 +405,8 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   r.simplify_stop_reason = s.stop_reason;
   r.map_flips_before = bm.relaxation.before.flipped;
   r.map_flips_after = bm.relaxation.after.flipped;
+  r.layout = bm.layout;
+  r.map_flips = bm.flips.flipped;
 
   // Resample: R^0 located in the image of M on the base domain (exact
   // backward projection: every vertex lies on M).

@@ -374,6 +374,9 @@ class Simplifier {
   }
 
   std::size_t feature_edge_count() const { return input_features_; }
+  const std::vector<std::array<Index, 2>>& input_feature_edges() const {
+    return input_feature_list_;
+  }
   std::vector<std::array<Index, 2>> feature_edges_of(const std::vector<Index>& remap) const {
     std::vector<std::array<Index, 2>> out;
     for (std::uint64_t k : features_) {
@@ -1044,6 +1047,9 @@ class Simplifier {
       }
     }
     input_features_ = features_.size();
+    for (std::uint64_t k : features_)
+      input_feature_list_.push_back({Index(k >> 32), Index(k & 0xffffffffu)});
+    std::sort(input_feature_list_.begin(), input_feature_list_.end());
     fdeg_.assign(pos_.size(), 0);
     for (std::uint64_t k : features_) {
       ++fdeg_[Index(k >> 32)];
@@ -2445,6 +2451,7 @@ class Simplifier {
   std::unordered_set<std::uint64_t> features_;  // feature edges, by vertex pair
   std::vector<std::uint8_t> fdeg_;              // feature edges per vertex
   std::size_t input_features_ = 0;
+  std::vector<std::array<Index, 2>> input_feature_list_;  // M's, (low, high)
   double min_quality_ = 0;
   Judge judge_ = Judge::kSurfaceCorners;
   // The last phase's fold check (folds()).
@@ -2775,6 +2782,7 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
     r.tracked_distance = s.tracked_distance();
   }
   r.feature_edges = s.feature_edge_count();
+  r.input_feature_edges = s.input_feature_edges();
   r.base_feature_edges = s.feature_edges_of(remap);
   r.base_quads = s.alive_quads();
   r.extraordinary = s.extraordinary();

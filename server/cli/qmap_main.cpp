@@ -369,7 +369,12 @@ int cmd_map(const Args& a) {
   qmap::write_mesh_file(image, out);
   if (auto b = a.get("--base")) qmap::write_mesh_file(base, *b);
   const qmap::MapUntangleStats& rel = m.relaxation;
-  const bool folded = rel.after.flipped > 0;
+  const qmap::LayoutMapStats& lay = m.layout;
+  // Bijective: the layout's embedding held (checked triangle by triangle),
+  // or the tracked map has no fold and every sub-triangle was checked.
+  const bool bijective =
+      unmapped == 0 && (lay.bijective || (m.flips.flipped == 0 && m.flips.unchecked == 0));
+  const bool folded = !bijective;
   nlohmann::json j = {{"input_quads", m.quads.num_faces()},
                       {"base_quads", m.simplified.base_quads},
                       {"base_extraordinary", m.simplified.extraordinary},
@@ -379,15 +384,28 @@ int cmd_map(const Args& a) {
                       {"unmapped_vertices", unmapped},
                       {"triangles", m.triangles.size()},
                       {"map",
-                       {{"folded_triangles_before_relaxation", rel.before.flipped},
-                        {"folded_triangles", rel.after.flipped},
-                        // Sub-triangles whose corners lie in base quads too far apart to
-                        // unfold into one chart (around a base vertex): not checked.
-                        {"unchecked_triangles", rel.after.unchecked},
+                       {{"tracked_folded_before_relaxation", rel.before.flipped},
+                        {"tracked_folded_after_relaxation", rel.after.flipped},
                         {"relaxation_sweeps", rel.sweeps},
                         {"relaxation_moves", rel.moves},
-                        // Only when every sub-triangle was checked and none is folded.
-                        {"bijective", !folded && rel.after.unchecked == 0 && unmapped == 0}}},
+                        {"layout",
+                         {{"bijective", lay.bijective},
+                          {"failure", lay.failure},
+                          {"paths", lay.paths},
+                          {"shortcuts", lay.shortcuts},
+                          {"regions", lay.regions},
+                          {"flipped", lay.flipped},
+                          {"degenerate", lay.degenerate},
+                          {"refinements", lay.refinements},
+                          {"nodes_added", lay.nodes_added},
+                          {"cg_iterations", lay.cg_iterations},
+                          {"cg_unconverged", lay.cg_unconverged}}},
+                        // Of the map kept: the layout's when it held, else the tracked one.
+                        {"folded_triangles", m.flips.flipped},
+                        // Sub-triangles whose corners lie in base quads too far apart to
+                        // unfold into one chart (around a base vertex): not checked.
+                        {"unchecked_triangles", m.flips.unchecked},
+                        {"bijective", bijective}}},
                       {"seconds",
                        {{"repair", m.seconds.repair},
                         {"split", m.seconds.split},
@@ -397,10 +415,11 @@ int cmd_map(const Args& a) {
                       {"output", out}};
   std::cout << j.dump(2) << "\n";
   if (folded && !a.has("--allow-folds")) {
-    std::cerr << "qmap: error: mapping_failed: " << rel.after.flipped << " of "
-              << m.triangles.size()
-              << " sub-triangles of M are still folded on the base domain after the map's "
-                 "relaxation ("
+    std::cerr << "qmap: error: mapping_failed: no fold-free layout ("
+              << (lay.failure.empty() ? "its embedding came out with flipped or flat triangles"
+                                      : lay.failure)
+              << "), and the tracked map has " << m.flips.flipped << " of " << m.triangles.size()
+              << " sub-triangles folded on the base domain after its relaxation ("
               << rel.before.flipped
               << " before it), so this map is not bijective there; the outputs were written "
                  "for inspection (--allow-folds exits 0)\n";

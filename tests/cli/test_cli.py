@@ -284,17 +284,43 @@ class CliTest(unittest.TestCase):
         r = run("info", base, "--json")
         self.assertEqual(json.loads(r.stdout)["faces_by_size"], {"4": m["base_domain"]["quads"]})
 
+    def test_map_bijective(self):
+        # Spot at default options: the layout holds, so the map is fold-free
+        # by construction (checked triangle by triangle) and exit code 0.
+        out = self.path("spot_mapped.obj")
+        r = run("map", os.path.join(DATA, "spot.obj"), "-o", out)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        j = json.loads(r.stdout)
+        lay = j["map"]["layout"]
+        self.assertTrue(lay["bijective"])
+        self.assertEqual(lay["failure"], "")
+        self.assertEqual(lay["regions"], j["base_quads"])
+        self.assertEqual(lay["flipped"], 0)
+        self.assertEqual(lay["degenerate"], 0)
+        self.assertEqual(j["map"]["folded_triangles"], 0)
+        self.assertTrue(j["map"]["bijective"])
+        self.assertGreater(j["map"]["tracked_folded_after_relaxation"], 0)
+        self.assertEqual(j["nodes"], j["input_quads"] + len(read_obj(out)[0]) + lay["nodes_added"])
+        self.assertFalse(any("no fold-free map" in w for w in j["warnings"]))
+
     def test_map_debug_view(self):
         model = os.path.join(DATA, "decimated-knight.off")
         out, base = self.path("mapped.obj"), self.path("base.obj")
-        # About 100 base quads, one of issue 4's sizes. The map still has
-        # folded sub-triangles there: exit code 4 with the outputs written,
-        # 0 with --allow-folds.
+        # About 100 base quads, one of issue 4's sizes. No layout is found
+        # on this coarse, creased model (its paths still share nodes), so
+        # the tracked map is kept with its folded sub-triangles: exit code 4
+        # with the outputs written, 0 with --allow-folds.
         r = run("map", model, "-o", out, "--base", base, "--base-quads", "100")
         self.assertEqual(r.returncode, 4, r.stderr)
-        self.assertIn("mapping_failed", r.stderr)
+        self.assertIn("mapping_failed: no fold-free layout (", r.stderr)
         j = json.loads(r.stdout)
+        lay = j["map"]["layout"]
+        self.assertFalse(lay["bijective"])
+        self.assertIn(lay["failure"], r.stderr)
+        self.assertEqual(lay["nodes_added"], 0)
         self.assertGreater(j["map"]["folded_triangles"], 0)
+        self.assertEqual(j["map"]["folded_triangles"],
+                         j["map"]["tracked_folded_after_relaxation"])
         self.assertIn(str(j["map"]["folded_triangles"]) + " of 12000 sub-triangles", r.stderr)
         self.assertFalse(j["map"]["bijective"])
         self.assertLessEqual(j["base_quads"], 100)
@@ -303,7 +329,7 @@ class CliTest(unittest.TestCase):
         self.assertEqual(j["unmapped_vertices"], 0)
         self.assertEqual(j["triangles"], 4 * 3000)
         self.assertLess(j["map"]["folded_triangles"],
-                        j["map"]["folded_triangles_before_relaxation"])
+                        j["map"]["tracked_folded_before_relaxation"])
         # M itself, every vertex on the base domain: as many vertices and
         # faces as the quad split, each vertex within the base's box.
         mapped = read_obj(out)

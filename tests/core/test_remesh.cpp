@@ -92,9 +92,11 @@ TEST_CASE("map_to_base_domain: every node of M mapped once, the relaxation's fig
   o.base_quads = 100;
   const BaseMap m = map_to_base_domain(knight, o);
   const std::size_t nv = m.quads.num_vertices(), nf = m.quads.num_faces();
-  REQUIRE(m.node_base.size() == nv + nf);
-  REQUIRE(m.node_position.size() == nv + nf);
-  REQUIRE(m.triangles.size() == 4 * nf);
+  // (Splits for the layout's room add nodes after M's own, on M.)
+  REQUIRE(m.node_base.size() == nv + nf + m.layout.nodes_added);
+  REQUIRE(m.node_position.size() == m.node_base.size());
+  REQUIRE(m.tracked.size() == nv + nf);
+  if (m.layout.nodes_added == 0) REQUIRE(m.triangles.size() == 4 * nf);
   CHECK(m.simplified.base_quads <= 100);
   for (const BasePoint& p : m.node_base) {
     REQUIRE(p.quad < m.simplified.base_quads);
@@ -103,10 +105,25 @@ TEST_CASE("map_to_base_domain: every node of M mapped once, the relaxation's fig
   for (std::size_t v = 0; v < nv; ++v) REQUIRE(m.node_position[v] == m.quads.positions[v]);
   // The counts reported are the map's: a recount gives them, and the
   // relaxation removed folds (it cannot yet remove them all: issue 4).
-  const MapFlips now = count_map_flips(BaseCharts(m.simplified.base), m.triangles, m.node_base);
-  CHECK(now.flipped == m.relaxation.after.flipped);
-  CHECK(now.unchecked == m.relaxation.after.unchecked);
+  const BaseCharts charts(m.simplified.base);
+  std::vector<std::array<Index, 3>> own;  // M's sub-triangles over its own nodes
+  for (std::size_t f = 0; f < nf; ++f) {
+    const Index* q = m.quads.face_vertices(f);
+    for (int k = 0; k < 4; ++k) own.push_back({q[k], q[(k + 1) % 4], Index(nv + f)});
+  }
+  const MapFlips tracked = count_map_flips(charts, own, m.tracked);
+  CHECK(tracked.flipped == m.relaxation.after.flipped);
+  CHECK(tracked.unchecked == m.relaxation.after.unchecked);
   CHECK(m.relaxation.after.flipped < m.relaxation.before.flipped);
+  // The map kept: the layout's (no fold) or, without a layout, the tracked one.
+  const MapFlips now = count_map_flips(charts, m.triangles, m.node_base);
+  if (m.layout.bijective) {
+    CHECK(now.flipped == 0);
+    CHECK(m.flips.flipped == 0);
+  } else {
+    CHECK(now.flipped == m.flips.flipped);
+    CHECK(now.flipped == tracked.flipped);
+  }
   // Deterministic.
   const BaseMap again = map_to_base_domain(knight, o);
   bool same = again.node_base.size() == m.node_base.size();
@@ -116,7 +133,7 @@ TEST_CASE("map_to_base_domain: every node of M mapped once, the relaxation's fig
   CHECK(same);
 }
 
-TEST_CASE("map_to_base_domain: on a flat grid the map is the identity but near its folds",
+TEST_CASE("map_to_base_domain: on a flat grid the tracked map is the identity but near its folds",
           "[remesh][map]") {
   // Tracking keeps every node where it is in space when the surface is
   // flat, so each node's base point is its own position on the base domain
@@ -124,16 +141,18 @@ TEST_CASE("map_to_base_domain: on a flat grid the map is the identity but near i
   // images can still fold where a base quad is badly shaped (its four
   // sub-triangles then parameterise it very unevenly): on this grid 15
   // before the relaxation, which moves only the nodes around them.
+  // (The tracked map, before the layout makes the map anew.)
   const BaseMap m = map_to_base_domain(test::grid(16));
   CHECK(m.relaxation.after.flipped < m.relaxation.before.flipped);
   std::size_t identical = 0;
-  for (std::size_t i = 0; i < m.node_base.size(); ++i) {
-    const Vec3 x = base_position(m.simplified.base, m.node_base[i]);
+  REQUIRE(m.tracked.size() == m.quads.num_vertices() + m.quads.num_faces());
+  for (std::size_t i = 0; i < m.tracked.size(); ++i) {
+    const Vec3 x = base_position(m.simplified.base, m.tracked[i]);
     REQUIRE(std::fabs(x.z) < 1e-12);
     REQUIRE((x.x > -1e-9 && x.x < 16 + 1e-9 && x.y > -1e-9 && x.y < 16 + 1e-9));
     identical += norm(x - m.node_position[i]) < 1e-9;
   }
-  CHECK(identical >= m.node_base.size() * 9 / 10);
+  CHECK(identical >= m.tracked.size() * 9 / 10);
 }
 
 TEST_CASE("remesh: a flat rectangle keeps its corners", "[remesh]") {

@@ -43,6 +43,10 @@ class BaseCharts {
   // nearest, clamped onto it).
   BasePoint from_chart(Index a, const Vec2& uv) const;
 
+  // The quads whose closed square holds p: its own, and for a point on an
+  // edge or a corner of it, the quads sharing that edge or base vertex.
+  std::vector<Index> quads_holding(const BasePoint& p) const;
+
   // Whether the edge k (corner k to k+1) of quad q is on the boundary.
   bool boundary_edge(Index q, int k) const { return boundary_[4 * q + k]; }
 

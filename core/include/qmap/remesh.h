@@ -15,6 +15,7 @@
 
 #include "qmap/base_grid.h"
 #include "qmap/edge_refine.h"
+#include "qmap/layout_map.h"
 #include "qmap/map_untangle.h"
 #include "qmap/mesh.h"
 #include "qmap/mesh_repair.h"
@@ -92,6 +93,8 @@ struct RemeshResult {
   // Sub-triangles of M whose image on the base domain is folded, before and
   // after the map's relaxation (map_untangle.h).
   std::size_t map_flips_before = 0, map_flips_after = 0;
+  LayoutMapStats layout;      // as in BaseMap
+  std::size_t map_flips = 0;  // of the map resampled through
   // True when the remesh misses a guarantee of the method (see warnings):
   // some quads are inverted (scaled Jacobian <= 0) because the relaxation
   // could not untangle them.
@@ -107,12 +110,23 @@ struct BaseMap {
   PolyMesh surface;           // after long-edge refinement (the same surface)
   PolyMesh quads;             // M: the quad split of `surface`
   SimplifyResult simplified;  // the base domain M^0 and the tracked points
-  // M's nodes: its vertices, then its quad centroids; each quad's four
-  // sub-triangles (corner k, corner k+1, centroid), the map's elements.
+  // M's nodes: its vertices, then its quad centroids (then, with a layout
+  // that split sub-triangles for room, edge midpoints); each quad's four
+  // sub-triangles (corner k, corner k+1, centroid), or their parts, the
+  // map's elements.
   std::vector<Vec3> node_position;
   std::vector<BasePoint> node_base;  // the map: every node's base point
   std::vector<std::array<Index, 3>> triangles;
   MapUntangleStats relaxation;  // folded sub-triangles before and after
+  // The map made anew in a layout of M cut along paths for the base edges
+  // (layout_map.h); when it holds (layout.bijective) it is the map above,
+  // node_base, with the nodes its splits added; else the relaxed tracked map
+  // is kept and layout.failure says why.
+  LayoutMapStats layout;
+  MapFlips flips;  // of the map kept (count_map_flips)
+  // The tracked map after its relaxation, at M's own nodes (vertices, quad
+  // centroids): the layout's guide, kept for inspection.
+  std::vector<BasePoint> tracked;
   RepairReport repairs;
   TopologyReport input_topology;
   EdgeRefineStats refinement;

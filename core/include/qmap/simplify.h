@@ -136,9 +136,10 @@ struct SimplifyResult {
   // with an extraordinary-vertex target.
   std::size_t split_rounds = 0;
   std::size_t base_quads = 0;
-  std::size_t extraordinary = 0;                         // of the base domain
-  std::size_t feature_edges = 0;                         // of M, with feature_angle > 0
-  std::vector<std::array<Index, 2>> base_feature_edges;  // base-domain vertex pairs
+  std::size_t extraordinary = 0;                          // of the base domain
+  std::size_t feature_edges = 0;                          // of M, with feature_angle > 0
+  std::vector<std::array<Index, 2>> base_feature_edges;   // base-domain vertex pairs
+  std::vector<std::array<Index, 2>> input_feature_edges;  // M's vertex pairs (low, high)
   // False when the topology stopped short of the requested target; true
   // without a target (the coarsest domain was asked for).
   bool target_reached = false;

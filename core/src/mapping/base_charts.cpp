@@ -167,6 +167,34 @@ BaseCharts::BaseCharts(const PolyMesh& base) {
   }
 }
 
+std::vector<Index> BaseCharts::quads_holding(const BasePoint& p) const {
+  std::vector<Index> out{p.quad};
+  constexpr double eps = 1e-12;
+  const bool u0 = p.u <= eps, u1 = p.u >= 1 - eps, v0 = p.v <= eps, v1 = p.v >= 1 - eps;
+  if (!(u0 || u1 || v0 || v1)) return out;
+  const Index* qb = &corners_[4 * p.quad];
+  // The base vertices p lies on: one at a corner, two on an edge.
+  Index first, second = kInvalidIndex;
+  if ((u0 || u1) && (v0 || v1)) {
+    first = qb[u0 ? (v0 ? 0 : 3) : (v0 ? 1 : 2)];
+  } else {
+    const int k = v0 ? 0 : u1 ? 1 : v1 ? 2 : 3;
+    first = qb[k];
+    second = qb[(k + 1) % 4];
+  }
+  for (const Neighbor& n : neighbors_[p.quad]) {
+    const Index* qn = &corners_[4 * n.quad];
+    bool has_first = false, has_second = second == kInvalidIndex;
+    for (int k = 0; k < 4; ++k) {
+      has_first = has_first || qn[k] == first;
+      has_second = has_second || qn[k] == second;
+    }
+    if (has_first && has_second && std::find(out.begin(), out.end(), n.quad) == out.end())
+      out.push_back(n.quad);
+  }
+  return out;
+}
+
 std::optional<Vec2> BaseCharts::to_chart(Index a, const BasePoint& p) const {
   if (p.quad == a) return Vec2{p.u, p.v};
   // A point on a corner or an edge of its quad is placed by the base

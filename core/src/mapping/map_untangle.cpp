@@ -38,7 +38,26 @@ MapFlips count_map_flips(const BaseCharts& charts, const std::vector<std::array<
                          const std::vector<BasePoint>& node_base) {
   MapFlips f;
   for (const auto& t : tris) {
-    const Index a = node_base[t[0]].quad;
+    // In the frame of the quad whose square holds all three images when
+    // there is one (exact there: an image on a shared edge or corner is
+    // placed by the base vertices, base_charts.h), else of the first node's.
+    Index a = node_base[t[0]].quad;
+    bool placed = false;
+    for (int j = 0; j < 3 && !placed && a != kInvalidIndex; ++j) {
+      if (node_base[t[j]].quad == kInvalidIndex) continue;
+      for (Index q : charts.quads_holding(node_base[t[j]])) {
+        bool inside = true;
+        for (int k = 0; k < 3 && inside; ++k) {
+          const std::optional<Vec2> c = charts.to_chart(q, node_base[t[k]]);
+          inside = c && square_distance2(*c) == 0;
+        }
+        if (inside) {
+          a = q;
+          placed = true;
+          break;
+        }
+      }
+    }
     if (a == kInvalidIndex) {
       ++f.unchecked;
       continue;

@@ -1,0 +1,120 @@
+#pragma once
+// A bijective map of M onto the base domain by construction: the tracked
+// map (simplify.cpp, relaxed by map_untangle.h) only guides a layout, and
+// the map is then made anew inside it.
+//
+// 1. Corners. Every base vertex gets a node of M: the nearest in space to
+//    the base vertex (the simplifier leaves base vertices on M) among the
+//    nodes the tracked map puts into the vertex's quads, with more edges
+//    than the vertex has quads, and at least three edges from any other
+//    corner (on M's boundary for base vertices on the base's boundary).
+// 2. Paths. Every base edge gets a path of M's edges between its corners:
+//    M's boundary for a boundary edge. For the others, each corner's ring
+//    of neighbours is dealt out beforehand to its base edges in the base's
+//    cyclic order (evenly spread, turned to fit the tracked images), so
+//    every path leaves and enters its corners in the right order; then the
+//    paths are routed by negotiation (McMurchie and Ebeling's PathFinder,
+//    1995): each takes its cheapest way, an edge costing its 3D length
+//    weighted by how far its nodes' tracked images lie from the base edge
+//    and by a price on nodes that other paths use, raised round after round
+//    on the nodes that stay shared, until no two paths share a node (vertex-
+//    disjoint paths on a triangulated surface cannot cross). A path with a
+//    chord (an edge joining two of its nodes that are not consecutive) is
+//    cut short along it, so that no triangle has three nodes on one side.
+// 3. Check. The paths cut M into regions; each must be a disk (Euler
+//    characteristic 1) whose border is exactly the four paths of one base
+//    quad, on the quad's side of each, every quad getting one region.
+// 4. Embedding. Each region is mapped onto its quad's unit square: its
+//    border by arc length along the four sides (a node on a base edge gets
+//    the same point from both quads), its inside by Tutte's barycentric
+//    embedding with positive, symmetrised mean-value weights, solved by
+//    conjugate gradients from the tracked positions. For a disk whose border
+//    goes onto a convex polygon, with positive weights and no chord between
+//    two nodes of one side, the embedding is one-to-one (Floater 2003,
+//    "One-to-one piecewise linear mappings over triangulations"); the result
+//    is checked triangle by triangle all the same (rounding). Then each
+//    inside node moves back toward its tracked position as far as no
+//    triangle around it turns over (the border and the orientation stay,
+//    so the map stays one-to-one; Tutte's embedding alone spreads a curved
+//    region's area unevenly).
+//
+// Where M is too coarse for the paths (a few nodes per base quad, or base
+// vertices closer on M than its edges), sub-triangles are split at their
+// edges' midpoints, all of them before the first try or around the places
+// a try failed, and the layout is tried again. M's surface does not change
+// (the new nodes lie on its triangles) and neither does the base domain.
+
+#include <array>
+#include <atomic>
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "qmap/base_charts.h"
+#include "qmap/base_grid.h"
+#include "qmap/mesh.h"
+
+namespace qmap {
+
+// Feature curves to keep: M's feature edges (node pairs; M's vertices are
+// its first nodes) and the base domain's feature edges (base vertex pairs).
+// A feature base edge's path runs along M's feature edges where it can, so
+// that M's feature vertices map onto feature base edges.
+struct LayoutFeatures {
+  std::vector<std::array<Index, 2>> nodes;
+  std::vector<std::array<Index, 2>> base;
+};
+
+struct LayoutMapOptions {
+  // Path cost per edge: 3D length x (1 + guide_weight x the mean distance of
+  // its nodes' tracked images from the base edge, in units of the quad).
+  double guide_weight = 50;
+  // Cost factor of M's feature edges on a feature base edge's path.
+  double feature_weight = 0.02;
+  double cg_tolerance = 1e-12;  // relative residual
+  int cg_max_iterations = 20000;
+  int max_rounds = 40;  // of negotiated routing
+  // Sweeps moving each inside node back toward its tracked position, as far
+  // as no triangle around it turns over (0 = Tutte's embedding as solved).
+  int pull_sweeps = 20;
+  // Where paths find no room (base vertices closer on M than its edges),
+  // the sub-triangles within refine_rings rings of their corners are split
+  // and the layout traced again, at most max_refinements times.
+  int max_refinements = 3;
+  // Below this many nodes per base quad, every sub-triangle is split first
+  // (up to three times).
+  double min_nodes_per_quad = 128;
+  int refine_rings = 2;
+  unsigned threads = 0;  // 0 = all cores
+};
+
+struct LayoutMapStats {
+  // False when no layout was found (the reason in `failure`, node_base left
+  // as it was) or the embedding came out with flipped or degenerate triangles.
+  bool bijective = false;
+  std::string failure;
+  std::size_t paths = 0;      // base edges traced
+  std::size_t shortcuts = 0;  // chords paths were cut short along
+  int rounds = 0;             // of routing until no two paths shared a node
+  std::size_t regions = 0;
+  // Triangles with negative / zero signed area in their region's square.
+  std::size_t flipped = 0, degenerate = 0;
+  int cg_iterations = 0;  // most over the regions
+  std::size_t cg_unconverged = 0;
+  int uniform_splits = 0;       // of every sub-triangle, before the first try
+  int refinements = 0;          // rounds of splitting before the layout held
+  std::size_t nodes_added = 0;  // by the splits (edge midpoints)
+};
+
+// `tris`: M's sub-triangles (node triples, counter-clockwise, the base
+// domain oriented alike); `node_base`: the tracked map. When the layout
+// holds, node_base is replaced by the embedding; splits for room append
+// nodes (edge midpoints, on M) and replace split triangles by their parts,
+// the nodes before keeping their numbers. Throws CancelledError.
+LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
+                          std::vector<Vec3>& node_position, std::vector<BasePoint>& node_base,
+                          std::vector<std::array<Index, 3>>& tris,
+                          const LayoutFeatures& features = {}, const LayoutMapOptions& options = {},
+                          const std::atomic<bool>* cancel = nullptr);
+
+}  // namespace qmap

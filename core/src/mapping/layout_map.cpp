@@ -1,0 +1,1097 @@
+#include "qmap/layout_map.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <optional>
+#include <queue>
+#include <unordered_map>
+#include <utility>
+
+#include "../parallel.h"
+#include "qmap/progress.h"
+
+namespace qmap {
+
+namespace {
+
+constexpr Vec2 kCorner[4] = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};
+
+Vec2 lerp(const Vec2& a, const Vec2& b, double t) {
+  return {a.u + t * (b.u - a.u), a.v + t * (b.v - a.v)};
+}
+
+double segment_distance(const Vec2& p, const Vec2& a, const Vec2& b) {
+  const double dx = b.u - a.u, dy = b.v - a.v;
+  const double len2 = dx * dx + dy * dy;
+  double t = len2 > 0 ? ((p.u - a.u) * dx + (p.v - a.v) * dy) / len2 : 0.0;
+  t = std::clamp(t, 0.0, 1.0);
+  const double ex = p.u - (a.u + t * dx), ey = p.v - (a.v + t * dy);
+  return std::sqrt(ex * ex + ey * ey);
+}
+
+double signed_area(const Vec2& a, const Vec2& b, const Vec2& c) {
+  return (b.u - a.u) * (c.v - a.v) - (b.v - a.v) * (c.u - a.u);
+}
+
+// M's sub-triangles as a graph: undirected edges with their (one or two)
+// triangles, and each node's neighbours with the edge to them.
+struct TriangleGraph {
+  std::vector<std::array<Index, 2>> edge_nodes;   // (low, high)
+  std::vector<std::array<Index, 2>> edge_tris;    // second kInvalidIndex on M's boundary
+  std::vector<std::array<Index, 3>> tri_edges;    // edge k: tris[t][k] -> tris[t][k+1]
+  std::vector<Index> start;                       // CSR over nodes
+  std::vector<std::pair<Index, Index>> adjacent;  // (neighbour, edge)
+  bool manifold = true;
+
+  bool boundary_edge(Index e) const { return edge_tris[e][1] == kInvalidIndex; }
+  Index edge_between(Index a, Index b) const {
+    for (Index k = start[a]; k < start[a + 1]; ++k)
+      if (adjacent[k].first == b) return adjacent[k].second;
+    return kInvalidIndex;
+  }
+};
+
+TriangleGraph build_graph(std::size_t nodes, const std::vector<std::array<Index, 3>>& tris) {
+  TriangleGraph g;
+  struct Key {
+    Index lo, hi, corner;
+  };
+  std::vector<Key> keys;
+  keys.reserve(3 * tris.size());
+  for (std::size_t t = 0; t < tris.size(); ++t)
+    for (int k = 0; k < 3; ++k) {
+      const Index a = tris[t][k], b = tris[t][(k + 1) % 3];
+      keys.push_back({std::min(a, b), std::max(a, b), Index(3 * t + k)});
+    }
+  std::sort(keys.begin(), keys.end(), [](const Key& x, const Key& y) {
+    return x.lo != y.lo ? x.lo < y.lo : x.hi != y.hi ? x.hi < y.hi : x.corner < y.corner;
+  });
+  g.tri_edges.assign(tris.size(), {kInvalidIndex, kInvalidIndex, kInvalidIndex});
+  for (std::size_t i = 0; i < keys.size();) {
+    std::size_t j = i;
+    while (j < keys.size() && keys[j].lo == keys[i].lo && keys[j].hi == keys[i].hi) ++j;
+    const Index e = Index(g.edge_nodes.size());
+    g.edge_nodes.push_back({keys[i].lo, keys[i].hi});
+    g.edge_tris.push_back({keys[i].corner / 3, j - i > 1 ? keys[i + 1].corner / 3 : kInvalidIndex});
+    if (j - i > 2) g.manifold = false;
+    for (std::size_t m = i; m < j; ++m) g.tri_edges[keys[m].corner / 3][keys[m].corner % 3] = e;
+    i = j;
+  }
+  g.start.assign(nodes + 1, 0);
+  for (const auto& e : g.edge_nodes) {
+    ++g.start[e[0] + 1];
+    ++g.start[e[1] + 1];
+  }
+  for (std::size_t v = 0; v < nodes; ++v) g.start[v + 1] += g.start[v];
+  g.adjacent.resize(g.start.back());
+  std::vector<Index> fill(g.start.begin(), g.start.end() - 1);
+  for (std::size_t e = 0; e < g.edge_nodes.size(); ++e) {
+    const auto [a, b] = g.edge_nodes[e];
+    g.adjacent[fill[a]++] = {b, Index(e)};
+    g.adjacent[fill[b]++] = {a, Index(e)};
+  }
+  return g;
+}
+
+// The base domain's edges with the quads on either side.
+struct BaseEdge {
+  Index a = kInvalidIndex, b = kInvalidIndex;  // low, high vertex
+  std::array<Index, 2> quad{kInvalidIndex, kInvalidIndex};
+  std::array<int, 2> side{0, 0};  // edge index (corner k to k+1) in each quad
+  bool boundary() const { return quad[1] == kInvalidIndex; }
+};
+
+// Symmetrised mean-value weight of an interior edge (Floater's weight at
+// either end, averaged): positive for any triangles, clamped against
+// degenerate ones.
+double edge_weight(const TriangleGraph& g, const std::vector<std::array<Index, 3>>& tris,
+                   const std::vector<Vec3>& x, Index e, double min_length) {
+  const auto [i, j] = g.edge_nodes[e];
+  auto third = [&](Index t) {
+    for (Index v : tris[t])
+      if (v != i && v != j) return v;
+    return i;
+  };
+  const Index k1 = third(g.edge_tris[e][0]), k2 = third(g.edge_tris[e][1]);
+  auto tan_half = [&](Index at, Index to, Index k) {
+    const Vec3 a = x[to] - x[at], b = x[k] - x[at];
+    const double s = norm(cross(a, b)), c = norm(a) * norm(b) + dot(a, b);
+    if (!(c > 1e-300)) return 1e6;
+    return std::clamp(s / c, 1e-6, 1e6);
+  };
+  const double len = std::max(norm(x[j] - x[i]), min_length);
+  const double wi = (tan_half(i, j, k1) + tan_half(i, j, k2)) / len;
+  const double wj = (tan_half(j, i, k1) + tan_half(j, i, k2)) / len;
+  return 0.5 * (wi + wj);
+}
+
+// One try at the layout and the embedding on the given triangles; on a
+// failure, `trouble` gets the nodes where more room would help (the
+// corners of a path that found no way, two base vertices on one node).
+LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
+                              const std::vector<Vec3>& node_position,
+                              const std::vector<std::array<Index, 3>>& tris,
+                              std::vector<BasePoint>& node_base, const LayoutFeatures& features,
+                              const LayoutMapOptions& options, const std::atomic<bool>* cancel,
+                              std::vector<Index>& trouble) {
+  LayoutMapStats st;
+  const std::size_t n = node_base.size(), nq = base.num_faces(), nbv = base.num_vertices();
+  auto fail = [&](std::string why) {
+    st.failure = std::move(why);
+    return st;
+  };
+  if (node_position.size() != n) return fail("node positions and base points differ in number");
+  for (std::size_t q = 0; q < nq; ++q)
+    if (base.face_size(q) != 4) return fail("the base domain is not quad-only");
+
+  const TriangleGraph g = build_graph(n, tris);
+  if (!g.manifold) return fail("M's sub-triangles share an edge three times or more");
+  std::vector<char> on_boundary(n, 0);
+  for (std::size_t e = 0; e < g.edge_nodes.size(); ++e)
+    if (g.boundary_edge(Index(e)))
+      on_boundary[g.edge_nodes[e][0]] = on_boundary[g.edge_nodes[e][1]] = 1;
+  // next_boundary[v]: M's boundary continues from v to it, the triangle on
+  // its left.
+  std::vector<Index> next_boundary(n, kInvalidIndex);
+  for (std::size_t t = 0; t < tris.size(); ++t)
+    for (int k = 0; k < 3; ++k)
+      if (g.boundary_edge(g.tri_edges[t][k])) {
+        Index& next = next_boundary[tris[t][k]];
+        if (next != kInvalidIndex) return fail("M's boundary touches itself at a vertex");
+        next = tris[t][(k + 1) % 3];
+      }
+
+  // Base edges.
+  std::vector<BaseEdge> bedges;
+  std::vector<Index> quad_edge(4 * nq);
+  {
+    struct Key {
+      Index lo, hi, q;
+      int k;
+    };
+    std::vector<Key> keys;
+    for (std::size_t q = 0; q < nq; ++q)
+      for (int k = 0; k < 4; ++k) {
+        const Index a = base.face_vertices(q)[k], b = base.face_vertices(q)[(k + 1) % 4];
+        keys.push_back({std::min(a, b), std::max(a, b), Index(q), k});
+      }
+    std::sort(keys.begin(), keys.end(), [](const Key& x, const Key& y) {
+      return x.lo != y.lo ? x.lo < y.lo : x.hi != y.hi ? x.hi < y.hi : x.q < y.q;
+    });
+    for (std::size_t i = 0; i < keys.size();) {
+      std::size_t j = i;
+      while (j < keys.size() && keys[j].lo == keys[i].lo && keys[j].hi == keys[i].hi) ++j;
+      if (j - i > 2) return fail("a base edge has more than two quads");
+      BaseEdge be;
+      be.a = keys[i].lo;
+      be.b = keys[i].hi;
+      for (std::size_t m = i; m < j; ++m) {
+        be.quad[m - i] = keys[m].q;
+        be.side[m - i] = keys[m].k;
+        quad_edge[4 * keys[m].q + keys[m].k] = Index(bedges.size());
+      }
+      bedges.push_back(be);
+      i = j;
+    }
+  }
+  auto corner = [&](Index q, int k) { return base.face_vertices(q)[k & 3]; };
+  std::vector<char> base_vertex_on_boundary(nbv, 0);
+  for (const BaseEdge& e : bedges)
+    if (e.boundary()) base_vertex_on_boundary[e.a] = base_vertex_on_boundary[e.b] = 1;
+
+  BoundingBox box;
+  for (const Vec3& p : node_position) box.extend(p);
+  const double min_length = 1e-12 * std::max(box.diagonal(), 1e-300);
+  // How far a node's tracked image lies from base edge e, in the frame of
+  // either quad on it (1 when neither frame reaches it).
+  auto guide_of = [&](Index e, Index v) {
+    const BaseEdge& be = bedges[e];
+    for (int s = 0; s < 2; ++s) {
+      if (be.quad[s] == kInvalidIndex) continue;
+      const std::optional<Vec2> c = charts.to_chart(be.quad[s], node_base[v]);
+      if (c) return segment_distance(*c, kCorner[be.side[s]], kCorner[(be.side[s] + 1) % 4]);
+    }
+    return 1.0;
+  };
+
+  // Feature curves: M's feature edges (as sub-triangle edges) and the base
+  // edges on feature curves, whose paths follow M's.
+  std::vector<char> feature_edge(g.edge_nodes.size(), 0), base_feature(bedges.size(), 0);
+  for (const auto& [a, b] : features.nodes)
+    if (a < n && b < n) {
+      const Index ge = g.edge_between(a, b);
+      if (ge != kInvalidIndex) feature_edge[ge] = 1;
+    }
+  for (const auto& f : features.base) {
+    const auto at =
+        std::lower_bound(bedges.begin(), bedges.end(),
+                         std::array<Index, 2>{std::min(f[0], f[1]), std::max(f[0], f[1])},
+                         [](const BaseEdge& x, const std::array<Index, 2>& y) {
+                           return x.a != y[0] ? x.a < y[0] : x.b < y[1];
+                         });
+    if (at != bedges.end() && at->a == std::min(f[0], f[1]) && at->b == std::max(f[0], f[1]))
+      base_feature[std::size_t(at - bedges.begin())] = 1;
+  }
+
+  // 1. Corners: for each base vertex, a node whose tracked image lies near
+  // it (on M's boundary exactly for a base vertex on the base's boundary)
+  // with more edges than the vertex has quads; no two corners within two
+  // edges of each other, so that their rings of neighbours are apart.
+  std::vector<Index> quads_at(nbv, 0);
+  for (std::size_t q = 0; q < nq; ++q)
+    for (int k = 0; k < 4; ++k) ++quads_at[corner(Index(q), k)];
+  constexpr std::size_t kCandidates = 24;
+  std::vector<std::vector<std::pair<double, Index>>> candidates(nbv);
+  for (std::size_t i = 0; i < n; ++i) {
+    const BasePoint& p = node_base[i];
+    if (p.quad == kInvalidIndex || p.quad >= nq) continue;
+    for (int k = 0; k < 4; ++k) {
+      const Index bv = corner(p.quad, k);
+      if (bool(on_boundary[i]) != bool(base_vertex_on_boundary[bv])) continue;
+      if (g.start[i + 1] - g.start[i] < quads_at[bv] + 1) continue;
+      auto& list = candidates[bv];
+      const Vec3 dx = node_position[i] - base.positions[bv];
+      // Nearest in space: the base vertices lie on M where the simplifier
+      // left them, and there the tracked images are least reliable (a
+      // corner chosen by its image, in a fold, sits where the base's
+      // layout cannot be drawn without crossings).
+      const std::pair<double, Index> c{dot(dx, dx), Index(i)};
+      if (list.size() == kCandidates && !(c < list.back())) continue;
+      list.insert(std::upper_bound(list.begin(), list.end(), c), c);
+      if (list.size() > kCandidates) list.pop_back();
+    }
+  }
+  std::vector<Index> corner_node(nbv, kInvalidIndex);
+  {
+    std::vector<Index> by_fit;
+    for (std::size_t bv = 0; bv < nbv; ++bv)
+      if (quads_at[bv] > 0) {
+        if (candidates[bv].empty()) {
+          // No node mapped into its quads (the tracked map lost them): the
+          // nearest in space of all.
+          for (std::size_t i = 0; i < n; ++i) {
+            if (bool(on_boundary[i]) != bool(base_vertex_on_boundary[bv])) continue;
+            if (g.start[i + 1] - g.start[i] < quads_at[bv] + 1) continue;
+            const Vec3 dx = node_position[i] - base.positions[bv];
+            const std::pair<double, Index> c{dot(dx, dx), Index(i)};
+            auto& list = candidates[bv];
+            if (list.size() == kCandidates && !(c < list.back())) continue;
+            list.insert(std::upper_bound(list.begin(), list.end(), c), c);
+            if (list.size() > kCandidates) list.pop_back();
+          }
+        }
+        if (candidates[bv].empty())
+          return fail("no node of M with room for its paths lies near base vertex " +
+                      std::to_string(bv));
+        by_fit.push_back(Index(bv));
+      }
+    std::stable_sort(by_fit.begin(), by_fit.end(), [&](Index x, Index y) {
+      return candidates[x][0].first < candidates[y][0].first;
+    });
+    std::vector<char> taken(n, 0);  // within two edges of a corner
+    std::size_t crowded = 0;
+    for (Index bv : by_fit) {
+      for (const auto& [d, node] : candidates[bv])
+        if (!taken[node]) {
+          corner_node[bv] = node;
+          break;
+        }
+      const Index c = corner_node[bv];
+      if (c == kInvalidIndex) {
+        trouble.push_back(candidates[bv][0].second);
+        ++crowded;
+        continue;
+      }
+      taken[c] = 1;
+      for (Index k = g.start[c]; k < g.start[c + 1]; ++k) {
+        const Index w = g.adjacent[k].first;
+        taken[w] = 1;
+        for (Index j = g.start[w]; j < g.start[w + 1]; ++j) taken[g.adjacent[j].first] = 1;
+      }
+    }
+    if (crowded > 0)
+      return fail(std::to_string(crowded) +
+                  " base vertices lie too close on M to others to get a node of their own");
+  }
+  // mark: -1 free, -2 a corner, else the base edge whose path runs through.
+  std::vector<long> mark(n, -1);
+  for (std::size_t bv = 0; bv < nbv; ++bv)
+    if (corner_node[bv] != kInvalidIndex) mark[corner_node[bv]] = -2;
+
+  // Cyclic orders, counter-clockwise: of the base edges around each base
+  // vertex, and of the neighbours around each corner node.
+  std::vector<std::vector<Index>> edges_around(nbv);
+  {
+    // In quad q at corner k, edge k leaves v and edge k-1 comes next.
+    std::vector<std::vector<std::pair<Index, Index>>> next_at(nbv);
+    for (std::size_t q = 0; q < nq; ++q)
+      for (int k = 0; k < 4; ++k)
+        next_at[corner(Index(q), k)].push_back(
+            {quad_edge[4 * q + k], quad_edge[4 * q + ((k + 3) & 3)]});
+    for (std::size_t v = 0; v < nbv; ++v) {
+      const auto& links = next_at[v];
+      if (links.empty()) continue;
+      Index first = links[0].first;
+      for (const auto& l : links) {
+        bool has_prev = false;
+        for (const auto& m : links) has_prev = has_prev || m.second == l.first;
+        if (!has_prev) first = l.first;  // a boundary vertex's chain starts here
+      }
+      std::vector<Index>& out = edges_around[v];
+      for (Index e = first; out.size() <= links.size();) {
+        out.push_back(e);
+        Index next = kInvalidIndex;
+        for (const auto& l : links)
+          if (l.first == e) next = l.second;
+        if (next == kInvalidIndex || next == first) break;
+        e = next;
+      }
+    }
+  }
+  auto ring_of = [&](Index c) {
+    // Triangle (c, x, y), counter-clockwise: y follows x around c.
+    std::vector<std::pair<Index, Index>> links;
+    for (Index k = g.start[c]; k < g.start[c + 1]; ++k)
+      for (Index t : g.edge_tris[g.adjacent[k].second]) {
+        if (t == kInvalidIndex) continue;
+        for (int j = 0; j < 3; ++j)
+          if (tris[t][j] == c && tris[t][(j + 1) % 3] == g.adjacent[k].first)
+            links.push_back({tris[t][(j + 1) % 3], tris[t][(j + 2) % 3]});
+      }
+    Index first = links.empty() ? kInvalidIndex : links[0].first;
+    for (const auto& l : links) {
+      bool has_prev = false;
+      for (const auto& m : links) has_prev = has_prev || m.second == l.first;
+      if (!has_prev) first = l.first;
+    }
+    std::vector<Index> out;
+    for (Index x = first; x != kInvalidIndex && out.size() <= links.size();) {
+      out.push_back(x);
+      Index next = kInvalidIndex;
+      for (const auto& l : links)
+        if (l.first == x) next = l.second;
+      if (next == first) break;
+      x = next;
+    }
+    return out;
+  };
+
+  // 2. Paths, from e.a's node to e.b's. Boundary edges: along M's boundary,
+  // in the direction of the quad's edge.
+  std::vector<std::vector<Index>> path(bedges.size());
+  for (std::size_t e = 0; e < bedges.size(); ++e) {
+    const BaseEdge& be = bedges[e];
+    if (!be.boundary()) continue;
+    const Index from = corner(be.quad[0], be.side[0]), to = corner(be.quad[0], be.side[0] + 1);
+    std::vector<Index> p{corner_node[from]};
+    for (Index x = next_boundary[p.back()];; x = next_boundary[x]) {
+      if (x == kInvalidIndex || p.size() > n)
+        return fail("M's boundary breaks off between base vertices " + std::to_string(from) +
+                    " and " + std::to_string(to));
+      p.push_back(x);
+      if (mark[x] == -2) break;
+      if (mark[x] != -1) return fail("two base boundary edges run over one part of M's boundary");
+      mark[x] = long(e);
+    }
+    if (p.back() != corner_node[to]) {
+      trouble.push_back(corner_node[from]);
+      trouble.push_back(corner_node[to]);
+    }
+    if (p.back() != corner_node[to])
+      return fail("M's boundary from base vertex " + std::to_string(from) +
+                  " meets another base vertex before " + std::to_string(to) +
+                  " (the base domain's boundary does not follow M's)");
+    if (from != be.a) std::reverse(p.begin(), p.end());
+    path[e] = std::move(p);
+    ++st.paths;
+  }
+  // Each path's first and last steps, chosen before any is traced: the
+  // corner's ring of neighbours dealt out to its edges in their cyclic
+  // order, spread evenly, turned to fit the tracked images best. Paths
+  // that keep to their steps leave every corner in the base's order.
+  std::vector<std::array<Index, 2>> step(bedges.size(), {kInvalidIndex, kInvalidIndex});
+  std::vector<long> reserved(n, -1);  // ring node -> the edge stepping through it
+  for (std::size_t v = 0; v < nbv; ++v) {
+    const Index c = corner_node[v];
+    if (c == kInvalidIndex) continue;
+    const std::vector<Index> ring = ring_of(c);
+    const std::vector<Index>& around = edges_around[v];
+    const std::size_t k = around.size(), r = ring.size();
+    if (r < k + (base_vertex_on_boundary[v] ? 0 : 1) || k == 0)
+      return fail("the corner node of base vertex " + std::to_string(v) +
+                  " has too few neighbours");
+    std::vector<std::size_t> at(k);
+    if (base_vertex_on_boundary[v]) {
+      // The chain of quads: its two boundary edges at the ring's two ends.
+      if (k < 2 || !bedges[around.front()].boundary() || !bedges[around.back()].boundary())
+        return fail("the base edges around boundary vertex " + std::to_string(v) +
+                    " are out of order");
+      for (std::size_t i = 0; i < k; ++i) at[i] = (i * (r - 1) + (k - 1) / 2) / (k - 1);
+    } else {
+      double best = HUGE_VAL;
+      for (std::size_t o = 0; o < r; ++o) {
+        double cost = 0;
+        for (std::size_t i = 0; i < k; ++i) cost += guide_of(around[i], ring[(o + i * r / k) % r]);
+        if (cost < best) {
+          best = cost;
+          for (std::size_t i = 0; i < k; ++i) at[i] = (o + i * r / k) % r;
+        }
+      }
+    }
+    for (std::size_t i = 0; i < k; ++i) {
+      const Index e = around[i], x = ring[at[i]];
+      const int end = bedges[e].a == v ? 0 : 1;
+      if (bedges[e].boundary()) {
+        const std::vector<Index>& p = path[e];
+        if ((end == 0 ? p[1] : p[p.size() - 2]) != x)
+          return fail("M's boundary leaves base vertex " + std::to_string(v) +
+                      " where its base edges do not");
+        continue;
+      }
+      step[e][end] = x;
+      reserved[x] = long(e);
+    }
+  }
+
+  // Interior edges: routed by negotiation (McMurchie and Ebeling's
+  // PathFinder): every path takes its cheapest way from step to step,
+  // sharing nodes at a price that rises round after round on the nodes
+  // that stay shared, until no two paths share a node. Vertex-disjoint
+  // paths on a triangulated surface cannot cross.
+  std::vector<Index> order;
+  for (std::size_t e = 0; e < bedges.size(); ++e)
+    if (!bedges[e].boundary()) order.push_back(Index(e));
+  std::vector<double> dist(n), guide(n);
+  std::vector<Index> prev(n), stamp(n, 0), guide_stamp(n, 0), pos_stamp(n, 0), pos(n);
+  std::vector<Index> use(n, 0);
+  std::vector<float> history(n, 0.0f);
+  Index run = 0;
+  const std::size_t search_limit =
+      std::max<std::size_t>(20000, 30 * n / std::max<std::size_t>(nq, 1));
+  std::vector<std::vector<Index>> route(bedges.size());  // step .. step
+  std::vector<Index> todo = order;
+  double present = 0.5;
+  std::vector<Index> shared;
+  std::size_t fewest_shared = SIZE_MAX;
+  int best_round = 0;
+  // One path's way from step to step at the current prices; `strict`: only
+  // over nodes no other path uses. False when none is within reach (the
+  // way before is kept).
+  bool lost = false;
+  auto reroute = [&](Index e, bool strict) {
+    check_cancel(cancel);
+    for (Index x : route[e]) --use[x];
+    std::vector<Index> before = std::move(route[e]);
+    const Index source = step[e][0], target = step[e][1];
+    ++run;
+    using Item = std::pair<double, Index>;
+    std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
+    auto guide_at = [&](Index v) {
+      if (guide_stamp[v] != run) {
+        guide_stamp[v] = run;
+        guide[v] = guide_of(e, v);
+      }
+      return guide[v];
+    };
+    // A*: every edge costs at least its length (times the feature weight
+    // on a feature edge's path), so the straight distance never
+    // overestimates what is left.
+    const Vec3 goal = node_position[target];
+    const double least = base_feature[e] ? std::min(1.0, options.feature_weight) : 1.0;
+    auto ahead = [&](Index v) { return least * norm(node_position[v] - goal); };
+    stamp[source] = run;
+    dist[source] = 0;
+    prev[source] = kInvalidIndex;
+    heap.push({ahead(source), source});
+    bool found = false;
+    std::size_t settled = 0;
+    while (!heap.empty() && settled < search_limit) {
+      const auto [key, u] = heap.top();
+      heap.pop();
+      const double d = dist[u];
+      if (key > d + ahead(u) * (1 + 1e-12) + 1e-300) continue;  // (stale)
+      ++settled;
+      if (u == target) {
+        found = true;
+        break;
+      }
+      const double gu = guide_at(u);
+      for (Index k = g.start[u]; k < g.start[u + 1]; ++k) {
+        const Index w = g.adjacent[k].first;
+        if (mark[w] != -1 || on_boundary[w] || (reserved[w] != -1 && reserved[w] != long(e)))
+          continue;
+        if (strict && use[w] > 0) continue;
+        const double len = std::max(norm(node_position[w] - node_position[u]), min_length);
+        // (Along M's feature edges a feature base edge's path costs little.)
+        const double way = base_feature[e] && feature_edge[g.adjacent[k].second]
+                               ? options.feature_weight
+                               : 1 + options.guide_weight * 0.5 * (gu + guide_at(w));
+        const double nd = d + len * way * (1 + double(history[w])) * (1 + present * double(use[w]));
+        if (stamp[w] != run || nd < dist[w]) {
+          stamp[w] = run;
+          dist[w] = nd;
+          prev[w] = u;
+          heap.push({nd + ahead(w), w});
+        }
+      }
+    }
+    if (found) {
+      for (Index x = target; x != kInvalidIndex; x = prev[x]) route[e].push_back(x);
+      std::reverse(route[e].begin(), route[e].end());
+    } else {
+      route[e] = std::move(before);
+      lost = lost || route[e].empty();
+    }
+    for (Index x : route[e])
+      if (++use[x] == 2) shared.push_back(x);
+    return found;
+  };
+  for (int round = 0;; ++round) {
+    for (Index e : todo) {
+      reroute(e, false);
+      if (lost) {
+        trouble.push_back(corner_node[bedges[e].a]);
+        trouble.push_back(corner_node[bedges[e].b]);
+        return fail("no way for the path of base edge " + std::to_string(bedges[e].a) + "-" +
+                    std::to_string(bedges[e].b) + " between the corners and M's boundary");
+      }
+    }
+    st.rounds = round + 1;
+    std::erase_if(shared, [&](Index x) { return use[x] < 2; });
+    if (shared.empty()) break;
+    if (shared.size() < fewest_shared) {
+      fewest_shared = shared.size();
+      best_round = round;
+    }
+    // (Rounds that no longer lower the sharing are not worth their time.)
+    if (round + 1 >= options.max_rounds || round - best_round >= 8) {
+      // Last, the paths through shared nodes one after the other, each
+      // over nodes no other path uses (in both orders).
+      ++run;
+      for (Index x : shared) stamp[x] = run;
+      std::vector<Index> conflicted;
+      for (Index e : order)
+        for (Index x : route[e])
+          if (stamp[x] == run) {
+            conflicted.push_back(e);
+            break;
+          }
+      for (int pass = 0; pass < 2 && !shared.empty(); ++pass) {
+        for (Index e : conflicted) reroute(e, true);
+        std::erase_if(shared, [&](Index x) { return use[x] < 2; });
+        std::reverse(conflicted.begin(), conflicted.end());
+      }
+      if (shared.empty()) break;
+      // More room at the shared nodes and at the corners of the paths
+      // through them (a corner a few edges off its place can force two
+      // paths across each other).
+      ++run;
+      for (Index x : shared) {
+        trouble.push_back(x);
+        stamp[x] = run;
+      }
+      for (Index e : order)
+        for (Index x : route[e])
+          if (stamp[x] == run) {
+            trouble.push_back(corner_node[bedges[e].a]);
+            trouble.push_back(corner_node[bedges[e].b]);
+            break;
+          }
+      return fail("the paths of the base edges still share " + std::to_string(shared.size()) +
+                  " nodes after " + std::to_string(round + 1) + " rounds of routing");
+    }
+    // Reroute the paths through shared nodes, at a higher price.
+    for (Index x : shared) history[x] += 1.0f;
+    present = std::min(present * 1.5, 1e4);
+    ++run;
+    for (Index x : shared) stamp[x] = run;
+    todo.clear();
+    for (Index e : order)
+      for (Index x : route[e])
+        if (stamp[x] == run) {
+          todo.push_back(e);
+          break;
+        }
+  }
+  for (Index e : order) {
+    std::vector<Index> p{corner_node[bedges[e].a]};
+    p.insert(p.end(), route[e].begin(), route[e].end());
+    p.push_back(corner_node[bedges[e].b]);
+    // Cut chords short: from each node, jump to the furthest later node of
+    // the path it has an edge to.
+    ++run;
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      pos_stamp[p[i]] = run;
+      pos[p[i]] = Index(i);
+    }
+    std::vector<Index> cut{p[0]};
+    for (std::size_t i = 0; i + 1 < p.size();) {
+      std::size_t next = i + 1;
+      for (Index k = g.start[p[i]]; k < g.start[p[i] + 1]; ++k) {
+        const Index w = g.adjacent[k].first;
+        if (pos_stamp[w] == run && pos[w] > next) next = pos[w];
+      }
+      st.shortcuts += next > i + 1;
+      cut.push_back(p[next]);
+      i = next;
+    }
+    for (std::size_t i = 1; i + 1 < cut.size(); ++i) mark[cut[i]] = long(e);
+    path[e] = std::move(cut);
+    ++st.paths;
+  }
+
+  // 3. Regions: the triangles between the paths.
+  std::vector<Index> cut_edge(g.edge_nodes.size(), kInvalidIndex);  // -> base edge
+  std::vector<std::vector<double>> arc(bedges.size());
+  for (std::size_t e = 0; e < bedges.size(); ++e) {
+    const std::vector<Index>& p = path[e];
+    if (p.size() < 2) return fail("base edge " + std::to_string(e) + " has no path");
+    std::vector<double>& s = arc[e];
+    s.assign(p.size(), 0.0);
+    for (std::size_t i = 0; i + 1 < p.size(); ++i) {
+      const Index ge = g.edge_between(p[i], p[i + 1]);
+      if (ge == kInvalidIndex) return fail("a path steps between nodes without an edge");
+      cut_edge[ge] = Index(e);
+      s[i + 1] = s[i] + std::max(norm(node_position[p[i + 1]] - node_position[p[i]]), min_length);
+    }
+    for (double& x : s) x /= s.back();
+    s.back() = 1.0;
+  }
+  for (std::size_t ge = 0; ge < g.edge_nodes.size(); ++ge)
+    if (g.boundary_edge(Index(ge)) && cut_edge[ge] == kInvalidIndex)
+      return fail("a boundary loop of M is not on the base domain's boundary");
+  std::vector<Index> region_of_tri(tris.size(), kInvalidIndex);
+  std::vector<Index> region_quad;               // per region
+  std::vector<std::vector<Index>> region_tris;  // per region
+  std::vector<Index> quad_region(nq, kInvalidIndex);
+  {
+    std::vector<Index> node_seen(n, kInvalidIndex), edge_seen(g.edge_nodes.size(), kInvalidIndex);
+    for (std::size_t t0 = 0; t0 < tris.size(); ++t0) {
+      if (region_of_tri[t0] != kInvalidIndex) continue;
+      check_cancel(cancel);
+      const Index r = Index(region_tris.size());
+      std::vector<Index> list{Index(t0)};
+      region_of_tri[t0] = r;
+      std::vector<Index> sides;  // base edges around
+      std::size_t nodes = 0, edges = 0;
+      for (std::size_t i = 0; i < list.size(); ++i) {
+        const Index t = list[i];
+        for (int k = 0; k < 3; ++k) {
+          const Index v = tris[t][k], ge = g.tri_edges[t][k];
+          if (node_seen[v] != r) {
+            node_seen[v] = r;
+            ++nodes;
+          }
+          if (edge_seen[ge] != r) {
+            edge_seen[ge] = r;
+            ++edges;
+          }
+          if (cut_edge[ge] != kInvalidIndex) {
+            if (std::find(sides.begin(), sides.end(), cut_edge[ge]) == sides.end())
+              sides.push_back(cut_edge[ge]);
+            continue;
+          }
+          const Index other = g.edge_tris[ge][0] == t ? g.edge_tris[ge][1] : g.edge_tris[ge][0];
+          if (other != kInvalidIndex && region_of_tri[other] == kInvalidIndex) {
+            region_of_tri[other] = r;
+            list.push_back(other);
+          }
+        }
+      }
+      const long euler = long(nodes) - long(edges) + long(list.size());
+      if (euler != 1)
+        return fail("a region of " + std::to_string(list.size()) +
+                    " triangles between the paths is not a disk (Euler characteristic " +
+                    std::to_string(euler) + ")");
+      if (sides.size() != 4)
+        return fail("a region of " + std::to_string(list.size()) + " triangles is bounded by " +
+                    std::to_string(sides.size()) + " base edges' paths, not a quad's four");
+      Index quad = kInvalidIndex;
+      for (int s = 0; s < 2; ++s) {
+        const Index q = bedges[sides[0]].quad[s];
+        if (q == kInvalidIndex) continue;
+        bool all = true;
+        for (Index e : sides)
+          all = all &&
+                std::find(&quad_edge[4 * q], &quad_edge[4 * q] + 4, e) != &quad_edge[4 * q] + 4;
+        if (all) quad = q;
+      }
+      if (quad == kInvalidIndex)
+        return fail("a region is bounded by the paths of four base edges of no one quad");
+      if (quad_region[quad] != kInvalidIndex)
+        return fail("base quad " + std::to_string(quad) + " has two regions");
+      // On the quad's side of its paths: a triangle on a path keeps the
+      // path's direction when the quad runs the edge from e.a to e.b.
+      for (Index t : list) {
+        bool checked = false;
+        for (int k = 0; k < 3 && !checked; ++k) {
+          const Index e = cut_edge[g.tri_edges[t][k]];
+          if (e == kInvalidIndex) continue;
+          int side = -1;
+          for (int s = 0; s < 2; ++s)
+            if (bedges[e].quad[s] == quad) side = bedges[e].side[s];
+          const bool quad_forward = corner(quad, side) == bedges[e].a;
+          const std::vector<Index>& p = path[e];
+          const auto at = std::find(p.begin(), p.end(), tris[t][k]);
+          const bool path_forward = at + 1 < p.end() && *(at + 1) == tris[t][(k + 1) % 3];
+          if (quad_forward != path_forward)
+            return fail("the region of base quad " + std::to_string(quad) +
+                        " lies on the wrong side of its paths");
+          checked = true;
+        }
+        if (checked) break;
+      }
+      quad_region[quad] = r;
+      region_quad.push_back(quad);
+      region_tris.push_back(std::move(list));
+    }
+  }
+  st.regions = region_tris.size();
+  for (std::size_t q = 0; q < nq; ++q)
+    if (quad_region[q] == kInvalidIndex)
+      return fail("base quad " + std::to_string(q) + " has no region of M");
+
+  // 4. Embedding, region by region.
+  std::vector<double> weight(g.edge_nodes.size(), 0.0);
+  for (std::size_t ge = 0; ge < g.edge_nodes.size(); ++ge)
+    if (!g.boundary_edge(Index(ge)))
+      weight[ge] = edge_weight(g, tris, node_position, Index(ge), min_length);
+  std::vector<BasePoint> result = node_base;
+  std::vector<Index> local(n, kInvalidIndex);
+  std::vector<std::size_t> flipped(region_tris.size(), 0), degenerate(region_tris.size(), 0);
+  std::vector<int> iterations(region_tris.size(), 0);
+  std::vector<char> converged(region_tris.size(), 1);
+  auto border_uv = [&](Index quad, std::unordered_map<Index, Vec2>& out) {
+    for (int k = 0; k < 4; ++k) {
+      const Index e = quad_edge[4 * quad + k];
+      const bool forward = corner(quad, k) == bedges[e].a;
+      const std::vector<Index>& p = path[e];
+      for (std::size_t i = 0; i < p.size(); ++i) {
+        const double s = forward ? arc[e][i] : 1 - arc[e][i];
+        out[p[i]] = lerp(kCorner[k], kCorner[(k + 1) % 4], s);
+      }
+    }
+  };
+  detail::parallel_chunks(
+      region_tris.size(), 1, options.threads, [&](std::size_t r0, std::size_t r1) {
+        for (std::size_t r = r0; r < r1; ++r) {
+          check_cancel(cancel);
+          const Index quad = region_quad[r];
+          std::unordered_map<Index, Vec2> border;
+          border_uv(quad, border);
+          std::vector<Index> inner;
+          for (Index t : region_tris[r])
+            for (Index v : tris[t])
+              if (local[v] == kInvalidIndex && !border.count(v)) {
+                local[v] = Index(inner.size());
+                inner.push_back(v);
+              }
+          const std::size_t m = inner.size();
+          // Rows of the system: diag_i x_i - sum_j w_ij x_j = sum_border w_ij b_j.
+          std::vector<Index> row(m + 1, 0), col;
+          std::vector<double> val, diag(m, 0.0), bu(m, 0.0), bv(m, 0.0);
+          for (std::size_t i = 0; i < m; ++i) {
+            const Index v = inner[i];
+            for (Index k = g.start[v]; k < g.start[v + 1]; ++k) {
+              const auto [w, ge] = g.adjacent[k];
+              const double wt = weight[ge];
+              diag[i] += wt;
+              const auto b = border.find(w);
+              if (b != border.end()) {
+                bu[i] += wt * b->second.u;
+                bv[i] += wt * b->second.v;
+              } else {
+                col.push_back(local[w]);
+                val.push_back(wt);
+              }
+            }
+            row[i + 1] = Index(col.size());
+          }
+          auto multiply = [&](const std::vector<double>& x, std::vector<double>& y) {
+            for (std::size_t i = 0; i < m; ++i) {
+              double s = diag[i] * x[i];
+              for (Index k = row[i]; k < row[i + 1]; ++k) s -= val[k] * x[col[k]];
+              y[i] = s;
+            }
+          };
+          std::vector<double> xu(m), xv(m);
+          std::vector<char> tracked(m, 0);
+          for (std::size_t i = 0; i < m; ++i) {
+            const std::optional<Vec2> c = charts.to_chart(quad, node_base[inner[i]]);
+            xu[i] = c ? std::clamp(c->u, 0.0, 1.0) : 0.5;
+            xv[i] = c ? std::clamp(c->v, 0.0, 1.0) : 0.5;
+            tracked[i] = c.has_value();
+          }
+          const std::vector<double> guide_u = xu, guide_v = xv;
+          // Conjugate gradients, Jacobi-preconditioned (the matrix is symmetric
+          // and, with the border fixed, positive definite).
+          auto solve = [&](std::vector<double>& x, const std::vector<double>& b) {
+            std::vector<double> rr(m), z(m), p(m), ap(m);
+            multiply(x, ap);
+            double bnorm = 0;
+            for (std::size_t i = 0; i < m; ++i) {
+              rr[i] = b[i] - ap[i];
+              bnorm += b[i] * b[i];
+            }
+            bnorm = std::sqrt(std::max(bnorm, 1e-300));
+            double rz = 0;
+            for (std::size_t i = 0; i < m; ++i) {
+              z[i] = rr[i] / diag[i];
+              p[i] = z[i];
+              rz += rr[i] * z[i];
+            }
+            for (int it = 0; it < options.cg_max_iterations; ++it) {
+              double rnorm = 0;
+              for (double x2 : rr) rnorm += x2 * x2;
+              if (std::sqrt(rnorm) <= options.cg_tolerance * bnorm) return it;
+              if (it % 64 == 0) check_cancel(cancel);
+              multiply(p, ap);
+              double pap = 0;
+              for (std::size_t i = 0; i < m; ++i) pap += p[i] * ap[i];
+              if (!(pap > 0)) return it;
+              const double alpha = rz / pap;
+              double rz_new = 0;
+              for (std::size_t i = 0; i < m; ++i) {
+                x[i] += alpha * p[i];
+                rr[i] -= alpha * ap[i];
+                z[i] = rr[i] / diag[i];
+                rz_new += rr[i] * z[i];
+              }
+              const double beta = rz_new / rz;
+              rz = rz_new;
+              for (std::size_t i = 0; i < m; ++i) p[i] = z[i] + beta * p[i];
+            }
+            return -options.cg_max_iterations;
+          };
+          const int iu = m > 0 ? solve(xu, bu) : 0, iv = m > 0 ? solve(xv, bv) : 0;
+          iterations[r] = std::max(std::abs(iu), std::abs(iv));
+          converged[r] = iu >= 0 && iv >= 0;
+          auto uv_of = [&](Index v) {
+            const auto b = border.find(v);
+            return b != border.end() ? b->second : Vec2{xu[local[v]], xv[local[v]]};
+          };
+          auto count = [&] {
+            flipped[r] = degenerate[r] = 0;
+            for (Index t : region_tris[r]) {
+              const double a = signed_area(uv_of(tris[t][0]), uv_of(tris[t][1]), uv_of(tris[t][2]));
+              flipped[r] += a < 0;
+              degenerate[r] += a == 0;
+            }
+          };
+          count();
+          // Back toward the tracked map, as far as every triangle around a node
+          // stays the right way up: the embedding keeps its border and its
+          // orientation (so it stays one-to-one), and takes the tracked map's
+          // distribution of M where that is not folded (Tutte's spreads area
+          // unevenly over a curved region).
+          if (flipped[r] == 0 && degenerate[r] == 0 && options.pull_sweeps > 0 && m > 0) {
+            std::vector<Index> start(m + 1, 0), items;
+            for (Index t : region_tris[r])
+              for (Index v : tris[t])
+                if (!border.count(v)) ++start[local[v] + 1];
+            for (std::size_t i = 0; i < m; ++i) start[i + 1] += start[i];
+            items.resize(start[m]);
+            std::vector<Index> fill(start.begin(), start.end() - 1);
+            for (Index t : region_tris[r])
+              for (Index v : tris[t])
+                if (!border.count(v)) items[fill[local[v]]++] = t;
+            const double min_area = 1e-14;
+            for (int sweep = 0; sweep < options.pull_sweeps; ++sweep) {
+              std::size_t moved = 0;
+              for (std::size_t i = 0; i < m; ++i) {
+                if (!tracked[i]) continue;
+                const double u0 = xu[i], v0 = xv[i];
+                const double du = guide_u[i] - u0, dv = guide_v[i] - v0;
+                if (du * du + dv * dv < 1e-24) continue;
+                for (double step : {1.0, 0.5, 0.25, 0.125}) {
+                  xu[i] = u0 + step * du;
+                  xv[i] = v0 + step * dv;
+                  bool ok = true;
+                  for (Index k = start[i]; k < start[i + 1] && ok; ++k) {
+                    const auto& t = tris[items[k]];
+                    ok = signed_area(uv_of(t[0]), uv_of(t[1]), uv_of(t[2])) > min_area;
+                  }
+                  if (ok) {
+                    ++moved;
+                    break;
+                  }
+                  xu[i] = u0;
+                  xv[i] = v0;
+                }
+              }
+              if (moved == 0) break;
+            }
+            count();
+          }
+          for (std::size_t i = 0; i < m; ++i)
+            result[inner[i]] = {quad, std::clamp(xu[i], 0.0, 1.0), std::clamp(xv[i], 0.0, 1.0)};
+        }
+      });
+  // The border nodes, in the frame of one quad on their edge.
+  for (std::size_t e = 0; e < bedges.size(); ++e) {
+    const Index quad = bedges[e].quad[0];
+    const int k = bedges[e].side[0];
+    const bool forward = corner(quad, k) == bedges[e].a;
+    for (std::size_t i = 0; i < path[e].size(); ++i) {
+      const double s = forward ? arc[e][i] : 1 - arc[e][i];
+      const Vec2 uv = lerp(kCorner[k], kCorner[(k + 1) % 4], s);
+      result[path[e][i]] = {quad, uv.u, uv.v};
+    }
+  }
+  for (std::size_t r = 0; r < region_tris.size(); ++r) {
+    st.flipped += flipped[r];
+    st.degenerate += degenerate[r];
+    st.cg_iterations = std::max(st.cg_iterations, iterations[r]);
+    st.cg_unconverged += !converged[r];
+  }
+  st.bijective = st.flipped == 0 && st.degenerate == 0;
+  node_base = std::move(result);
+  return st;
+}
+
+// Splits the marked triangles 1-to-4 at their edges' midpoints, and as many
+// more as keep the triangulation conforming (a triangle with two split edges
+// is split 1-to-4 too, one with one split edge 1-to-2). A new node lies at
+// its edge's midpoint on M, and its base point halfway between its ends'
+// (in the first end's frame): only the layout's guide.
+void refine_triangles(const BaseCharts& charts, const std::vector<char>& marked,
+                      std::vector<Vec3>& node_position, std::vector<BasePoint>& node_base,
+                      std::vector<std::array<Index, 3>>& tris,
+                      std::vector<std::array<Index, 2>>& feature_nodes) {
+  const TriangleGraph g = build_graph(node_base.size(), tris);
+  std::vector<char> split(g.edge_nodes.size(), 0);
+  for (std::size_t t = 0; t < tris.size(); ++t)
+    if (marked[t])
+      for (Index e : g.tri_edges[t]) split[e] = 1;
+  for (bool changed = true; changed;) {
+    changed = false;
+    for (std::size_t t = 0; t < tris.size(); ++t) {
+      const auto& te = g.tri_edges[t];
+      const int count = split[te[0]] + split[te[1]] + split[te[2]];
+      if (count == 2) {
+        split[te[0]] = split[te[1]] = split[te[2]] = 1;
+        changed = true;
+      }
+    }
+  }
+  std::vector<Index> mid(g.edge_nodes.size(), kInvalidIndex);
+  for (std::size_t e = 0; e < g.edge_nodes.size(); ++e) {
+    if (!split[e]) continue;
+    const auto [a, b] = g.edge_nodes[e];
+    mid[e] = Index(node_position.size());
+    node_position.push_back((node_position[a] + node_position[b]) * 0.5);
+    BasePoint p = node_base[a];
+    if (p.quad != kInvalidIndex) {
+      const std::optional<Vec2> c = charts.to_chart(p.quad, node_base[b]);
+      if (c) p = charts.from_chart(p.quad, lerp(Vec2{p.u, p.v}, *c, 0.5));
+    }
+    node_base.push_back(p);
+  }
+  // A split feature edge goes on as its two halves.
+  std::vector<std::array<Index, 2>> halves;
+  for (const auto& [a, b] : feature_nodes) {
+    const Index ge =
+        a < node_base.size() && b < node_base.size() ? g.edge_between(a, b) : kInvalidIndex;
+    if (ge != kInvalidIndex && mid[ge] != kInvalidIndex) {
+      halves.push_back({a, mid[ge]});
+      halves.push_back({mid[ge], b});
+    } else {
+      halves.push_back({a, b});
+    }
+  }
+  feature_nodes = std::move(halves);
+  std::vector<std::array<Index, 3>> out;
+  out.reserve(tris.size() + 3 * std::size_t(std::count(marked.begin(), marked.end(), 1)));
+  for (std::size_t t = 0; t < tris.size(); ++t) {
+    const auto& v = tris[t];
+    const auto& te = g.tri_edges[t];
+    const Index m0 = mid[te[0]], m1 = mid[te[1]], m2 = mid[te[2]];  // on v0v1, v1v2, v2v0
+    const int count = (m0 != kInvalidIndex) + (m1 != kInvalidIndex) + (m2 != kInvalidIndex);
+    if (count == 0) {
+      out.push_back(v);
+    } else if (count == 3) {
+      out.push_back({v[0], m0, m2});
+      out.push_back({m0, v[1], m1});
+      out.push_back({m2, m1, v[2]});
+      out.push_back({m0, m1, m2});
+    } else {
+      for (int k = 0; k < 3; ++k) {
+        const Index m = mid[te[k]];
+        if (m == kInvalidIndex) continue;
+        out.push_back({v[k], m, v[(k + 2) % 3]});
+        out.push_back({m, v[(k + 1) % 3], v[(k + 2) % 3]});
+      }
+    }
+  }
+  tris = std::move(out);
+}
+
+}  // namespace
+
+LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
+                          std::vector<Vec3>& node_position, std::vector<BasePoint>& node_base,
+                          std::vector<std::array<Index, 3>>& tris,
+                          const LayoutFeatures& features_in, const LayoutMapOptions& options,
+                          const std::atomic<bool>* cancel) {
+  LayoutMapStats st;
+  LayoutFeatures features = features_in;
+  int uniform_splits = 0;
+  const std::size_t original_nodes = node_base.size();
+  std::vector<std::array<Index, 3>> original_tris = tris;
+  // A coarse M (a few nodes per base quad) has no room for the paths:
+  // split every sub-triangle first, until there are enough.
+  for (int level = 0;
+       level < 3 && base.num_faces() > 0 &&
+       double(node_base.size()) < options.min_nodes_per_quad * double(base.num_faces());
+       ++level) {
+    refine_triangles(charts, std::vector<char>(tris.size(), 1), node_position, node_base, tris,
+                     features.nodes);
+    ++uniform_splits;
+  }
+  for (int round = 0;; ++round) {
+    std::vector<Index> trouble;
+    std::vector<BasePoint> attempt = node_base;
+    st = layout_attempt(base, charts, node_position, tris, attempt, features, options, cancel,
+                        trouble);
+    st.refinements = round;
+    st.uniform_splits = uniform_splits;
+    if (st.failure.empty()) {
+      node_base = std::move(attempt);
+      break;
+    }
+    if (trouble.empty() || round >= options.max_refinements) {
+      // No layout: M and the tracked map as they came.
+      tris = std::move(original_tris);
+      node_position.resize(original_nodes);
+      node_base.resize(original_nodes);
+      break;
+    }
+    // Room where the layout ran out of it: the triangles within two rings
+    // of the trouble nodes, split.
+    check_cancel(cancel);
+    const TriangleGraph g = build_graph(node_base.size(), tris);
+    std::vector<char> near(node_base.size(), 0);
+    std::vector<Index> ring = trouble;
+    for (Index v : ring) near[v] = 1;
+    for (int r = 0; r < options.refine_rings; ++r) {
+      std::vector<Index> next;
+      for (Index v : ring)
+        for (Index k = g.start[v]; k < g.start[v + 1]; ++k)
+          if (!near[g.adjacent[k].first]) {
+            near[g.adjacent[k].first] = 1;
+            next.push_back(g.adjacent[k].first);
+          }
+      ring = std::move(next);
+    }
+    std::vector<char> marked(tris.size(), 0);
+    for (std::size_t t = 0; t < tris.size(); ++t)
+      marked[t] = near[tris[t][0]] || near[tris[t][1]] || near[tris[t][2]];
+    refine_triangles(charts, marked, node_position, node_base, tris, features.nodes);
+  }
+  st.nodes_added = node_base.size() - original_nodes;
+  if (!st.failure.empty()) st.refinements = st.uniform_splits = 0;
+  return st;
+}
+
+}  // namespace qmap

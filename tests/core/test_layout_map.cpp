@@ -1,0 +1,207 @@
+// The layout map (core/src/mapping/layout_map.cpp): where a layout is found,
+// the map is checked bijective independently of the layout's own count:
+// every sub-triangle has positive area in a base quad's square that holds
+// its three images, and the areas in each square add up to the square's
+// (a covering of degree one, so no overlap and no gap).
+#include <algorithm>
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <string>
+
+#include "mesh_builders.h"
+#include "qmap/base_charts.h"
+#include "qmap/io/read_mesh.h"
+#include "qmap/layout_map.h"
+#include "qmap/map_untangle.h"
+#include "qmap/remesh.h"
+#include "qmap/topology.h"
+
+using namespace qmap;
+
+namespace {
+
+PolyMesh model(const std::string& name) {
+  return read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/" + name).mesh;
+}
+
+double area2(const Vec2& a, const Vec2& b, const Vec2& c) {
+  return (b.u - a.u) * (c.v - a.v) - (b.v - a.v) * (c.u - a.u);
+}
+
+struct Cover {
+  std::size_t placed = 0, unplaced = 0, non_positive = 0;
+  double worst_total_error = 0;  // |sum of areas in a square - 1|, worst square
+};
+
+// Each triangle in the first square (among its nodes' quads_holding) that
+// holds all three images; its signed area there, summed per square.
+Cover cover(const BaseMap& m) {
+  const BaseCharts charts(m.simplified.base);
+  std::vector<double> total(m.simplified.base.num_faces(), 0.0);
+  Cover c;
+  for (const auto& t : m.triangles) {
+    bool done = false;
+    for (int j = 0; j < 3 && !done; ++j)
+      for (Index q : charts.quads_holding(m.node_base[t[j]])) {
+        Vec2 p[3];
+        bool inside = true;
+        for (int k = 0; k < 3 && inside; ++k) {
+          const std::optional<Vec2> x = charts.to_chart(q, m.node_base[t[k]]);
+          inside = x && square_distance2(*x) == 0;
+          if (inside) p[k] = *x;
+        }
+        if (!inside) continue;
+        const double a = 0.5 * area2(p[0], p[1], p[2]);
+        c.non_positive += !(a > 0);
+        total[q] += a;
+        done = true;
+        break;
+      }
+    c.placed += done;
+    c.unplaced += !done;
+  }
+  for (double x : total) c.worst_total_error = std::max(c.worst_total_error, std::fabs(x - 1));
+  return c;
+}
+
+double surface_area(const BaseMap& m) {
+  double a = 0;
+  for (const auto& t : m.triangles) {
+    const Vec3* P = m.node_position.data();
+    a += 0.5 * norm(cross(P[t[1]] - P[t[0]], P[t[2]] - P[t[0]]));
+  }
+  return a;
+}
+
+double quad_area(const PolyMesh& quads) {
+  double a = 0;
+  for (std::size_t f = 0; f < quads.num_faces(); ++f) {
+    const Index* q = quads.face_vertices(f);
+    const Vec3* P = quads.positions.data();
+    const Vec3 c = (P[q[0]] + P[q[1]] + P[q[2]] + P[q[3]]) * 0.25;
+    for (int k = 0; k < 4; ++k) a += 0.5 * norm(cross(P[q[(k + 1) % 4]] - P[q[k]], c - P[q[k]]));
+  }
+  return a;
+}
+
+}  // namespace
+
+TEST_CASE("layout map: spot at default options is bijective, every node once",
+          "[layout_map][map]") {
+  const BaseMap m = map_to_base_domain(model("spot.obj"));
+  REQUIRE(m.layout.failure.empty());
+  CHECK(m.layout.bijective);
+  CHECK(m.layout.flipped == 0);
+  CHECK(m.layout.degenerate == 0);
+  CHECK(m.layout.regions == m.simplified.base_quads);
+  CHECK(m.flips.flipped == 0);
+  const std::size_t nv = m.quads.num_vertices(), nf = m.quads.num_faces();
+  // M's nodes keep their numbers; splits for room only add nodes on M.
+  REQUIRE(m.node_base.size() == nv + nf + m.layout.nodes_added);
+  REQUIRE(m.node_position.size() == m.node_base.size());
+  for (std::size_t v = 0; v < nv; ++v) REQUIRE(m.node_position[v] == m.quads.positions[v]);
+  CHECK(surface_area(m) == Approx(quad_area(m.quads)).epsilon(1e-9));
+  for (const BasePoint& p : m.node_base) {
+    REQUIRE(p.quad < m.simplified.base_quads);
+    REQUIRE((p.u >= 0 && p.u <= 1 && p.v >= 0 && p.v <= 1));
+  }
+  // Independently of the layout's count: a covering of every square, once.
+  const Cover c = cover(m);
+  CHECK(c.unplaced == 0);
+  CHECK(c.non_positive == 0);
+  CHECK(c.worst_total_error < 1e-9);
+  // The recount agrees, and no warning says the map folds.
+  const MapFlips recount = count_map_flips(BaseCharts(m.simplified.base), m.triangles, m.node_base);
+  CHECK(recount.flipped == 0);
+  CHECK(recount.unchecked == 0);
+  for (const std::string& w : m.warnings) CHECK(w.find("no fold-free map") == std::string::npos);
+}
+
+TEST_CASE("layout map: a flat grid and an open surface map one-to-one onto their base",
+          "[layout_map][map]") {
+  // The grid's base has boundary edges: their paths run along M's boundary.
+  const BaseMap m = map_to_base_domain(test::grid(16));
+  REQUIRE(m.layout.failure.empty());
+  CHECK(m.layout.bijective);
+  const Cover c = cover(m);
+  CHECK(c.unplaced == 0);
+  CHECK(c.non_positive == 0);
+  CHECK(c.worst_total_error < 1e-9);
+  // M's boundary nodes stay on the base's boundary: on a square's side
+  // that no other square shares.
+  const BaseCharts charts(m.simplified.base);
+  const VertexValences val = vertex_valences(m.quads);
+  for (std::size_t v = 0; v < m.quads.num_vertices(); ++v) {
+    if (!val.on_boundary[v]) continue;
+    const BasePoint& p = m.node_base[v];
+    const bool on_side = p.u == 0 || p.u == 1 || p.v == 0 || p.v == 1;
+    REQUIRE(on_side);
+  }
+}
+
+TEST_CASE("layout map: when no layout is found, M and the tracked map come back as they were",
+          "[layout_map][map]") {
+  // The knight's M has about 15 nodes per base quad at default options:
+  // with no splits for room and one round of routing, its paths share nodes.
+  const BaseMap m = map_to_base_domain(model("decimated-knight.off"));
+  const std::size_t nv = m.quads.num_vertices(), nf = m.quads.num_faces();
+  // (The tracked map, as map_to_base_domain keeps it when the layout fails;
+  // else that of a fresh tracking would be needed.)
+  REQUIRE_FALSE(m.layout.bijective);
+  REQUIRE(m.node_base.size() == nv + nf);
+  REQUIRE(m.triangles.size() == 4 * nf);
+  CHECK(m.flips.flipped > 0);
+  bool warned = false;
+  for (const std::string& w : m.warnings) warned = warned || w.find("no fold-free map") == 0;
+  CHECK(warned);
+  std::vector<Vec3> pos = m.node_position;
+  std::vector<BasePoint> nodes = m.node_base;
+  std::vector<std::array<Index, 3>> tris = m.triangles;
+  LayoutMapOptions lo;
+  lo.max_rounds = 1;
+  lo.max_refinements = 0;
+  lo.min_nodes_per_quad = 0;
+  const LayoutMapStats st =
+      layout_map(m.simplified.base, BaseCharts(m.simplified.base), pos, nodes, tris, {}, lo);
+  REQUIRE_FALSE(st.failure.empty());
+  CHECK_FALSE(st.bijective);
+  CHECK(st.nodes_added == 0);
+  CHECK(pos == m.node_position);
+  CHECK(tris == m.triangles);
+  bool same = nodes.size() == m.node_base.size();
+  for (std::size_t i = 0; same && i < nodes.size(); ++i)
+    same = nodes[i].quad == m.node_base[i].quad && nodes[i].u == m.node_base[i].u &&
+           nodes[i].v == m.node_base[i].v;
+  CHECK(same);
+}
+
+TEST_CASE("layout map: feature vertices map onto the base's feature edges", "[layout_map][map]") {
+  // A cube with its edges as features: every vertex of M on a feature edge
+  // lands on a feature edge of the base (the paths of feature base edges
+  // follow M's feature edges).
+  RemeshOptions o;
+  o.feature_angle = 40;
+  const BaseMap m = map_to_base_domain(test::cube(1.0), o);
+  REQUIRE(m.layout.failure.empty());
+  REQUIRE(m.layout.bijective);
+  REQUIRE(!m.simplified.input_feature_edges.empty());
+  std::vector<std::array<Index, 2>> base_features = m.simplified.base_feature_edges;
+  std::sort(base_features.begin(), base_features.end());
+  REQUIRE(base_features.size() == 12);
+  const PolyMesh& base = m.simplified.base;
+  auto on_feature_edge = [&](const BasePoint& p) {
+    const bool side[4] = {p.v == 0, p.u == 1, p.v == 1, p.u == 0};
+    for (int k = 0; k < 4; ++k) {
+      if (!side[k]) continue;
+      const Index a = base.face_vertices(p.quad)[k], b = base.face_vertices(p.quad)[(k + 1) % 4];
+      if (std::binary_search(base_features.begin(), base_features.end(),
+                             std::array<Index, 2>{std::min(a, b), std::max(a, b)}))
+        return true;
+    }
+    return false;
+  };
+  std::size_t off = 0;
+  for (const auto& [a, b] : m.simplified.input_feature_edges)
+    off += !on_feature_edge(m.node_base[a]) + !on_feature_edge(m.node_base[b]);
+  CHECK(off == 0);
+}
