@@ -224,7 +224,8 @@ void validate(const RemeshOptions& o) {
 }
 
 BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
-                           const ProgressFn& progress, const std::atomic<bool>* cancel) {
+                           const ProgressFn& progress, const std::atomic<bool>* cancel,
+                           bool layout) {
   validate(options);
   auto report = [&](std::string_view stage, double f) {
     if (progress) progress(stage, f);
@@ -356,6 +357,11 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
     // A fold-free map by construction where a layout can be traced; the
     // relaxed tracked map stays where none is found (said in the warnings).
     b.tracked = b.node_base;
+    if (!layout) {
+      b.flips = b.relaxation.after;
+      b.seconds.map = seconds_since(t);
+      return b;
+    }
     LayoutMapOptions lo;
     lo.threads = options.threads;
     const LayoutFeatures features{s.input_feature_edges, s.base_feature_edges};
@@ -385,7 +391,10 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   auto report = [&](std::string_view stage, double f) {
     if (progress) progress(stage, f);
   };
-  BaseMap bm = map_to_base_domain(input, options, progress, cancel);
+  // (Through the relaxed tracked map: resampled through the layout map,
+  // Hausdorff/d_B went up on four of the ten models, 3holes 0.5% -> 6.4%;
+  // README "Mapping".)
+  BaseMap bm = map_to_base_domain(input, options, progress, cancel, /*layout=*/false);
   const PolyMesh& original = bm.original;
   const PolyMesh& surface_mesh = bm.surface;
   const PolyMesh& quads = bm.quads;
@@ -405,8 +414,6 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   r.simplify_stop_reason = s.stop_reason;
   r.map_flips_before = bm.relaxation.before.flipped;
   r.map_flips_after = bm.relaxation.after.flipped;
-  r.layout = bm.layout;
-  r.map_flips = bm.flips.flipped;
 
   // Resample: R^0 located in the image of M on the base domain (exact
   // backward projection: every vertex lies on M).

@@ -251,12 +251,7 @@ json remesh_metrics_json(const RemeshResult& r, const RemeshOptions& options) {
                            {"flipped_edges", r.refinement.flipped_edges},
                            {"triangulated_faces", r.refinement.triangulated_faces}};
   j["map"] = {{"folded_triangles_before_relaxation", r.map_flips_before},
-              {"folded_triangles_after_relaxation", r.map_flips_after},
-              {"layout_bijective", r.layout.bijective},
-              {"layout_failure", r.layout.failure},
-              {"layout_refinements", r.layout.refinements},
-              // Of the map resampled through (the layout's when it held).
-              {"folded_triangles", r.map_flips}};
+              {"folded_triangles", r.map_flips_after}};
   j["options"] = remesh_options_json(options);
   j["input"] = topology_json(r.input_topology);
   j["repairs"] = repairs_json(r.repairs);

@@ -77,21 +77,18 @@ std::pair<std::string, double> run_forked(const std::function<std::string()>& fn
 
 // The paper's Table 1 for every model: qmap::remesh at default options (what
 // `qmap remesh IN -o OUT` and a server job do), stage times I (simplify, with
-// the map tracked inside it), II (the map: the tracked map's relaxation and
-// the layout map, see README "Mapping"), III (resample), T (total, including repair, split and
+// the map tracked inside it), II (the map's relaxation, see README
+// "Mapping"), III (resample), T (total, including repair, split and
 // metrics), and the quality.
 void bench_table1(const std::string& data, const std::vector<const char*>& models) {
   std::printf(
       "\nTable 1: remesh at default options (base_tolerance 0.1, 10,000 target vertices); "
-      "seconds I simplify (+ map tracking), II map (relaxation, layout), III resample, T total; "
-      "peak = max "
-      "RSS of the process; tracked_folds = M's sub-triangles folded by the tracked map before "
-      "-> after its relaxation; layout = whether the layout map held (then no fold), folds = "
-      "folded sub-triangles of the map resampled through\n");
-  std::printf("%-22s %7s %6s %6s %6s %7s %6s %7s %7s %7s %8s %8s %6s %6s %6s %13s %6s %6s %7s\n",
-              "model", "in_F", "base", "extra", "out_V", "I_s", "II_s", "III_s", "T_s", "H/d_B",
-              "mean/d_B", "SJ_med", "SJ_min", "inv", "uvbad", "tracked_folds", "layout", "folds",
-              "peak_MB");
+      "seconds I simplify (+ map tracking), II map relaxation, III resample, T total; peak = max "
+      "RSS of the process; map_folds = M's sub-triangles folded on the base domain before -> "
+      "after the map's relaxation\n");
+  std::printf("%-22s %7s %6s %6s %6s %7s %6s %7s %7s %7s %8s %8s %6s %6s %6s %13s %7s\n", "model",
+              "in_F", "base", "extra", "out_V", "I_s", "II_s", "III_s", "T_s", "H/d_B", "mean/d_B",
+              "SJ_med", "SJ_min", "inv", "uvbad", "map_folds", "peak_MB");
   std::fflush(stdout);
   for (const char* name : models) {
     const auto [line, peak] = run_forked([&] {
@@ -102,13 +99,12 @@ void bench_table1(const std::string& data, const std::vector<const char*>& model
       char buf[512];
       std::snprintf(buf, sizeof buf,
                     "%7zu %6zu %6zu %6zu %7.2f %6.2f %7.2f %7.2f %7.4f %8.5f %8.3f %6.2f %6zu %6zu "
-                    "%13s %6s %6zu",
+                    "%13s",
                     mesh.num_faces(), r.base_quads, r.base_extraordinary, r.remesh.num_vertices(),
                     r.seconds.simplify, r.seconds.map, r.seconds.resample, r.seconds.total,
                     r.metrics.hausdorff_over_diag, r.metrics.mean_distance_over_diag,
                     r.metrics.quality.scaled_jacobian.median, r.metrics.quality.scaled_jacobian.min,
-                    r.metrics.quality.inverted, r.uv.flipped_faces + r.uv.overlapping_faces, folds,
-                    r.layout.bijective ? "yes" : "no", r.map_flips);
+                    r.metrics.quality.inverted, r.uv.flipped_faces + r.uv.overlapping_faces, folds);
       return std::string(buf);
     });
     std::printf("%-22s %s %7.1f\n", name, line.c_str(), peak);

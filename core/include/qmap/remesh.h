@@ -93,8 +93,6 @@ struct RemeshResult {
   // Sub-triangles of M whose image on the base domain is folded, before and
   // after the map's relaxation (map_untangle.h).
   std::size_t map_flips_before = 0, map_flips_after = 0;
-  LayoutMapStats layout;      // as in BaseMap
-  std::size_t map_flips = 0;  // of the map resampled through
   // True when the remesh misses a guarantee of the method (see warnings):
   // some quads are inverted (scaled Jacobian <= 0) because the relaxation
   // could not untangle them.
@@ -119,9 +117,9 @@ struct BaseMap {
   std::vector<std::array<Index, 3>> triangles;
   MapUntangleStats relaxation;  // folded sub-triangles before and after
   // The map made anew in a layout of M cut along paths for the base edges
-  // (layout_map.h); when it holds (layout.bijective) it is the map above,
-  // node_base, with the nodes its splits added; else the relaxed tracked map
-  // is kept and layout.failure says why.
+  // (layout_map.h), when asked for; when it holds (layout.bijective) it is
+  // the map above, node_base, with the nodes its splits added; else the
+  // relaxed tracked map is kept and layout.failure says why.
   LayoutMapStats layout;
   MapFlips flips;  // of the map kept (count_map_flips)
   // The tracked map after its relaxation, at M's own nodes (vertices, quad
@@ -137,9 +135,13 @@ struct BaseMap {
 };
 
 // Progress stages "repair", "split", "simplify", "map"; throws as remesh().
+// `layout`: make the layout map too (the map kept where it holds); without
+// it the map is the relaxed tracked one, which remesh() resamples through
+// for now (the resampling is not yet robust to the layout map's
+// distribution: README "Mapping").
 BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options = {},
                            const ProgressFn& progress = {},
-                           const std::atomic<bool>* cancel = nullptr);
+                           const std::atomic<bool>* cancel = nullptr, bool layout = true);
 
 // `input` is any polygon mesh as read (it is repaired first). Progress stages:
 // "repair", "split", "simplify", "map", "resample", "metrics". Throws the
