@@ -353,20 +353,34 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
     std::vector<char> fixed(b.node_base.size(), 0);
     const VertexValences val = vertex_valences(quads);
     for (std::size_t v = 0; v < nv; ++v) fixed[v] = val.on_boundary[v];
-    b.relaxation = untangle_map(charts, b.triangles, b.node_base, fixed, 300, cancel);
-    // A fold-free map by construction where a layout can be traced; the
-    // relaxed tracked map stays where none is found (said in the warnings).
-    b.tracked = b.node_base;
+    auto relax = [&] {
+      b.relaxation = untangle_map(charts, b.triangles, b.node_base, fixed, 300, cancel);
+      b.tracked = b.node_base;
+    };
     if (!layout) {
+      relax();
       b.flips = b.relaxation.after;
       b.seconds.map = seconds_since(t);
       return b;
     }
+    // A fold-free map by construction where a layout can be routed: first
+    // guided by the tracked map as it is (the relaxation is then not needed:
+    // it held so on the eight models where it holds at all, and on the
+    // coarsest Bunny the relaxation alone takes 22 s), else by the relaxed
+    // one; the relaxed tracked map stays where none is found (said in the
+    // warnings).
+    b.relaxation.before = b.relaxation.after = count_map_flips(charts, b.triangles, b.node_base);
+    b.tracked = b.node_base;
     LayoutMapOptions lo;
     lo.threads = options.threads;
     const LayoutFeatures features{s.input_feature_edges, s.base_feature_edges};
     b.layout =
         layout_map(s.base, charts, b.node_position, b.node_base, b.triangles, features, lo, cancel);
+    if (!b.layout.bijective) {
+      relax();
+      b.layout = layout_map(s.base, charts, b.node_position, b.node_base, b.triangles, features, lo,
+                            cancel);
+    }
     // (The layout's count is exact, each sub-triangle in its own region's
     // square; count_map_flips unfolds charts the short way round a base
     // vertex, which can misjudge a triangle there.)

@@ -141,8 +141,8 @@ TEST_CASE("map_to_base_domain: on a flat grid the tracked map is the identity bu
   // images can still fold where a base quad is badly shaped (its four
   // sub-triangles then parameterise it very unevenly): on this grid 15
   // before the relaxation, which moves only the nodes around them.
-  // (The tracked map, before the layout makes the map anew.)
-  const BaseMap m = map_to_base_domain(test::grid(16));
+  // (The tracked map and its relaxation, without the layout.)
+  const BaseMap m = map_to_base_domain(test::grid(16), {}, {}, nullptr, /*layout=*/false);
   CHECK(m.relaxation.after.flipped < m.relaxation.before.flipped);
   std::size_t identical = 0;
   REQUIRE(m.tracked.size() == m.quads.num_vertices() + m.quads.num_faces());
