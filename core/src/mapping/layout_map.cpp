@@ -102,6 +102,29 @@ struct BaseEdge {
   bool boundary() const { return quad[1] == kInvalidIndex; }
 };
 
+// The order of a chain or cycle given as (item, next item) links: from the
+// item no link leads to (a chain's start) or else the first link's, on
+// until the chain ends or comes round.
+std::vector<Index> chain_order(const std::vector<std::pair<Index, Index>>& links) {
+  std::vector<Index> out;
+  if (links.empty()) return out;
+  Index first = links[0].first;
+  for (const auto& l : links) {
+    bool has_prev = false;
+    for (const auto& m : links) has_prev = has_prev || m.second == l.first;
+    if (!has_prev) first = l.first;
+  }
+  for (Index x = first; x != kInvalidIndex && out.size() <= links.size();) {
+    out.push_back(x);
+    Index next = kInvalidIndex;
+    for (const auto& l : links)
+      if (l.first == x) next = l.second;
+    if (next == first) break;
+    x = next;
+  }
+  return out;
+}
+
 // Symmetrised mean-value weight of an interior edge (Floater's weight at
 // either end, averaged): positive for any triangles, clamped against
 // degenerate ones.
@@ -243,24 +266,25 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
     for (int k = 0; k < 4; ++k) ++quads_at[corner(Index(q), k)];
   constexpr std::size_t kCandidates = 24;
   std::vector<std::vector<std::pair<double, Index>>> candidates(nbv);
+  // Node i as a candidate for base vertex bv, kept among its nearest in
+  // space: the base vertices lie on M where the simplifier left them, and
+  // there the tracked images are least reliable (a corner chosen by its
+  // image, in a fold, sits where the base's layout cannot be drawn without
+  // crossings).
+  auto offer = [&](Index bv, std::size_t i) {
+    if (bool(on_boundary[i]) != bool(base_vertex_on_boundary[bv])) return;
+    if (g.start[i + 1] - g.start[i] < quads_at[bv] + 1) return;  // no room
+    auto& list = candidates[bv];
+    const Vec3 dx = node_position[i] - base.positions[bv];
+    const std::pair<double, Index> c{dot(dx, dx), Index(i)};
+    if (list.size() == kCandidates && !(c < list.back())) return;
+    list.insert(std::upper_bound(list.begin(), list.end(), c), c);
+    if (list.size() > kCandidates) list.pop_back();
+  };
   for (std::size_t i = 0; i < n; ++i) {
     const BasePoint& p = node_base[i];
     if (p.quad == kInvalidIndex || p.quad >= nq) continue;
-    for (int k = 0; k < 4; ++k) {
-      const Index bv = corner(p.quad, k);
-      if (bool(on_boundary[i]) != bool(base_vertex_on_boundary[bv])) continue;
-      if (g.start[i + 1] - g.start[i] < quads_at[bv] + 1) continue;
-      auto& list = candidates[bv];
-      const Vec3 dx = node_position[i] - base.positions[bv];
-      // Nearest in space: the base vertices lie on M where the simplifier
-      // left them, and there the tracked images are least reliable (a
-      // corner chosen by its image, in a fold, sits where the base's
-      // layout cannot be drawn without crossings).
-      const std::pair<double, Index> c{dot(dx, dx), Index(i)};
-      if (list.size() == kCandidates && !(c < list.back())) continue;
-      list.insert(std::upper_bound(list.begin(), list.end(), c), c);
-      if (list.size() > kCandidates) list.pop_back();
-    }
+    for (int k = 0; k < 4; ++k) offer(corner(p.quad, k), i);
   }
   std::vector<Index> corner_node(nbv, kInvalidIndex);
   {
@@ -270,16 +294,7 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
         if (candidates[bv].empty()) {
           // No node mapped into its quads (the tracked map lost them): the
           // nearest in space of all.
-          for (std::size_t i = 0; i < n; ++i) {
-            if (bool(on_boundary[i]) != bool(base_vertex_on_boundary[bv])) continue;
-            if (g.start[i + 1] - g.start[i] < quads_at[bv] + 1) continue;
-            const Vec3 dx = node_position[i] - base.positions[bv];
-            const std::pair<double, Index> c{dot(dx, dx), Index(i)};
-            auto& list = candidates[bv];
-            if (list.size() == kCandidates && !(c < list.back())) continue;
-            list.insert(std::upper_bound(list.begin(), list.end(), c), c);
-            if (list.size() > kCandidates) list.pop_back();
-          }
+          for (std::size_t i = 0; i < n; ++i) offer(Index(bv), i);
         }
         if (candidates[bv].empty())
           return fail("no node of M with room for its paths lies near base vertex " +
@@ -329,25 +344,8 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
       for (int k = 0; k < 4; ++k)
         next_at[corner(Index(q), k)].push_back(
             {quad_edge[4 * q + k], quad_edge[4 * q + ((k + 3) & 3)]});
-    for (std::size_t v = 0; v < nbv; ++v) {
-      const auto& links = next_at[v];
-      if (links.empty()) continue;
-      Index first = links[0].first;
-      for (const auto& l : links) {
-        bool has_prev = false;
-        for (const auto& m : links) has_prev = has_prev || m.second == l.first;
-        if (!has_prev) first = l.first;  // a boundary vertex's chain starts here
-      }
-      std::vector<Index>& out = edges_around[v];
-      for (Index e = first; out.size() <= links.size();) {
-        out.push_back(e);
-        Index next = kInvalidIndex;
-        for (const auto& l : links)
-          if (l.first == e) next = l.second;
-        if (next == kInvalidIndex || next == first) break;
-        e = next;
-      }
-    }
+    // (A boundary vertex's chain starts at the edge no quad leads to.)
+    for (std::size_t v = 0; v < nbv; ++v) edges_around[v] = chain_order(next_at[v]);
   }
   auto ring_of = [&](Index c) {
     // Triangle (c, x, y), counter-clockwise: y follows x around c.
@@ -359,22 +357,7 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
           if (tris[t][j] == c && tris[t][(j + 1) % 3] == g.adjacent[k].first)
             links.push_back({tris[t][(j + 1) % 3], tris[t][(j + 2) % 3]});
       }
-    Index first = links.empty() ? kInvalidIndex : links[0].first;
-    for (const auto& l : links) {
-      bool has_prev = false;
-      for (const auto& m : links) has_prev = has_prev || m.second == l.first;
-      if (!has_prev) first = l.first;
-    }
-    std::vector<Index> out;
-    for (Index x = first; x != kInvalidIndex && out.size() <= links.size();) {
-      out.push_back(x);
-      Index next = kInvalidIndex;
-      for (const auto& l : links)
-        if (l.first == x) next = l.second;
-      if (next == first) break;
-      x = next;
-    }
-    return out;
+    return chain_order(links);
   };
 
   // 2. Paths, from e.a's node to e.b's. Boundary edges: along M's boundary,
