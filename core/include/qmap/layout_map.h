@@ -104,6 +104,9 @@ struct LayoutMapStats {
   int uniform_splits = 0;       // of every sub-triangle, before the first try
   int refinements = 0;          // rounds of splitting before the layout held
   std::size_t nodes_added = 0;  // by the splits (edge midpoints)
+  // Wall-clock seconds, over all attempts: corners and paths; regions,
+  // embedding and pull; splits for room.
+  double route_seconds = 0, embed_seconds = 0, refine_seconds = 0;
 };
 
 // `tris`: M's sub-triangles (node triples, counter-clockwise, the base

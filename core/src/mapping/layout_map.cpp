@@ -1,6 +1,7 @@
 #include "qmap/layout_map.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <optional>
@@ -9,6 +10,7 @@
 #include <utility>
 
 #include "../parallel.h"
+#include "laplacian_solver.h"
 #include "qmap/progress.h"
 
 namespace qmap {
@@ -159,9 +161,17 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
                               const LayoutMapOptions& options, const std::atomic<bool>* cancel,
                               std::vector<Index>& trouble) {
   LayoutMapStats st;
+  const auto t_start = std::chrono::steady_clock::now();
+  auto seconds_since = [](std::chrono::steady_clock::time_point t) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+  };
+  auto t_embed = t_start;  // (set when the paths are done)
+  bool embedding = false;
   const std::size_t n = node_base.size(), nq = base.num_faces(), nbv = base.num_vertices();
   auto fail = [&](std::string why) {
     st.failure = std::move(why);
+    (embedding ? st.embed_seconds : st.route_seconds) =
+        seconds_since(embedding ? t_embed : t_start);
     return st;
   };
   if (node_position.size() != n) return fail("node positions and base points differ in number");
@@ -624,6 +634,9 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
     ++st.paths;
   }
 
+  st.route_seconds = seconds_since(t_start);
+  t_embed = std::chrono::steady_clock::now();
+  embedding = true;
   // 3. Regions: the triangles between the paths.
   std::vector<Index> cut_edge(g.edge_nodes.size(), kInvalidIndex);  // -> base edge
   std::vector<std::vector<double>> arc(bedges.size());
@@ -756,9 +769,16 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
       }
     }
   };
+  // (Largest regions first: they bound the time the threads take.)
+  std::vector<std::size_t> by_size(region_tris.size());
+  for (std::size_t r = 0; r < by_size.size(); ++r) by_size[r] = r;
+  std::stable_sort(by_size.begin(), by_size.end(), [&](std::size_t a, std::size_t b) {
+    return region_tris[a].size() > region_tris[b].size();
+  });
   detail::parallel_chunks(
       region_tris.size(), 1, options.threads, [&](std::size_t r0, std::size_t r1) {
-        for (std::size_t r = r0; r < r1; ++r) {
+        for (std::size_t ri = r0; ri < r1; ++ri) {
+          const std::size_t r = by_size[ri];
           check_cancel(cancel);
           const Index quad = region_quad[r];
           std::unordered_map<Index, Vec2> border;
@@ -772,32 +792,27 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
               }
           const std::size_t m = inner.size();
           // Rows of the system: diag_i x_i - sum_j w_ij x_j = sum_border w_ij b_j.
-          std::vector<Index> row(m + 1, 0), col;
-          std::vector<double> val, diag(m, 0.0), bu(m, 0.0), bv(m, 0.0);
+          detail::LaplacianMatrix a;
+          a.row.assign(m + 1, 0);
+          a.diag.assign(m, 0.0);
+          std::vector<double> bu(m, 0.0), bv(m, 0.0);
           for (std::size_t i = 0; i < m; ++i) {
             const Index v = inner[i];
             for (Index k = g.start[v]; k < g.start[v + 1]; ++k) {
               const auto [w, ge] = g.adjacent[k];
               const double wt = weight[ge];
-              diag[i] += wt;
+              a.diag[i] += wt;
               const auto b = border.find(w);
               if (b != border.end()) {
                 bu[i] += wt * b->second.u;
                 bv[i] += wt * b->second.v;
               } else {
-                col.push_back(local[w]);
-                val.push_back(wt);
+                a.col.push_back(local[w]);
+                a.val.push_back(wt);
               }
             }
-            row[i + 1] = Index(col.size());
+            a.row[i + 1] = Index(a.col.size());
           }
-          auto multiply = [&](const std::vector<double>& x, std::vector<double>& y) {
-            for (std::size_t i = 0; i < m; ++i) {
-              double s = diag[i] * x[i];
-              for (Index k = row[i]; k < row[i + 1]; ++k) s -= val[k] * x[col[k]];
-              y[i] = s;
-            }
-          };
           std::vector<double> xu(m), xv(m);
           std::vector<char> tracked(m, 0);
           for (std::size_t i = 0; i < m; ++i) {
@@ -807,52 +822,25 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
             tracked[i] = c.has_value();
           }
           const std::vector<double> guide_u = xu, guide_v = xv;
-          // Conjugate gradients, Jacobi-preconditioned (the matrix is symmetric
-          // and, with the border fixed, positive definite).
+          // Conjugate gradients, multigrid-preconditioned (the matrix is
+          // symmetric and, with the border fixed, positive definite).
+          const detail::LaplacianSolver solver(std::move(a));
           auto solve = [&](std::vector<double>& x, const std::vector<double>& b) {
-            std::vector<double> rr(m), z(m), p(m), ap(m);
-            multiply(x, ap);
-            double bnorm = 0;
-            for (std::size_t i = 0; i < m; ++i) {
-              rr[i] = b[i] - ap[i];
-              bnorm += b[i] * b[i];
-            }
-            bnorm = std::sqrt(std::max(bnorm, 1e-300));
-            double rz = 0;
-            for (std::size_t i = 0; i < m; ++i) {
-              z[i] = rr[i] / diag[i];
-              p[i] = z[i];
-              rz += rr[i] * z[i];
-            }
-            for (int it = 0; it < options.cg_max_iterations; ++it) {
-              double rnorm = 0;
-              for (double x2 : rr) rnorm += x2 * x2;
-              if (std::sqrt(rnorm) <= options.cg_tolerance * bnorm) return it;
-              if (it % 64 == 0) check_cancel(cancel);
-              multiply(p, ap);
-              double pap = 0;
-              for (std::size_t i = 0; i < m; ++i) pap += p[i] * ap[i];
-              if (!(pap > 0)) return it;
-              const double alpha = rz / pap;
-              double rz_new = 0;
-              for (std::size_t i = 0; i < m; ++i) {
-                x[i] += alpha * p[i];
-                rr[i] -= alpha * ap[i];
-                z[i] = rr[i] / diag[i];
-                rz_new += rr[i] * z[i];
-              }
-              const double beta = rz_new / rz;
-              rz = rz_new;
-              for (std::size_t i = 0; i < m; ++i) p[i] = z[i] + beta * p[i];
-            }
-            return -options.cg_max_iterations;
+            return solver.solve(x, b, options.cg_tolerance, options.cg_max_iterations, cancel);
           };
-          const int iu = m > 0 ? solve(xu, bu) : 0, iv = m > 0 ? solve(xv, bv) : 0;
+          // (u and v side by side: one region can hold most of M.)
+          int iu = 0, iv = 0;
+          detail::parallel_chunks(
+              2, 1, m > 20000 ? options.threads : 1, [&](std::size_t k0, std::size_t k1) {
+                for (std::size_t k = k0; k < k1; ++k)
+                  (k == 0 ? iu : iv) = m == 0 ? 0 : k == 0 ? solve(xu, bu) : solve(xv, bv);
+              });
           iterations[r] = std::max(std::abs(iu), std::abs(iv));
           converged[r] = iu >= 0 && iv >= 0;
           auto uv_of = [&](Index v) {
-            const auto b = border.find(v);
-            return b != border.end() ? b->second : Vec2{xu[local[v]], xv[local[v]]};
+            // (Inside nodes have a local index, border nodes never do.)
+            const Index i = local[v];
+            return i != kInvalidIndex ? Vec2{xu[i], xv[i]} : border.find(v)->second;
           };
           auto count = [&] {
             flipped[r] = degenerate[r] = 0;
@@ -872,13 +860,13 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
             std::vector<Index> start(m + 1, 0), items;
             for (Index t : region_tris[r])
               for (Index v : tris[t])
-                if (!border.count(v)) ++start[local[v] + 1];
+                if (local[v] != kInvalidIndex) ++start[local[v] + 1];
             for (std::size_t i = 0; i < m; ++i) start[i + 1] += start[i];
             items.resize(start[m]);
             std::vector<Index> fill(start.begin(), start.end() - 1);
             for (Index t : region_tris[r])
               for (Index v : tris[t])
-                if (!border.count(v)) items[fill[local[v]]++] = t;
+                if (local[v] != kInvalidIndex) items[fill[local[v]]++] = t;
             const double min_area = 1e-14;
             for (int sweep = 0; sweep < options.pull_sweeps; ++sweep) {
               std::size_t moved = 0;
@@ -930,6 +918,7 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
   }
   st.bijective = st.flipped == 0 && st.degenerate == 0;
   node_base = std::move(result);
+  st.embed_seconds = seconds_since(t_embed);
   return st;
 }
 
@@ -1024,6 +1013,7 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
   std::vector<std::array<Index, 3>> original_tris = tris;
   // A coarse M (a few nodes per base quad) has no room for the paths:
   // split every sub-triangle first, until there are enough.
+  const auto t_uniform = std::chrono::steady_clock::now();
   for (int level = 0;
        level < 3 && base.num_faces() > 0 &&
        double(node_base.size()) < options.min_nodes_per_quad * double(base.num_faces());
@@ -1032,11 +1022,16 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
                      features.nodes);
     ++uniform_splits;
   }
+  double route_seconds = 0, embed_seconds = 0,
+         refine_seconds =
+             std::chrono::duration<double>(std::chrono::steady_clock::now() - t_uniform).count();
   for (int round = 0;; ++round) {
     std::vector<Index> trouble;
     std::vector<BasePoint> attempt = node_base;
     st = layout_attempt(base, charts, node_position, tris, attempt, features, options, cancel,
                         trouble);
+    route_seconds += st.route_seconds;
+    embed_seconds += st.embed_seconds;
     st.refinements = round;
     st.uniform_splits = uniform_splits;
     if (st.failure.empty()) {
@@ -1053,6 +1048,7 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
     // Room where the layout ran out of it: the triangles within two rings
     // of the trouble nodes, split.
     check_cancel(cancel);
+    const auto t_refine = std::chrono::steady_clock::now();
     const TriangleGraph g = build_graph(node_base.size(), tris);
     std::vector<char> near(node_base.size(), 0);
     std::vector<Index> ring = trouble;
@@ -1071,7 +1067,12 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
     for (std::size_t t = 0; t < tris.size(); ++t)
       marked[t] = near[tris[t][0]] || near[tris[t][1]] || near[tris[t][2]];
     refine_triangles(charts, marked, node_position, node_base, tris, features.nodes);
+    refine_seconds +=
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_refine).count();
   }
+  st.route_seconds = route_seconds;
+  st.embed_seconds = embed_seconds;
+  st.refine_seconds = refine_seconds;
   st.nodes_added = node_base.size() - original_nodes;
   if (!st.failure.empty()) st.refinements = st.uniform_splits = 0;
   return st;
