@@ -410,7 +410,11 @@ int cmd_map(const Args& a) {
                        {{"repair", m.seconds.repair},
                         {"split", m.seconds.split},
                         {"simplify", m.seconds.simplify},
-                        {"map", m.seconds.map}}},
+                        {"map", m.seconds.map},
+                        // (Of the map stage: the layout's routing, embedding, splits.)
+                        {"map_route", lay.route_seconds},
+                        {"map_embed", lay.embed_seconds},
+                        {"map_refine", lay.refine_seconds}}},
                       {"warnings", m.warnings},
                       {"output", out}};
   std::cout << j.dump(2) << "\n";

@@ -1,11 +1,12 @@
 // qmap_bench: the figures the issues ask for, as medians over repeated runs.
-//   qmap_bench [--repeats N] [--data DIR] [--table1]
+//   qmap_bench [--repeats N] [--data DIR] [--table1 | --map]
 // Prints, for tests/data/stanford-bunny.obj: read time, repair time, quad
 // split time, metrics (against its own quad split) time; per model: the
 // counts after repair and the split, the simplification to the coarsest
-// domain, and the paper's Table 1 for a remesh at default options (--table1:
-// only that). Machines are shared and noisy: read the medians, and compare
-// ratios within one run.
+// domain, the map onto the base domain at the coarsest domain and at 100
+// base quads (--map: only that), and the paper's Table 1 for a remesh at
+// default options (--table1: only that). Machines are shared and noisy: read the medians, and
+// compare ratios within one run.
 
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -112,12 +113,53 @@ void bench_table1(const std::string& data, const std::vector<const char*>& model
   }
 }
 
+// The map onto the base domain (issue 4; what `qmap map` makes) for every
+// model at its coarsest base domain and at about 100 base quads: the
+// tracked map's folds, the layout (fold-free by construction where it is
+// routed), the multigrid CG's iterations, and where the seconds go.
+void bench_map(const std::string& data, const std::vector<const char*>& models) {
+  std::printf(
+      "\nmap onto the base domain (qmap::map_to_base_domain, as `qmap map`): base = quads of "
+      "the base domain (1 = the coarsest); tracked = M's sub-triangles folded by the tracked map "
+      "(before -> after its relaxation, which runs only when the first layout fails); layout = "
+      "bijective or why not; cg = most CG iterations of a region; seconds: route (corners and "
+      "paths), embed (Tutte + pull), refine (splits for room), map = the whole map stage\n");
+  std::printf("%-22s %5s %5s %17s %-9s %6s %5s %4s %7s %7s %7s %7s %8s\n", "model", "asked", "base",
+              "tracked", "layout", "rounds", "refs", "cg", "route_s", "embed_s", "refine_s",
+              "map_s", "simpl_s");
+  std::fflush(stdout);
+  for (const char* name : models)
+    for (const std::size_t asked : {std::size_t(1), std::size_t(100)}) {
+      const auto [line, peak] = run_forked([&] {
+        const qmap::PolyMesh mesh = qmap::read_mesh_file(data + "/" + name).mesh;
+        qmap::RemeshOptions o;
+        o.base_quads = asked;
+        const qmap::BaseMap b = qmap::map_to_base_domain(mesh, o);
+        const qmap::LayoutMapStats& l = b.layout;
+        char tracked[64];
+        std::snprintf(tracked, sizeof tracked, "%zu -> %zu", b.relaxation.before.flipped,
+                      b.relaxation.after.flipped);
+        char buf[512];
+        std::snprintf(buf, sizeof buf, "%5zu %17s %-9s %6d %5d %4d %7.2f %7.2f %7.2f %7.2f %8.2f",
+                      b.simplified.base.num_faces(), tracked, l.bijective ? "bijective" : "FAILED",
+                      l.rounds, l.refinements, l.cg_iterations, l.route_seconds, l.embed_seconds,
+                      l.refine_seconds, b.seconds.map, b.seconds.simplify);
+        std::string out = buf;
+        if (!l.bijective) out += "  (" + l.failure + ")";
+        return out;
+      });
+      (void)peak;
+      std::printf("%-22s %5zu %s\n", name, asked, line.c_str());
+      std::fflush(stdout);
+    }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   int repeats = 7;
   std::string data = QMAP_TEST_DATA_DIR;
-  bool table1_only = false;
+  bool table1_only = false, map_only = false;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--repeats") && i + 1 < argc)
       repeats = std::max(1, std::atoi(argv[++i]));
@@ -125,8 +167,10 @@ int main(int argc, char** argv) {
       data = argv[++i];
     else if (!std::strcmp(argv[i], "--table1"))
       table1_only = true;
+    else if (!std::strcmp(argv[i], "--map"))
+      map_only = true;
     else {
-      std::fprintf(stderr, "usage: qmap_bench [--repeats N] [--data DIR] [--table1]\n");
+      std::fprintf(stderr, "usage: qmap_bench [--repeats N] [--data DIR] [--table1 | --map]\n");
       return 2;
     }
   }
@@ -136,6 +180,10 @@ int main(int argc, char** argv) {
                           "spot.obj",           "horse_quad.obj",
                           "suzanne.obj",        "decimated-knight.off"};
   try {
+    if (map_only) {
+      bench_map(data, std::vector<const char*>(std::begin(models), std::end(models)));
+      return 0;
+    }
     if (table1_only) {
       bench_table1(data, std::vector<const char*>(std::begin(models), std::end(models)));
       return 0;
@@ -240,6 +288,7 @@ int main(int argc, char** argv) {
                   keyframes, median, peak, inverted);
       std::fflush(stdout);
     }
+    bench_map(data, std::vector<const char*>(std::begin(models), std::end(models)));
     bench_table1(data, std::vector<const char*>(std::begin(models), std::end(models)));
   } catch (const std::exception& e) {
     std::fprintf(stderr, "qmap_bench: %s\n", e.what());

@@ -34,10 +34,30 @@ struct Cover {
 };
 
 // Each triangle in the first square (among its nodes' quads_holding) that
-// holds all three images; its signed area there, summed per square.
+// holds all three images read without unfolding around a base vertex: each
+// image in that quad, in a quad sharing an edge with it, or a corner of it
+// (unfolded around a base vertex of more than four quads, a neighbour's
+// square overlaps another's, so a triangle near such a vertex would be
+// counted twice); its signed area there, summed per square.
 Cover cover(const BaseMap& m) {
-  const BaseCharts charts(m.simplified.base);
-  std::vector<double> total(m.simplified.base.num_faces(), 0.0);
+  const PolyMesh& base = m.simplified.base;
+  const BaseCharts charts(base);
+  std::vector<double> total(base.num_faces(), 0.0);
+  auto shared = [&](Index a, Index b) {
+    int n = 0;
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j) n += base.face_vertices(a)[i] == base.face_vertices(b)[j];
+    return n;
+  };
+  auto readable = [&](Index q, const BasePoint& p) {
+    if (p.quad == q || shared(p.quad, q) == 2) return true;
+    if ((p.u != 0 && p.u != 1) || (p.v != 0 && p.v != 1)) return false;
+    const int k = p.v == 0 ? (p.u == 0 ? 0 : 1) : (p.u == 1 ? 2 : 3);  // corner k of its quad
+    const Index v = base.face_vertices(p.quad)[k];
+    for (int i = 0; i < 4; ++i)
+      if (base.face_vertices(q)[i] == v) return true;
+    return false;
+  };
   Cover c;
   for (const auto& t : m.triangles) {
     bool done = false;
@@ -47,7 +67,7 @@ Cover cover(const BaseMap& m) {
         bool inside = true;
         for (int k = 0; k < 3 && inside; ++k) {
           const std::optional<Vec2> x = charts.to_chart(q, m.node_base[t[k]]);
-          inside = x && square_distance2(*x) == 0;
+          inside = x && square_distance2(*x) == 0 && readable(q, m.node_base[t[k]]);
           if (inside) p[k] = *x;
         }
         if (!inside) continue;
@@ -204,4 +224,55 @@ TEST_CASE("layout map: feature vertices map onto the base's feature edges", "[la
   for (const auto& [a, b] : m.simplified.input_feature_edges)
     off += !on_feature_edge(m.node_base[a]) + !on_feature_edge(m.node_base[b]);
   CHECK(off == 0);
+}
+
+TEST_CASE("layout map on every model at its coarsest domain and at 100 base quads",
+          "[layout_map][map][slow]") {
+  // Issue 4's checks. Every node of M gets one base point in the unit square
+  // of a base quad; where the layout says bijective, the covering check
+  // above confirms it independently; where it fails, the failure has a
+  // reason and the warnings say the map kept folds. 14 of these 20 hold
+  // (qmap_bench --map; the knight and camelhead at 100 quads, 3holes, spot
+  // and fertility at their coarsest and fertility at 100 do not yet).
+  const char* models[] = {"decimated-knight.off",
+                          "suzanne.obj",
+                          "horse_quad.obj",
+                          "cow.obj",
+                          "spot.obj",
+                          "3holes.off",
+                          "fertility.off",
+                          "fandisk.obj",
+                          "camelhead.off",
+                          "stanford-bunny.obj"};
+  std::size_t bijective = 0, cases = 0;
+  for (const char* name : models)
+    for (const std::size_t quads : {std::size_t(1), std::size_t(100)}) {
+      INFO(name << " at base_quads " << quads);
+      RemeshOptions o;
+      o.base_quads = quads;
+      const BaseMap m = map_to_base_domain(model(name), o);
+      ++cases;
+      REQUIRE(m.node_base.size() == m.node_position.size());
+      const std::size_t nq = m.simplified.base.num_faces();
+      for (const BasePoint& p : m.node_base) {
+        REQUIRE(p.quad < nq);
+        REQUIRE((p.u >= 0 && p.u <= 1 && p.v >= 0 && p.v <= 1));
+      }
+      bool warned = false;
+      for (const std::string& w : m.warnings) warned = warned || w.find("no fold-free map") == 0;
+      if (m.layout.bijective) {
+        ++bijective;
+        const Cover c = cover(m);
+        CHECK(c.unplaced == 0);
+        CHECK(c.non_positive == 0);
+        CHECK(c.worst_total_error < 1e-9);
+        CHECK(m.flips.flipped == 0);
+        CHECK(!warned);
+      } else {
+        CHECK((!m.layout.failure.empty() || m.layout.flipped + m.layout.degenerate > 0));
+        CHECK(warned);
+      }
+    }
+  CHECK(cases == 20);
+  CHECK(bijective >= 14);
 }
