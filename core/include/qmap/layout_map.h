@@ -79,8 +79,11 @@ struct LayoutMapOptions {
   int pull_sweeps = 20;
   // Where paths find no room (base vertices closer on M than its edges),
   // the sub-triangles within refine_rings rings of their corners are split
-  // and the layout traced again, at most max_refinements times.
-  int max_refinements = 3;
+  // and the layout traced again, at most max_refinements times, and past
+  // the third only while the routing is close (at most 128 places in
+  // trouble) and they get fewer than the fewest yet at least every second
+  // try.
+  int max_refinements = 6;
   // Below this many nodes per base quad, every sub-triangle is split first
   // (up to three times).
   double min_nodes_per_quad = 128;

@@ -1025,6 +1025,9 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
   double route_seconds = 0, embed_seconds = 0,
          refine_seconds =
              std::chrono::duration<double>(std::chrono::steady_clock::now() - t_uniform).count();
+  constexpr std::size_t kCloseTrouble = 128;
+  std::size_t fewest_trouble = SIZE_MAX;
+  int since_fewest = 0;
   for (int round = 0;; ++round) {
     std::vector<Index> trouble;
     std::vector<BasePoint> attempt = node_base;
@@ -1038,7 +1041,18 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
       node_base = std::move(attempt);
       break;
     }
-    if (trouble.empty() || round >= options.max_refinements) {
+    // (Past the third split, go on only while the routing is close, a few
+    // places in trouble, and they keep getting fewer than the fewest yet,
+    // allowing one try that does not: far from a layout, more splits only
+    // cost time.)
+    if (trouble.size() < fewest_trouble) {
+      fewest_trouble = trouble.size();
+      since_fewest = 0;
+    } else {
+      ++since_fewest;
+    }
+    const bool stalled = round >= 3 && (since_fewest >= 2 || trouble.size() > kCloseTrouble);
+    if (trouble.empty() || round >= options.max_refinements || stalled) {
       // No layout: M and the tracked map as they came.
       tris = std::move(original_tris);
       node_position.resize(original_nodes);
