@@ -2,11 +2,12 @@
 // Solves the systems of a weighted graph Laplacian with fixed (Dirichlet)
 // nodes, as the layout map's Tutte embeddings need:
 //   diag_i x_i - sum_j w_ij x_j = b_i,  w_ij = w_ji > 0,  diag_i >= sum_j w_ij,
-// by conjugate gradients preconditioned with one V-cycle of aggregation
+// by conjugate gradients preconditioned with one W-cycle of aggregation
 // multigrid (Vanek, Mandel and Brezina's aggregates, unsmoothed: each
 // aggregate a node and its free neighbours; the coarse system the sum of
 // the fine one over aggregates; symmetric Gauss-Seidel before and after the
-// coarse correction; the coarsest solved by dense Cholesky). Jacobi-
+// coarse correction, two cycles on each coarse system; the coarsest solved
+// by dense Cholesky). Jacobi-
 // preconditioned CG takes O(sqrt(n)) iterations per digit on a mesh of n
 // nodes (2,400 for 1e-12 on the 40,000-node regions of the coarsest Bunny);
 // this takes a few dozen, about independent of n.
@@ -50,7 +51,7 @@ class LaplacianSolver {
   std::vector<Level> levels_;
   std::vector<double> cholesky_;  // of the coarsest level, dense, lower
   std::size_t coarsest_ = 0;
-  // z = (one V-cycle from level l) r
+  // z = (one W-cycle from level l) r
   void cycle(std::size_t l, const std::vector<double>& r, std::vector<double>& z) const;
 };
 
