@@ -151,6 +151,10 @@ double edge_weight(const TriangleGraph& g, const std::vector<std::array<Index, 3
   return 0.5 * (wi + wj);
 }
 
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
 // One try at the layout and the embedding on the given triangles; on a
 // failure, `trouble` gets the nodes where more room would help (the
 // corners of a path that found no way, two base vertices on one node).
@@ -162,9 +166,6 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
                               std::vector<Index>& trouble) {
   LayoutMapStats st;
   const auto t_start = std::chrono::steady_clock::now();
-  auto seconds_since = [](std::chrono::steady_clock::time_point t) {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-  };
   auto t_embed = t_start;  // (set when the paths are done)
   bool embedding = false;
   const std::size_t n = node_base.size(), nq = base.num_faces(), nbv = base.num_vertices();
@@ -1022,9 +1023,7 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
                      features.nodes);
     ++uniform_splits;
   }
-  double route_seconds = 0, embed_seconds = 0,
-         refine_seconds =
-             std::chrono::duration<double>(std::chrono::steady_clock::now() - t_uniform).count();
+  double route_seconds = 0, embed_seconds = 0, refine_seconds = seconds_since(t_uniform);
   constexpr std::size_t kCloseTrouble = 128;
   std::size_t fewest_trouble = SIZE_MAX;
   int since_fewest = 0;
@@ -1081,8 +1080,7 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
     for (std::size_t t = 0; t < tris.size(); ++t)
       marked[t] = near[tris[t][0]] || near[tris[t][1]] || near[tris[t][2]];
     refine_triangles(charts, marked, node_position, node_base, tris, features.nodes);
-    refine_seconds +=
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_refine).count();
+    refine_seconds += seconds_since(t_refine);
   }
   st.route_seconds = route_seconds;
   st.embed_seconds = embed_seconds;
