@@ -231,9 +231,9 @@ TEST_CASE("layout map on every model at its coarsest domain and at 100 base quad
   // Issue 4's checks. Every node of M gets one base point in the unit square
   // of a base quad; where the layout says bijective, the covering check
   // above confirms it independently; where it fails, the failure has a
-  // reason and the warnings say the map kept folds. 15 of these 20 hold
-  // (qmap_bench --map; the knight and camelhead at 100 quads, spot
-  // and fertility at their coarsest and fertility at 100 do not yet).
+  // reason and the warnings say the map kept folds. 16 of these 20 hold
+  // (qmap_bench --map; the knight, camelhead and fertility at 100 quads and
+  // fertility at its coarsest do not yet).
   const char* models[] = {"decimated-knight.off",
                           "suzanne.obj",
                           "horse_quad.obj",
@@ -274,5 +274,5 @@ TEST_CASE("layout map on every model at its coarsest domain and at 100 base quad
       }
     }
   CHECK(cases == 20);
-  CHECK(bijective >= 15);
+  CHECK(bijective >= 16);
 }

@@ -1043,14 +1043,20 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
     // (Past the third split, go on only while the routing is close, a few
     // places in trouble, and they keep getting fewer than the fewest yet,
     // allowing one try that does not: far from a layout, more splits only
-    // cost time.)
-    if (trouble.size() < fewest_trouble) {
+    // cost time. Only tries that got as far as routing count: the first
+    // ones can fail on a corner too close to another, one place in
+    // trouble, and the routing their splits make room for has more: spot's
+    // coarsest domain was given up after 1, 1, 37, 32 places, and its sixth
+    // try holds.)
+    const bool routed = st.rounds > 0;
+    if (routed && trouble.size() < fewest_trouble) {
       fewest_trouble = trouble.size();
       since_fewest = 0;
-    } else {
+    } else if (routed) {
       ++since_fewest;
     }
-    const bool stalled = round >= 3 && (since_fewest >= 2 || trouble.size() > kCloseTrouble);
+    const bool stalled =
+        routed && round >= 3 && (since_fewest >= 2 || trouble.size() > kCloseTrouble);
     if (trouble.empty() || round >= options.max_refinements || stalled) {
       // No layout: M and the tracked map as they came.
       tris = std::move(original_tris);
