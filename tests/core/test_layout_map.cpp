@@ -163,17 +163,14 @@ TEST_CASE("layout map: when no layout is found, M and the tracked map come back 
           "[layout_map][map]") {
   // The knight's M has about 15 nodes per base quad at default options:
   // with no splits for room and one round of routing, its paths share nodes.
-  const BaseMap m = map_to_base_domain(model("decimated-knight.off"));
+  // (The relaxed tracked map, without a layout; the warning a failed layout
+  // leaves in map_to_base_domain is checked by the slow test below.)
+  const BaseMap m = map_to_base_domain(model("decimated-knight.off"), {}, {}, nullptr,
+                                       /*layout=*/false);
   const std::size_t nv = m.quads.num_vertices(), nf = m.quads.num_faces();
-  // (The tracked map, as map_to_base_domain keeps it when the layout fails;
-  // else that of a fresh tracking would be needed.)
-  REQUIRE_FALSE(m.layout.bijective);
   REQUIRE(m.node_base.size() == nv + nf);
   REQUIRE(m.triangles.size() == 4 * nf);
   CHECK(m.flips.flipped > 0);
-  bool warned = false;
-  for (const std::string& w : m.warnings) warned = warned || w.find("no fold-free map") == 0;
-  CHECK(warned);
   std::vector<Vec3> pos = m.node_position;
   std::vector<BasePoint> nodes = m.node_base;
   std::vector<std::array<Index, 3>> tris = m.triangles;
@@ -231,9 +228,9 @@ TEST_CASE("layout map on every model at its coarsest domain and at 100 base quad
   // Issue 4's checks. Every node of M gets one base point in the unit square
   // of a base quad; where the layout says bijective, the covering check
   // above confirms it independently; where it fails, the failure has a
-  // reason and the warnings say the map kept folds. 16 of these 20 hold
-  // (qmap_bench --map; the knight, camelhead and fertility at 100 quads and
-  // fertility at its coarsest do not yet).
+  // reason and the warnings say the map kept folds. 18 of these 20 hold
+  // (qmap_bench --map; the knight at 100 quads and fertility at its
+  // coarsest do not yet).
   const char* models[] = {"decimated-knight.off",
                           "suzanne.obj",
                           "horse_quad.obj",
@@ -274,5 +271,5 @@ TEST_CASE("layout map on every model at its coarsest domain and at 100 base quad
       }
     }
   CHECK(cases == 20);
-  CHECK(bijective >= 16);
+  CHECK(bijective >= 18);
 }

@@ -11,7 +11,9 @@
 // 2. Paths. Every base edge gets a path of M's edges between its corners:
 //    M's boundary for a boundary edge. For the others, each corner's ring
 //    of neighbours is dealt out beforehand to its base edges in the base's
-//    cyclic order (evenly spread, turned to fit the tracked images), so
+//    cyclic order (evenly spread, turned to fit the tracked images; when
+//    that routing fails, turned again to fit them and the directions to
+//    the edges' other corners, see corner_direction_weights), so
 //    every path leaves and enters its corners in the right order; then the
 //    paths are routed by negotiation (McMurchie and Ebeling's PathFinder,
 //    1995): each takes its cheapest way, an edge costing its 3D length
@@ -71,7 +73,15 @@ struct LayoutMapOptions {
   double guide_weight = 50;
   // Cost factor of M's feature edges on a feature base edge's path.
   double feature_weight = 0.02;
-  double cg_tolerance = 1e-12;  // relative residual
+  // Steps at the corners (2. above) dealt to fit the tracked images, plus
+  // this weight times (1 - cos) of the angle at the corner between a ring
+  // node and the edge's other corner. When the routing fails, the next
+  // weight is tried on the same M before splitting for room: dealt by the
+  // tracked images alone, the paths of camelhead's and fertility's 100-quad
+  // domains do not get apart, with 0.3 the horse's (qmap_bench --map).
+  std::vector<double> corner_direction_weights{0, 0.3};
+  double corner_direction_weight = 0;  // (when the list is empty)
+  double cg_tolerance = 1e-12;         // relative residual
   int cg_max_iterations = 20000;
   int max_rounds = 40;  // of negotiated routing
   // Sweeps moving each inside node back toward its tracked position, as far
@@ -96,9 +106,10 @@ struct LayoutMapStats {
   // as it was) or the embedding came out with flipped or degenerate triangles.
   bool bijective = false;
   std::string failure;
-  std::size_t paths = 0;      // base edges traced
-  std::size_t shortcuts = 0;  // chords paths were cut short along
-  int rounds = 0;             // of routing until no two paths shared a node
+  std::size_t paths = 0;               // base edges traced
+  std::size_t shortcuts = 0;           // chords paths were cut short along
+  int rounds = 0;                      // of routing until no two paths shared a node
+  double corner_direction_weight = 0;  // of the deal at the corners that held (or the last)
   std::size_t regions = 0;
   // Triangles with negative / zero signed area in their region's square.
   std::size_t flipped = 0, degenerate = 0;

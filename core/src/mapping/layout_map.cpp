@@ -402,8 +402,10 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
   }
   // Each path's first and last steps, chosen before any is traced: the
   // corner's ring of neighbours dealt out to its edges in their cyclic
-  // order, spread evenly, turned to fit the tracked images best. Paths
-  // that keep to their steps leave every corner in the base's order.
+  // order, spread evenly, turned to fit best the tracked images and (with
+  // corner_direction_weight) the directions toward the edges' other
+  // corners. Paths that keep to their steps leave every corner in the
+  // base's order.
   std::vector<std::array<Index, 2>> step(bedges.size(), {kInvalidIndex, kInvalidIndex});
   std::vector<long> reserved(n, -1);  // ring node -> the edge stepping through it
   for (std::size_t v = 0; v < nbv; ++v) {
@@ -426,7 +428,20 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
       double best = HUGE_VAL;
       for (std::size_t o = 0; o < r; ++o) {
         double cost = 0;
-        for (std::size_t i = 0; i < k; ++i) cost += guide_of(around[i], ring[(o + i * r / k) % r]);
+        for (std::size_t i = 0; i < k; ++i) {
+          const Index x = ring[(o + i * r / k) % r];
+          cost += guide_of(around[i], x);
+          if (options.corner_direction_weight > 0) {
+            // (1 - the cosine of the angle at the corner between the ring
+            // node and the other corner.)
+            const BaseEdge& be = bedges[around[i]];
+            const Vec3 to = node_position[corner_node[be.a == v ? be.b : be.a]] - node_position[c];
+            const Vec3 at_x = node_position[x] - node_position[c];
+            const double lengths = norm(to) * norm(at_x);
+            if (lengths > 0)
+              cost += options.corner_direction_weight * (1 - dot(to, at_x) / lengths);
+          }
+        }
         if (cost < best) {
           best = cost;
           for (std::size_t i = 0; i < k; ++i) at[i] = (o + i * r / k) % r;
@@ -1029,11 +1044,28 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
   int since_fewest = 0;
   for (int round = 0;; ++round) {
     std::vector<Index> trouble;
-    std::vector<BasePoint> attempt = node_base;
-    st = layout_attempt(base, charts, node_position, tris, attempt, features, options, cancel,
-                        trouble);
-    route_seconds += st.route_seconds;
-    embed_seconds += st.embed_seconds;
+    std::vector<BasePoint> attempt;
+    // Each deal at the corners in turn, on the same M, until one lets the
+    // paths through (which one does differs from case to case, see
+    // corner_direction_weights); a try that fails before routing fails so
+    // whatever the deal. Splits for room go where any deal was in trouble.
+    LayoutMapOptions o = options;
+    const std::vector<double> deals = options.corner_direction_weights.empty()
+                                          ? std::vector<double>{options.corner_direction_weight}
+                                          : options.corner_direction_weights;
+    std::vector<Index> all_trouble;
+    for (double deal : deals) {
+      o.corner_direction_weight = deal;
+      attempt = node_base;
+      trouble.clear();
+      st = layout_attempt(base, charts, node_position, tris, attempt, features, o, cancel, trouble);
+      st.corner_direction_weight = deal;
+      route_seconds += st.route_seconds;
+      embed_seconds += st.embed_seconds;
+      all_trouble.insert(all_trouble.end(), trouble.begin(), trouble.end());
+      if (st.failure.empty() || st.rounds == 0) break;
+    }
+    if (!st.failure.empty()) trouble = std::move(all_trouble);
     st.refinements = round;
     st.uniform_splits = uniform_splits;
     if (st.failure.empty()) {
