@@ -77,40 +77,57 @@ std::pair<std::string, double> run_forked(const std::function<std::string()>& fn
 }
 
 // The paper's Table 1 for every model: qmap::remesh at default options (what
-// `qmap remesh IN -o OUT` and a server job do), stage times I (simplify, with
-// the map tracked inside it), II (the map's relaxation, see README
-// "Mapping"), III (resample), T (total, including repair, split and
-// metrics), and the quality.
-void bench_table1(const std::string& data, const std::vector<const char*>& models) {
+// `qmap remesh IN -o OUT` and a server job do), then at the coarsest base
+// domain (base_quads = 1), with the paper's columns: input vertices, stage
+// times I (simplify, with the map tracked inside it), II (the map's
+// relaxation, see README "Mapping"), III (resample), T (total, including
+// repair, split and metrics), remesh vertices, extraordinary vertices,
+// worst valence, scaled Jacobian (median, worst), corner angles (median,
+// standard deviation), error (Hausdorff and mean distance over d_B) and
+// peak memory; and ours: inverted quads, bad UV faces, the map's folds.
+void bench_table1_at(const std::string& data, const std::vector<const char*>& models,
+                     std::size_t base_quads) {
   std::printf(
-      "\nTable 1: remesh at default options (base_tolerance 0.1, 10,000 target vertices); "
-      "seconds I simplify (+ map tracking), II map relaxation, III resample, T total; peak = max "
-      "RSS of the process; map_folds = M's sub-triangles folded on the base domain before -> "
-      "after the map's relaxation\n");
-  std::printf("%-22s %7s %6s %6s %6s %7s %6s %7s %7s %7s %8s %8s %6s %6s %6s %13s %7s\n", "model",
-              "in_F", "base", "extra", "out_V", "I_s", "II_s", "III_s", "T_s", "H/d_B", "mean/d_B",
-              "SJ_med", "SJ_min", "inv", "uvbad", "map_folds", "peak_MB");
+      "%-22s %6s %6s %5s %6s %6s %6s %7s %7s %5s %7s %6s %6s %6s %7s %8s %5s %5s %13s %7s\n",
+      "model", "in_V", "base", "extra", "out_V", "I_s", "II_s", "III_s", "T_s", "val", "SJ_med",
+      "SJ_min", "ang_md", "ang_sd", "H/d_B", "mean/d_B", "inv", "uvbad", "map_folds", "peak_MB");
   std::fflush(stdout);
   for (const char* name : models) {
     const auto [line, peak] = run_forked([&] {
       const qmap::PolyMesh mesh = qmap::read_mesh_file(data + "/" + name).mesh;
-      const qmap::RemeshResult r = qmap::remesh(mesh);
+      qmap::RemeshOptions options;
+      options.base_quads = base_quads;
+      const qmap::RemeshResult r = qmap::remesh(mesh, options);
       char folds[64];
       std::snprintf(folds, sizeof folds, "%zu -> %zu", r.map_flips_before, r.map_flips_after);
+      const qmap::MeshQuality& q = r.metrics.quality;
       char buf[512];
       std::snprintf(buf, sizeof buf,
-                    "%7zu %6zu %6zu %6zu %7.2f %6.2f %7.2f %7.2f %7.4f %8.5f %8.3f %6.2f %6zu %6zu "
-                    "%13s",
-                    mesh.num_faces(), r.base_quads, r.base_extraordinary, r.remesh.num_vertices(),
-                    r.seconds.simplify, r.seconds.map, r.seconds.resample, r.seconds.total,
-                    r.metrics.hausdorff_over_diag, r.metrics.mean_distance_over_diag,
-                    r.metrics.quality.scaled_jacobian.median, r.metrics.quality.scaled_jacobian.min,
-                    r.metrics.quality.inverted, r.uv.flipped_faces + r.uv.overlapping_faces, folds);
+                    "%6zu %6zu %5zu %6zu %6.2f %6.2f %7.2f %7.2f %5zu %7.3f %6.2f %6.1f %6.1f "
+                    "%7.4f %8.5f %5zu %5zu %13s",
+                    r.metrics.original_topology.vertices, r.base_quads, r.base_extraordinary,
+                    r.remesh.num_vertices(), r.seconds.simplify, r.seconds.map, r.seconds.resample,
+                    r.seconds.total, q.max_valence, q.scaled_jacobian.median, q.scaled_jacobian.min,
+                    q.angle_deg.median, q.angle_deg.stddev, r.metrics.hausdorff_over_diag,
+                    r.metrics.mean_distance_over_diag, q.inverted,
+                    r.uv.flipped_faces + r.uv.overlapping_faces, folds);
       return std::string(buf);
     });
     std::printf("%-22s %s %7.1f\n", name, line.c_str(), peak);
     std::fflush(stdout);
   }
+}
+
+void bench_table1(const std::string& data, const std::vector<const char*>& models) {
+  std::printf(
+      "\nTable 1: remesh at default options (base_tolerance 0.1, 10,000 target vertices); "
+      "in_V = input vertices; seconds I simplify (+ map tracking), II map relaxation, III "
+      "resample, T total; val = worst valence; ang = corner angles in degrees (median, standard "
+      "deviation); peak = max RSS of the process; map_folds = M's sub-triangles folded on the "
+      "base domain before -> after the map's relaxation\n");
+  bench_table1_at(data, models, 0);
+  std::printf("\nTable 1 at the coarsest base domain (base_quads 1, 10,000 target vertices)\n");
+  bench_table1_at(data, models, 1);
 }
 
 // The map onto the base domain (issue 4; what `qmap map` makes) for every
