@@ -393,6 +393,8 @@ int cmd_map(const Args& a) {
                           {"failure", lay.failure},
                           {"paths", lay.paths},
                           {"shortcuts", lay.shortcuts},
+                          {"rounds", lay.rounds},
+                          {"corner_direction_weight", lay.corner_direction_weight},
                           {"regions", lay.regions},
                           {"flipped", lay.flipped},
                           {"degenerate", lay.degenerate},
