@@ -177,7 +177,8 @@ class SurfaceRelaxer {
   // from a denser set than raise_worst's, that leaves fewer folded quads in
   // its ring, or as many with a better worst one; never more. Meant for the
   // finished mesh only (it trades the cover of a tip for an unfolded quad).
-  // Returns the folded quads left.
+  // Up to `sweeps` sweeps, ending after three that leave no fewer folded
+  // quads than the fewest yet. Returns the folded quads left.
   std::size_t mend_folds(int sweeps, const std::atomic<bool>* cancel = nullptr);
 
   // The surface triangle each vertex lies on.

@@ -846,6 +846,8 @@ std::size_t SurfaceRelaxer::mend_folds(int sweeps, const std::atomic<bool>* canc
     return s;
   };
   std::vector<Index> folded = folded_faces();
+  std::size_t fewest_folded = folded.size();
+  int stalled = 0;
   for (int sweep = 0; sweep < sweeps && !folded.empty(); ++sweep) {
     check_cancel(cancel);
     std::vector<Index> corners;
@@ -900,6 +902,15 @@ std::size_t SurfaceRelaxer::mend_folds(int sweeps, const std::atomic<bool>* canc
     }
     if (moved == 0) break;
     folded = folded_faces();
+    // (Three sweeps without fewer folded quads than the fewest yet end it:
+    // on a grid that starts badly folded, small gains in the worst quality
+    // kept it going for 13 of a coarse cow's 30 s.)
+    if (folded.size() < fewest_folded) {
+      fewest_folded = folded.size();
+      stalled = 0;
+    } else if (++stalled >= 3) {
+      break;
+    }
   }
   return folded.size();
 }
