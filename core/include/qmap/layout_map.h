@@ -79,9 +79,9 @@ struct LayoutMapOptions {
   // weight is tried on the same M before splitting for room: dealt by the
   // tracked images alone, the paths of camelhead's and fertility's 100-quad
   // domains do not get apart, with 0.3 the horse's (qmap_bench --map).
+  // (Empty: the tracked images alone.)
   std::vector<double> corner_direction_weights{0, 0.3};
-  double corner_direction_weight = 0;  // (when the list is empty)
-  double cg_tolerance = 1e-12;         // relative residual
+  double cg_tolerance = 1e-12;  // relative residual
   int cg_max_iterations = 20000;
   int max_rounds = 40;  // of negotiated routing
   // Sweeps moving each inside node back toward its tracked position, as far

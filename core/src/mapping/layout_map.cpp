@@ -162,8 +162,8 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
                               const std::vector<Vec3>& node_position,
                               const std::vector<std::array<Index, 3>>& tris,
                               std::vector<BasePoint>& node_base, const LayoutFeatures& features,
-                              const LayoutMapOptions& options, const std::atomic<bool>* cancel,
-                              std::vector<Index>& trouble) {
+                              const LayoutMapOptions& options, double corner_direction_weight,
+                              const std::atomic<bool>* cancel, std::vector<Index>& trouble) {
   LayoutMapStats st;
   const auto t_start = std::chrono::steady_clock::now();
   auto t_embed = t_start;  // (set when the paths are done)
@@ -403,7 +403,7 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
   // Each path's first and last steps, chosen before any is traced: the
   // corner's ring of neighbours dealt out to its edges in their cyclic
   // order, spread evenly, turned to fit best the tracked images and (with
-  // corner_direction_weight) the directions toward the edges' other
+  // corner_direction_weight > 0) the directions toward the edges' other
   // corners. Paths that keep to their steps leave every corner in the
   // base's order.
   std::vector<std::array<Index, 2>> step(bedges.size(), {kInvalidIndex, kInvalidIndex});
@@ -431,15 +431,14 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
         for (std::size_t i = 0; i < k; ++i) {
           const Index x = ring[(o + i * r / k) % r];
           cost += guide_of(around[i], x);
-          if (options.corner_direction_weight > 0) {
+          if (corner_direction_weight > 0) {
             // (1 - the cosine of the angle at the corner between the ring
             // node and the other corner.)
             const BaseEdge& be = bedges[around[i]];
             const Vec3 to = node_position[corner_node[be.a == v ? be.b : be.a]] - node_position[c];
             const Vec3 at_x = node_position[x] - node_position[c];
             const double lengths = norm(to) * norm(at_x);
-            if (lengths > 0)
-              cost += options.corner_direction_weight * (1 - dot(to, at_x) / lengths);
+            if (lengths > 0) cost += corner_direction_weight * (1 - dot(to, at_x) / lengths);
           }
         }
         if (cost < best) {
@@ -1049,16 +1048,15 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
     // paths through (which one does differs from case to case, see
     // corner_direction_weights); a try that fails before routing fails so
     // whatever the deal. Splits for room go where any deal was in trouble.
-    LayoutMapOptions o = options;
     const std::vector<double> deals = options.corner_direction_weights.empty()
-                                          ? std::vector<double>{options.corner_direction_weight}
+                                          ? std::vector<double>{0}
                                           : options.corner_direction_weights;
     std::vector<Index> all_trouble;
     for (double deal : deals) {
-      o.corner_direction_weight = deal;
       attempt = node_base;
       trouble.clear();
-      st = layout_attempt(base, charts, node_position, tris, attempt, features, o, cancel, trouble);
+      st = layout_attempt(base, charts, node_position, tris, attempt, features, options, deal,
+                          cancel, trouble);
       st.corner_direction_weight = deal;
       route_seconds += st.route_seconds;
       embed_seconds += st.embed_seconds;
