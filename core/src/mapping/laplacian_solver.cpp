@@ -216,7 +216,9 @@ int LaplacianSolver::solve(std::vector<double>& x, const std::vector<double>& b,
     a.multiply(p, ap);
     double pap = 0;
     for (std::size_t i = 0; i < n; ++i) pap += p[i] * ap[i];
-    if (!(pap > 0)) return it;
+    // (No positive curvature left short of the tolerance: a singular
+    // system, a node tied to no fixed one. Not converged.)
+    if (!(pap > 0)) return -std::max(it, 1);
     const double alpha = rz / pap;
     for (std::size_t i = 0; i < n; ++i) {
       x[i] += alpha * p[i];

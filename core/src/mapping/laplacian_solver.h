@@ -36,7 +36,8 @@ class LaplacianSolver {
   explicit LaplacianSolver(LaplacianMatrix a);
 
   // Conjugate gradients from x (its start) until |b - A x| <= tolerance |b|;
-  // returns the iterations taken, negated when max_iterations ran out first.
+  // returns the iterations taken, negated when it stopped short of the
+  // tolerance (max_iterations ran out, or the system is singular).
   // Throws CancelledError when `cancel` is set.
   int solve(std::vector<double>& x, const std::vector<double>& b, double tolerance,
             int max_iterations, const std::atomic<bool>* cancel = nullptr) const;
