@@ -73,11 +73,18 @@ std::vector<std::size_t> chord_cells_from_map(const PolyMesh& quads, const PolyM
                                               const BaseChords& chords,
                                               const std::vector<BasePoint>& node_base,
                                               std::size_t target_vertices) {
-  const std::size_t nv = quads.num_vertices(), nb = base.num_faces();
+  const std::size_t nv = quads.num_vertices(), nf = quads.num_faces(), nb = base.num_faces();
   std::vector<double> mapped_area(nb, 0.0), scale(nb, 1.0);
-  for (std::size_t f = 0; f < quads.num_faces(); ++f) {
-    const Index b = node_base[nv + f].quad;
-    if (b != kInvalidIndex && b < nb) mapped_area[b] += norm(face_vector_area(quads, f));
+  const bool centroids = node_base.size() >= nv + nf;
+  for (std::size_t f = 0; f < nf; ++f) {
+    // The quad's area to its centroid's base quad, else a quarter to each
+    // of its corners'.
+    const double area = norm(face_vector_area(quads, f));
+    const Index* q = quads.face_vertices(f);
+    for (int k = 0; k < (centroids ? 1 : 4); ++k) {
+      const Index b = node_base[centroids ? nv + f : q[k]].quad;
+      if (b != kInvalidIndex && b < nb) mapped_area[b] += centroids ? area : 0.25 * area;
+    }
   }
   for (std::size_t b = 0; b < nb; ++b) {
     const double own = norm(face_vector_area(base, b));
@@ -273,6 +280,7 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
   // the domain leaves the input by more than base_tolerance.
   so.keep_keyframes = false;
   so.track_points = true;
+  so.track_centroids = layout;  // (see BaseMap::node_position)
   so.corners_only_at_boundary_corners = true;
   so.fine_level_rotations = true;  // (see the option)
   const bool by_tolerance = options.base_quads == 0 && options.max_extraordinary < 0;
@@ -323,19 +331,26 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
   if (!s.target_reached)
     b.warnings.push_back("the base domain target was not reached: " + s.stop_reason);
 
-  // The map: every node of M (its vertices, then its quad centroids) at the
-  // base point the tracking left it, and M's sub-triangles between them.
+  // The map: every node of M (its vertices, then, for the layout, its quad
+  // centroids) at the base point the tracking left it, and the triangles
+  // between them: each quad's four sub-triangles round its centroid, or
+  // its two halves across the shorter diagonal.
   t = Clock::now();
   report("map", 0);
   const std::size_t nv = quads.num_vertices(), nf = quads.num_faces();
   b.node_position = quads.positions;
-  b.node_base.assign(nv + nf, BasePoint{});
-  b.triangles.reserve(4 * nf);
+  b.node_base.assign(layout ? nv + nf : nv, BasePoint{});
+  b.triangles.reserve((layout ? 4 : 2) * nf);
   for (std::size_t f = 0; f < nf; ++f) {
     const Index* q = quads.face_vertices(f);
-    b.node_position.push_back((quads.positions[q[0]] + quads.positions[q[1]] +
-                               quads.positions[q[2]] + quads.positions[q[3]]) *
-                              0.25);
+    const Vec3* P = quads.positions.data();
+    if (!layout) {
+      const int d = sqr_norm(P[q[2]] - P[q[0]]) <= sqr_norm(P[q[3]] - P[q[1]]) ? 0 : 1;
+      b.triangles.push_back({q[d], q[d + 1], q[(d + 2) % 4]});
+      b.triangles.push_back({q[(d + 2) % 4], q[(d + 3) % 4], q[d]});
+      continue;
+    }
+    b.node_position.push_back((P[q[0]] + P[q[1]] + P[q[2]] + P[q[3]]) * 0.25);
     for (int k = 0; k < 4; ++k) b.triangles.push_back({q[k], q[(k + 1) % 4], Index(nv + f)});
   }
   for (std::size_t i = 0; i < s.point_map.size(); ++i) {
@@ -510,10 +525,15 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
       const Vec3 want = P[c[0]] * ((1 - a) * (1 - b)) + P[c[1]] * (a * (1 - b)) +
                         P[c[2]] * (a * b) + P[c[3]] * ((1 - a) * b);
       const Vec3 cell_normal = cross(P[c[2]] - P[c[0]], P[c[3]] - P[c[1]]);
-      // Start from the surface triangle of the cell's nearest corner.
-      const Index corner = c[(a < 0.5 ? (b < 0.5 ? 0 : 3) : (b < 0.5 ? 1 : 2))];
-      const SurfaceProjector::Hit h =
-          surface.near(want, hosts[corner], 2 * norm(P[c[2]] - P[c[0]]));
+      // The closest point on M when it faces the cell's way (nearly always);
+      // else the closest within reach of the surface triangle of the cell's
+      // nearest corner (a walk over M's triangles; on the Bunny it visited a
+      // thousand or more per vertex, a second per level).
+      SurfaceProjector::Hit h = surface.on_surface(want);
+      if (!h.found() || dot(h.normal, normalized(cell_normal)) <= 0.5) {
+        const Index corner = c[(a < 0.5 ? (b < 0.5 ? 0 : 3) : (b < 0.5 ? 1 : 2))];
+        h = surface.near(want, hosts[corner], 2 * norm(P[c[2]] - P[c[0]]));
+      }
       // Refuse only a point on a sheet facing away (a thin part's other
       // side); across a crease the normals may differ by 90 degrees.
       if (h.found() && dot(h.normal, normalized(cell_normal)) > -0.1) {

@@ -1528,7 +1528,8 @@ class Simplifier {
  private:
   void init_tracking(const PolyMesh& m) {
     surface_vertices_ = m.num_vertices();
-    tp_lost_.assign(m.num_vertices() + m.num_faces(), Tracked{kInvalidIndex, 0, 0, 0});
+    const std::size_t centroids = opt_.track_centroids ? m.num_faces() : 0;
+    tp_lost_.assign(m.num_vertices() + centroids, Tracked{kInvalidIndex, 0, 0, 0});
     tp_host_.assign(quads_.size(), {});
     tp_dev_.assign(quads_.size(), 0.0);  // every point at its own vertex
     for (std::size_t v = 0; v < m.num_vertices(); ++v) {
@@ -1538,7 +1539,7 @@ class Simplifier {
       while (quads_[q][k] != v) ++k;
       tp_host_[q].push_back({Index(v), k, 1, 0});
     }
-    for (std::size_t f = 0; f < m.num_faces(); ++f)
+    for (std::size_t f = 0; f < centroids; ++f)
       tp_host_[f].push_back({Index(m.num_vertices() + f), 0, 0, 0});
   }
 
@@ -1888,6 +1889,19 @@ class Simplifier {
         track_spheres_[j] = r;
       }
     }
+    if (valid) {
+      track_boxes_.resize(after.size());
+      for (std::size_t j = 0; j < after.size(); ++j) {
+        std::array<double, 4>& box = track_boxes_[j];
+        box = {HUGE_VAL, -HUGE_VAL, HUGE_VAL, -HUGE_VAL};
+        for (const Vec2& c : t2[j]) {
+          box[0] = std::min(box[0], c.u);
+          box[1] = std::max(box[1], c.u);
+          box[2] = std::min(box[2], c.v);
+          box[3] = std::max(box[3], c.v);
+        }
+      }
+    }
     // Every quad of the new side gets its points now: its deviation anew.
     for (Index q : after) tp_dev_[q] = 0;
     const Vec3* surface_positions = input_->bvh.positions().data();
@@ -1926,7 +1940,18 @@ class Simplifier {
         const std::ptrdiff_t same = same_slot[slot_before];
         if (same >= 0)
           for (int dk = 0; dk < 4 && score < 0; ++dk) test(std::size_t(same), (t.k + dk) % 4);
-        if (score < 0)
+        // The new side's sub-triangles do not overlap: the first that holds
+        // the point strictly inside is the one, and quads whose box misses
+        // the point are skipped. A point in none (outside the rim by
+        // rounding) gets the best by barycentric coordinates over all.
+        if (score < 0) {
+          for (std::size_t j = 0; j < after.size() && score <= 0; ++j) {
+            const std::array<double, 4>& box = track_boxes_[j];
+            if (x.u < box[0] || x.u > box[1] || x.v < box[2] || x.v > box[3]) continue;
+            for (int k = 0; k < 4 && score <= 0; ++k) test(j, k);
+          }
+        }
+        if (score <= 0)
           for (std::size_t j = 0; j < after.size(); ++j)
             for (int k = 0; k < 4; ++k) test(j, k);
       } else {
@@ -2012,8 +2037,9 @@ class Simplifier {
   // tracked point to the vertex (tracked_deviation's part for that quad).
   std::vector<double> tp_dev_;
   std::vector<std::ptrdiff_t> track_same_;
-  std::vector<std::pair<Index, Vec3>> group_old_;  // (vertex, position before the group)
-  std::vector<std::int32_t> group_old_slot_;       // vertex -> its entry, or -1
+  std::vector<std::pair<Index, Vec3>> group_old_;   // (vertex, position before the group)
+  std::vector<std::array<double, 4>> track_boxes_;  // transfer_points()'s: per new quad, its box
+  std::vector<std::int32_t> group_old_slot_;        // vertex -> its entry, or -1
   std::vector<Index> track_before_, track_after_, track_added_;
   TrackTask track_task_;
   std::vector<Index> tw_before_, tw_after_;  // transfer_points' (the tracking side's)

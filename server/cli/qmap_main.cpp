@@ -51,7 +51,8 @@ const char* kUsage =
     "          [--base-quads N | --max-extraordinary N]   domain (paper 3.1, 3.2); JSON summary\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--keyframes-dir DIR]\n"
     "          [--progress | --no-progress]   (a bar on stderr; default: when a terminal)\n"
-    "  map IN -o MAPPED [--base BASE]     the map remesh uses, as a debugging view: M with every\n"
+    "  map IN -o MAPPED [--base BASE]     M mapped onto the base domain, a debugging view: M with "
+    "every\n"
     "          [--base-quads N | --max-extraordinary N]   vertex at its image on the base\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--base-tolerance T]   domain;\n"
     "          [--allow-folds] [--progress | --no-progress]   JSON summary\n"
@@ -338,8 +339,10 @@ qmap::RemeshOptions remesh_options(const Args& a, std::initializer_list<const ch
   return opt;
 }
 
-// The map of the input onto its base domain, exactly as `qmap remesh` makes
-// it (qmap::map_to_base_domain): M with every vertex moved to its image on
+// The map of the input onto its base domain, the one `qmap remesh` makes
+// with the layout and quad centroids added (qmap::map_to_base_domain; the
+// same base domain, the vertices' tracked images the same before their
+// relaxation): M with every vertex moved to its image on
 // the base domain, a debugging view for MeshLab or Blender next to --base,
 // and a JSON summary. A map with folded sub-triangles left after the
 // relaxation is not bijective: the outputs are written for inspection and

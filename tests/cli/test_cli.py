@@ -342,8 +342,9 @@ class CliTest(unittest.TestCase):
             self.assertTrue(all(lo - pad <= p[axis] <= hi + pad for p in mapped[0]))
         r = run("info", base, "--json")
         self.assertEqual(json.loads(r.stdout)["faces_by_size"], {"4": j["base_quads"]})
-        # The same map as the remesh's: the remesh's base domain at the
-        # same options is this one.
+        # The remesh's base domain at the same options is this one (its map
+        # is the tracked one over M's vertices alone, folds counted over
+        # each quad's two halves: a count of its own).
         rb = self.path("rbase.obj")
         r = run("remesh", model, "-o", self.path("r.obj"), "--base", rb, "--base-quads", "100",
                 "--target-vertices", "500", "--metrics", self.path("m.json"))
@@ -352,7 +353,8 @@ class CliTest(unittest.TestCase):
             self.assertEqual(f1.read(), f2.read())
         with open(self.path("m.json")) as f:
             m = json.load(f)
-        self.assertEqual(m["map"]["folded_triangles"], j["map"]["folded_triangles"])
+        self.assertLess(m["map"]["folded_triangles"],
+                        m["map"]["folded_triangles_before_relaxation"])
         r = run("map", model, "-o", out, "--base-quads", "100", "--allow-folds")
         self.assertEqual(r.returncode, 0, r.stderr)
         self.assertEqual(json.loads(r.stdout)["map"], j["map"])  # deterministic

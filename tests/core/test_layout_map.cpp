@@ -168,8 +168,8 @@ TEST_CASE("layout map: when no layout is found, M and the tracked map come back 
   const BaseMap m = map_to_base_domain(model("decimated-knight.off"), {}, {}, nullptr,
                                        /*layout=*/false);
   const std::size_t nv = m.quads.num_vertices(), nf = m.quads.num_faces();
-  REQUIRE(m.node_base.size() == nv + nf);
-  REQUIRE(m.triangles.size() == 4 * nf);
+  REQUIRE(m.node_base.size() == nv);  // (M's vertices, each quad's two halves)
+  REQUIRE(m.triangles.size() == 2 * nf);
   CHECK(m.flips.flipped > 0);
   std::vector<Vec3> pos = m.node_position;
   std::vector<BasePoint> nodes = m.node_base;

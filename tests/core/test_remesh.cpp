@@ -137,15 +137,17 @@ TEST_CASE("map_to_base_domain: on a flat grid the tracked map is the identity bu
           "[remesh][map]") {
   // Tracking keeps every node where it is in space when the surface is
   // flat, so each node's base point is its own position on the base domain
-  // (which lies in the same plane). The straight sub-triangles between those
+  // (which lies in the same plane). The straight triangles between those
   // images can still fold where a base quad is badly shaped (its four
-  // sub-triangles then parameterise it very unevenly): on this grid 15
-  // before the relaxation, which moves only the nodes around them.
-  // (The tracked map and its relaxation, without the layout.)
+  // sub-triangles then parameterise it very unevenly), before the
+  // relaxation, which moves only the nodes around them.
+  // (The tracked map and its relaxation, without the layout: M's vertices,
+  // each quad's two halves.)
   const BaseMap m = map_to_base_domain(test::grid(16), {}, {}, nullptr, /*layout=*/false);
   CHECK(m.relaxation.after.flipped < m.relaxation.before.flipped);
   std::size_t identical = 0;
-  REQUIRE(m.tracked.size() == m.quads.num_vertices() + m.quads.num_faces());
+  REQUIRE(m.tracked.size() == m.quads.num_vertices());
+  REQUIRE(m.triangles.size() == 2 * m.quads.num_faces());
   for (std::size_t i = 0; i < m.tracked.size(); ++i) {
     const Vec3 x = base_position(m.simplified.base, m.tracked[i]);
     REQUIRE(std::fabs(x.z) < 1e-12);

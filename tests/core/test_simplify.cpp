@@ -386,6 +386,34 @@ TEST_CASE("simplify: the point tracking on its own thread gives the same map", "
   CHECK(mapped == a.point_map.size());
 }
 
+TEST_CASE("simplify: tracking M's vertices alone maps them as tracking the centroids too does",
+          "[simplify]") {
+  // Each point is carried through each operation on its own, so leaving the
+  // quad centroids out (the remesh's map) changes nothing for the vertices,
+  // and the domain (whose deviation stop reads the vertices only) is the same.
+  const PolyMesh m = load_split("spot.obj");
+  SimplifyOptions o;
+  o.keep_keyframes = false;
+  o.track_points = true;
+  o.max_distance = 0.1;
+  const SimplifyResult with = simplify_to_base_domain(m, o);
+  o.track_centroids = false;
+  const SimplifyResult without = simplify_to_base_domain(m, o);
+  REQUIRE(with.point_map.size() == m.num_vertices() + m.num_faces());
+  REQUIRE(without.point_map.size() == m.num_vertices());
+  CHECK(without.base.corner_vertex == with.base.corner_vertex);
+  CHECK(without.base.positions == with.base.positions);
+  CHECK(without.tracked_distance == with.tracked_distance);
+  std::size_t same = 0, mapped = 0;
+  for (std::size_t v = 0; v < m.num_vertices(); ++v) {
+    const auto &x = with.point_map[v], &y = without.point_map[v];
+    same += x.face == y.face && x.k == y.k && x.w0 == y.w0 && x.w1 == y.w1;
+    mapped += y.face < without.base.num_faces();
+  }
+  CHECK(same == m.num_vertices());
+  CHECK(mapped == m.num_vertices());
+}
+
 TEST_CASE("simplify: a run tracking points on its own thread can be cancelled", "[simplify]") {
   const PolyMesh m = load_split("spot.obj");
   SimplifyOptions o;

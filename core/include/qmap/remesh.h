@@ -111,7 +111,10 @@ struct BaseMap {
   // M's nodes: its vertices, then its quad centroids (then, with a layout
   // that split sub-triangles for room, edge midpoints); each quad's four
   // sub-triangles (corner k, corner k+1, centroid), or their parts, the
-  // map's elements.
+  // map's elements. Without the layout: M's vertices alone, each quad's two
+  // halves across its shorter diagonal the elements (the layout's paths run
+  // through the centroids; on the Bunny, tracking them too took a quarter
+  // of the simplification's time, and relaxing their map twice as long).
   std::vector<Vec3> node_position;
   std::vector<BasePoint> node_base;  // the map: every node's base point
   std::vector<std::array<Index, 3>> triangles;
@@ -122,8 +125,8 @@ struct BaseMap {
   // relaxed tracked map is kept and layout.failure says why.
   LayoutMapStats layout;
   MapFlips flips;  // of the map kept (count_map_flips)
-  // The tracked map after its relaxation, at M's own nodes (vertices, quad
-  // centroids): the layout's guide, kept for inspection.
+  // The tracked map after its relaxation, at M's own nodes (vertices, and
+  // quad centroids with the layout): the layout's guide, kept for inspection.
   std::vector<BasePoint> tracked;
   RepairReport repairs;
   TopologyReport input_topology;
@@ -136,9 +139,9 @@ struct BaseMap {
 
 // Progress stages "repair", "split", "simplify", "map"; throws as remesh().
 // `layout`: make the layout map too (the map kept where it holds); without
-// it the map is the relaxed tracked one, which remesh() resamples through
-// for now (the resampling is not yet robust to the layout map's
-// distribution: README "Mapping").
+// it the map is the relaxed tracked one over M's vertices, which remesh()
+// resamples through for now (the resampling is not yet robust to the layout
+// map's distribution: README "Mapping").
 BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options = {},
                            const ProgressFn& progress = {},
                            const std::atomic<bool>* cancel = nullptr, bool layout = true);

@@ -62,6 +62,11 @@ struct SimplifyOptions {
   // disk, see simplify.cpp), giving SimplifyResult::point_map. Work in
   // progress; off by default.
   bool track_points = false;
+  // With track_points: M's quad centroids too (point_map then holds M's
+  // vertices, then its centroids). The layout map routes through them; the
+  // remesh's map does without them (they were half the tracked points and
+  // a quarter of the simplification's time on the Bunny).
+  bool track_centroids = true;
   // 2: the split phase's two halves run on two threads (inputs of 50,000
   // quads or more, see simplify.cpp), and with track_points the tracking of
   // the whole-domain phase runs on a second thread, fed in the order of the
@@ -119,8 +124,9 @@ struct SimplifyResult {
   // uses it to carry unchanged regions over exactly.
   std::vector<std::vector<Index>> keyframe_ids;
   // With track_points: where each vertex (first) and each quad centroid of M
-  // ended on the base domain: base face, its sub-triangle k (corners k, k+1
-  // and the centroid) and the weights of the first two.
+  // (with track_centroids) ended on the base domain: base face, its
+  // sub-triangle k (corners k, k+1 and the centroid) and the weights of the
+  // first two.
   struct BaseLocation {
     Index face = kInvalidIndex;
     int k = 0;

@@ -31,7 +31,21 @@ BaseLocator::BaseLocator(const PolyMesh& base, const BaseCharts& charts, std::ve
     near[f].erase(std::unique(near[f].begin(), near[f].end()), near[f].end());
   }
   std::vector<Index> candidates;
+  const auto strictly_inside = [](const BasePoint& p) {
+    return p.u > 0 && p.u < 1 && p.v > 0 && p.v < 1;
+  };
   for (const auto& t : tris) {
+    // Nearly every triangle has its three nodes inside one base quad: it
+    // covers that square and no other (in a neighbour's chart it lies past
+    // the shared edge or, unfolded round a base vertex of valence 5 or
+    // more, where that chart's square would overlap its own).
+    const BasePoint &b0 = node_base[t[0]], &b1 = node_base[t[1]], &b2 = node_base[t[2]];
+    if (b0.quad != kInvalidIndex && b1.quad == b0.quad && b2.quad == b0.quad &&
+        strictly_inside(b0) && strictly_inside(b1) && strictly_inside(b2)) {
+      const Tri tri{t, {Vec2{b0.u, b0.v}, Vec2{b1.u, b1.v}, Vec2{b2.u, b2.v}}};
+      if (cross2(tri.uv[0], tri.uv[1], tri.uv[2]) > 0) charts_[b0.quad].tris.push_back(tri);
+      continue;
+    }
     candidates.clear();
     for (Index n : t)
       if (node_base[n].quad != kInvalidIndex)
