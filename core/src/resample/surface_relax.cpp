@@ -8,6 +8,7 @@
 #include "../edge_index.h"
 #include "../incidence.h"
 #include "../parallel.h"
+#include "../point_grid.h"
 #include "qmap/polyline_corners.h"
 #include "qmap/progress.h"
 #include "qmap/quad_quality.h"
@@ -665,15 +666,28 @@ SurfaceRelaxStats SurfaceRelaxer::lloyd(const std::vector<Vec3>& samples,
                                         const std::atomic<bool>* cancel) {
   SurfaceRelaxStats stats;
   const std::size_t nv = mesh_.num_vertices();
-  std::vector<std::array<Index, 3>> points(nv);
-  for (std::size_t v = 0; v < nv; ++v) points[v] = {Index(v), Index(v), Index(v)};
   std::vector<Vec3> sum(nv);
   std::vector<double> wsum(nv);
+  BoundingBox sample_box;
+  for (const Vec3& s : samples) sample_box.extend(s);
   for (int it = 0; it < iterations; ++it) {
     check_cancel(cancel);
     // Each sample goes to its nearest vertex facing the same way (a sample
-    // on the far side of a thin part is left out).
-    const TriangleBvh bvh(mesh_.positions, points);
+    // on the far side of a thin part is left out), found in a grid of cells
+    // about the mean edge's size.
+    BoundingBox box = sample_box;
+    double edges = 0;
+    std::size_t edge_count = 0;
+    for (const Vec3& x : mesh_.positions) box.extend(x);
+    for (std::size_t f = 0; f < mesh_.num_faces(); ++f) {
+      const Index* q = mesh_.face_vertices(f);
+      const Index m = mesh_.face_size(f);
+      for (Index k = 0; k < m; ++k)
+        edges += norm(mesh_.positions[q[(k + 1) % m]] - mesh_.positions[q[k]]);
+      edge_count += m;
+    }
+    const detail::PointGrid grid(mesh_.positions, box,
+                                 1.5 * edges / double(std::max<std::size_t>(edge_count, 1)));
     std::fill(sum.begin(), sum.end(), Vec3{});
     std::fill(wsum.begin(), wsum.end(), 0.0);
     // About 20 samples per vertex are enough for its centroid: a coarse
@@ -686,10 +700,8 @@ SurfaceRelaxStats SurfaceRelaxer::lloyd(const std::vector<Vec3>& samples,
       check_cancel(cancel);
       for (std::size_t k = b; k < e; ++k) {
         const std::size_t i = k * stride;
-        const ClosestHit h = bvh.closest_point(samples[i]);
-        if (!h.found()) continue;
-        const Index v = bvh.triangle(h.triangle)[0];
-        if (dot(normal_[v], sample_normals[i]) > 0) owner[k] = v;
+        const Index v = grid.nearest(samples[i]);
+        if (v != kInvalidIndex && dot(normal_[v], sample_normals[i]) > 0) owner[k] = v;
       }
     });
     for (std::size_t k = 0; k < count; ++k) {
