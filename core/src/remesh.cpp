@@ -283,6 +283,7 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
   so.track_centroids = layout;  // (see BaseMap::node_position)
   so.corners_only_at_boundary_corners = true;
   so.fine_level_rotations = true;  // (see the option)
+  so.valence_collapses = true;     // (see the option)
   const bool by_tolerance = options.base_quads == 0 && options.max_extraordinary < 0;
   if (by_tolerance) {
     // (max_distance is relative to d_B: the tolerance, scaled to the
@@ -434,6 +435,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   r.refinement = bm.refinement;
   r.base_tolerance = bm.base_tolerance;
   r.base_retries = bm.base_retries;
+  r.base_valence_collapses = s.stats.valence_collapses;
   r.warnings = bm.warnings;
   r.seconds = bm.seconds;
   r.base = s.base;

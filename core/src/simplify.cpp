@@ -597,6 +597,7 @@ class Simplifier {
       }
     }
     if (split) return;
+    if (opt_.valence_collapses && stopped_by_distance_) valence_collapses();
     final_valence_pass();
     if (opt_.track_points && opt_.max_distance > 0) {
       // The deviation as the domain is handed on (the rotations moved points).
@@ -2329,6 +2330,73 @@ class Simplifier {
         if (Q[i] == a && (Q[(i + 1) % 4] == b || Q[(i + 3) % 4] == b)) return true;
     }
     return false;
+  }
+
+  // The change in the number of irregular vertices if quad Q collapsed
+  // along diagonal `diag` (corners diag and diag + 2 merged, the other two
+  // losing a quad each), doublets aside.
+  int collapse_irregularity_change(const Quad& Q, int diag) const {
+    const Index a = Q[diag], b = Q[diag + 1], c = Q[diag + 2], d = Q[(diag + 3) % 4];
+    const auto irr = [](std::size_t quads, bool boundary) {
+      return boundary ? quads != 1 && quads != 2 : quads != 4;
+    };
+    const std::size_t qa = vq_[a].size(), qb = vq_[b].size(), qc = vq_[c].size(),
+                      qd = vq_[d].size();
+    const int before = irr(qa, boundary_[a]) + irr(qb, boundary_[b]) + irr(qc, boundary_[c]) +
+                       irr(qd, boundary_[d]);
+    const int after = irr(qa + qc - 2, boundary_[a] || boundary_[c]) + irr(qb - 1, boundary_[b]) +
+                      irr(qd - 1, boundary_[d]);
+    return after - before;
+  }
+
+  // SimplifyOptions::valence_collapses: after the deviation stop, the
+  // diagonal collapses that take two or more irregular vertices off (a quad
+  // with valence-3 corners across one diagonal and valence 5 across the
+  // other leaves four regular ones), among interior quads, largest gain and
+  // then shortest diagonal first, in rounds until none applies. Not where
+  // the domain already deviates from M by half the tolerance (a quad at
+  // either merged corner hosting a point tracked that far): there a collapse
+  // would cut a tip off.
+  void valence_collapses() {
+    constexpr int kMinGain = 2;
+    finish_tracking();
+    const double far = 0.5 * opt_.max_distance * diag_;
+    const auto near_far_points = [&](const Quad& Q, int d) {
+      for (int k : {d, d + 2})
+        for (Index r : vq_[Q[k]])
+          if (r < tp_dev_.size() && tp_dev_[r] > far * far) return true;
+      return false;
+    };
+    std::vector<std::tuple<int, double, Index, int>> candidates;
+    for (int round = 0; round < 8; ++round) {
+      check_cancel(cancel_);
+      candidates.clear();
+      for (Index q : alive_list_) {
+        const Quad& Q = quads_[q];
+        if (!qalive_[q] || boundary_[Q[0]] || boundary_[Q[1]] || boundary_[Q[2]] || boundary_[Q[3]])
+          continue;
+        for (int d = 0; d < 2; ++d) {
+          const int gain = -collapse_irregularity_change(Q, d);
+          if (gain >= kMinGain)
+            candidates.push_back({-gain, sqr_norm(pos_[Q[d]] - pos_[Q[d + 2]]), q, d});
+        }
+      }
+      std::sort(candidates.begin(), candidates.end());
+      std::size_t applied = 0;
+      for (const auto& [negative_gain, length, q, d] : candidates) {
+        (void)negative_gain;
+        (void)length;
+        // Earlier collapses of the round may have changed the quad's corners.
+        if (!qalive_[q] || -collapse_irregularity_change(quads_[q], d) < kMinGain) continue;
+        finish_tracking();
+        if (near_far_points(quads_[q], d)) continue;
+        if (try_collapse(q, std::uint8_t(d))) {
+          ++applied;
+          ++stats_.valence_collapses;
+        }
+      }
+      if (applied == 0) break;
+    }
   }
 
   // Edge rotations at every irregular vertex of the finished domain, until

@@ -237,10 +237,13 @@ json remesh_options_json(const RemeshOptions& o) {
 
 json remesh_metrics_json(const RemeshResult& r, const RemeshOptions& options) {
   json j = metrics_json(r.metrics);
-  j["base_domain"] = {
-      {"quads", r.base_quads},         {"extraordinary_vertices", r.base_extraordinary},
-      {"keyframes", r.keyframes},      {"stop_reason", r.simplify_stop_reason},
-      {"tolerance", r.base_tolerance}, {"retries", r.base_retries}};
+  j["base_domain"] = {{"quads", r.base_quads},
+                      {"extraordinary_vertices", r.base_extraordinary},
+                      {"keyframes", r.keyframes},
+                      {"stop_reason", r.simplify_stop_reason},
+                      {"tolerance", r.base_tolerance},
+                      {"retries", r.base_retries},
+                      {"valence_collapses", r.base_valence_collapses}};
   j["uv"] = {{"charts", r.uv.charts},
              {"flipped_faces", r.uv.flipped_faces},
              {"overlapping_faces", r.uv.overlapping_faces},

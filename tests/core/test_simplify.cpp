@@ -414,6 +414,47 @@ TEST_CASE("simplify: tracking M's vertices alone maps them as tracking the centr
   CHECK(mapped == m.num_vertices());
 }
 
+TEST_CASE("simplify: valence collapses after the deviation stop take extraordinary vertices off",
+          "[simplify]") {
+  // The remesh's settings with and without them: the same run up to the
+  // stop, then collapses that each take two or more irregular vertices off
+  // (the final rotations run on either domain), every guarantee kept.
+  for (const char* name : {"horse_quad.obj", "spot.obj"}) {
+    INFO(name);
+    const PolyMesh m = load_split(name);
+    SimplifyOptions o;
+    o.keep_keyframes = false;
+    o.track_points = true;
+    o.track_centroids = false;
+    o.max_distance = 0.1;
+    o.fine_level_rotations = true;
+    o.corners_only_at_boundary_corners = true;
+    const SimplifyResult without = simplify_to_base_domain(m, o);
+    o.valence_collapses = true;
+    const SimplifyResult with = simplify_to_base_domain(m, o);
+    CHECK(without.stats.valence_collapses == 0);
+    REQUIRE(with.stats.valence_collapses > 0);
+    CHECK(with.base_quads < without.base_quads);
+    // (At least one fewer a collapse in the end: horse 113 -> 86 in 11,
+    // spot 70 -> 53 in 9.)
+    CHECK(with.extraordinary + with.stats.valence_collapses <= without.extraordinary);
+    CHECK(with.stop_reason.find("deviates") != std::string::npos);
+    check_guarantees(m, with.base, true);
+    std::size_t mapped = 0;
+    for (const auto& p : with.point_map) mapped += p.face < with.base.num_faces();
+    CHECK(mapped == m.num_vertices());
+  }
+  // Without a deviation stop (a quad target) they do nothing.
+  const PolyMesh m = load_split("spot.obj");
+  SimplifyOptions o;
+  o.keep_keyframes = false;
+  o.track_points = true;
+  o.base_quads = 100;
+  o.valence_collapses = true;
+  const SimplifyResult r = simplify_to_base_domain(m, o);
+  CHECK(r.stats.valence_collapses == 0);
+}
+
 TEST_CASE("simplify: a run tracking points on its own thread can be cancelled", "[simplify]") {
   const PolyMesh m = load_split("spot.obj");
   SimplifyOptions o;

@@ -90,6 +90,9 @@ struct RemeshResult {
   // thin quads is made again at half the tolerance, see remesh.cpp).
   double base_tolerance = 0;
   int base_retries = 0;
+  // Of the simplification's collapses, those made for valence after the
+  // deviation stop (SimplifyOptions::valence_collapses).
+  std::size_t base_valence_collapses = 0;
   // Sub-triangles of M whose image on the base domain is folded, before and
   // after the map's relaxation (map_untangle.h).
   std::size_t map_flips_before = 0, map_flips_after = 0;

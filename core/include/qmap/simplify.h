@@ -103,14 +103,24 @@ struct SimplifyOptions {
   // came out with better-shaped remeshes with them (median scaled Jacobian
   // >= 0.95 on all ten test models against eight of ten without).
   bool fine_level_rotations = false;
+  // After a deviation stop (max_distance, with track_points): diagonal
+  // collapses of interior quads that take two or more irregular vertices
+  // off (valence-3 corners across one diagonal, 5 across the other), away
+  // from where the domain already deviates by half max_distance. Off by
+  // default; the remesh turns it on: over its ten test models at five grid
+  // sizes, extraordinary vertices 117 -> 97 a model on average, with the
+  // same Hausdorff distance (median 0.0178 -> 0.0155 of d_B, mean 0.0180 ->
+  // 0.0183) and inverted quads 36 -> 44 over the fifty remeshes.
+  bool valence_collapses = false;
 };
 
 struct SimplifyStats {
   std::size_t collapses = 0;
   std::size_t doublets = 0;
   std::size_t rotations = 0;
-  std::size_t polychords = 0;  // polychord collapses
-  std::size_t rejected = 0;    // operations refused by a topology or geometry check
+  std::size_t valence_collapses = 0;  // of `collapses`: SimplifyOptions::valence_collapses
+  std::size_t polychords = 0;         // polychord collapses
+  std::size_t rejected = 0;           // operations refused by a topology or geometry check
   std::size_t smoothing_moves = 0;
   std::size_t keyframes_by_distance = 0;  // committed: farther than d from the last
   std::size_t keyframes_by_flip = 0;      // committed: the last would flip on projection
