@@ -562,6 +562,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     relaxer.lloyd(lloyd_samples.points, lloyd_samples.normals, lloyd_samples.weights, 10, ro,
                   cancel);
     ro.area_weighted = true;
+    double cover_tol = 0;
     {
       // Cover: points of the input farther from this grid than a quarter of
       // its mean edge (at least 0.5% of d_B) pull the nearest vertex onto them.
@@ -575,6 +576,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
       }
       const double tol = std::max(0.005 * diagonal,
                                   0.25 * edge_sum / double(std::max<std::size_t>(1, edge_count)));
+      cover_tol = tol;
       for (int round = 0; round < 6; ++round) {
         const std::size_t moved = relaxer.cover(surface_mesh.positions, tol, cancel);
         if (moved == 0) break;
@@ -594,6 +596,12 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     // Then hill-climb on the worst quads that are left.
     relaxer.raise_worst(20, cancel);
     if (li + 1 == sizes.size()) relaxer.mend_folds(20, cancel);
+    // A last cover on the finished grid: the relaxation, untangling and
+    // hill climbs since the cover above can pull vertices off tips again
+    // (its moves fold nothing, so the quads keep what the climbs gave them).
+    if (li + 1 == sizes.size())
+      for (int round = 0; round < 3; ++round)
+        if (relaxer.cover(surface_mesh.positions, cover_tol, cancel) == 0) break;
     hosts = relaxer.host_triangles();
     report("resample", 0.3 + 0.6 * double(li + 1) / double(sizes.size()));
     grid = std::move(g);
