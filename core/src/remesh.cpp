@@ -342,9 +342,9 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
   b.node_position = quads.positions;
   b.node_base.assign(layout ? nv + nf : nv, BasePoint{});
   b.triangles.reserve((layout ? 4 : 2) * nf);
+  const Vec3* P = quads.positions.data();
   for (std::size_t f = 0; f < nf; ++f) {
     const Index* q = quads.face_vertices(f);
-    const Vec3* P = quads.positions.data();
     if (!layout) {
       const int d = sqr_norm(P[q[2]] - P[q[0]]) <= sqr_norm(P[q[3]] - P[q[1]]) ? 0 : 1;
       b.triangles.push_back({q[d], q[d + 1], q[(d + 2) % 4]});
@@ -574,11 +574,10 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
           edge_sum += norm(g.mesh.positions[q[k]] - g.mesh.positions[q[(k + 1) % 4]]);
         edge_count += 4;
       }
-      const double tol = std::max(0.005 * diagonal,
-                                  0.25 * edge_sum / double(std::max<std::size_t>(1, edge_count)));
-      cover_tol = tol;
+      cover_tol = std::max(0.005 * diagonal,
+                           0.25 * edge_sum / double(std::max<std::size_t>(1, edge_count)));
       for (int round = 0; round < 6; ++round) {
-        const std::size_t moved = relaxer.cover(surface_mesh.positions, tol, cancel);
+        const std::size_t moved = relaxer.cover(surface_mesh.positions, cover_tol, cancel);
         if (moved == 0) break;
         ro.iterations = 8;
         relaxer.relax(ro, cancel);
