@@ -51,7 +51,7 @@ const char* kUsage =
     "          [--base-quads N | --max-extraordinary N]   domain (paper 3.1, 3.2); JSON summary\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--keyframes-dir DIR]\n"
     "          [--progress | --no-progress]   (a bar on stderr; default: when a terminal)\n"
-    "  map IN -o MAPPED [--base BASE]     M mapped onto the base domain, a debugging view: M with "
+    "  map IN -o MAPPED [--base BASE]     the base domain's map, as a debugging view: M with "
     "every\n"
     "          [--base-quads N | --max-extraordinary N]   vertex at its image on the base\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--base-tolerance T]   domain;\n"
