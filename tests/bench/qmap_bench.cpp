@@ -1,22 +1,26 @@
 // qmap_bench: the figures the issues ask for, as medians over repeated runs.
-//   qmap_bench [--repeats N] [--data DIR] [--table1 | --map]
+//   qmap_bench [--repeats N] [--data DIR] [--table1 | --map | --scaling]
 // Prints, for tests/data/stanford-bunny.obj: read time, repair time, quad
 // split time, metrics (against its own quad split) time; per model: the
 // counts after repair and the split, the simplification to the coarsest
 // domain, the map onto the base domain at the coarsest domain and at 100
 // base quads (--map: only that), and the paper's Table 1 for a remesh at
-// default options (--table1: only that). Machines are shared and noisy: read the medians, and
-// compare ratios within one run.
+// default options (--table1: only that). --scaling: the Bunny's remesh at
+// default options as it is and split 1-to-4 (the same shape from four times
+// the triangles), to show how the time grows with the input. Machines are
+// shared and noisy: read the medians, and compare ratios within one run.
 
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
 #include <functional>
+#include <map>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -130,6 +134,95 @@ void bench_table1(const std::string& data, const std::vector<const char*>& model
   bench_table1_at(data, models, 1);
 }
 
+// Each triangle into four at its edges' midpoints (other faces are kept):
+// the same surface from four times the triangles.
+qmap::PolyMesh split_triangles(const qmap::PolyMesh& in) {
+  qmap::PolyMesh out;
+  out.positions = in.positions;
+  std::map<std::pair<qmap::Index, qmap::Index>, qmap::Index> mid;
+  auto midpoint = [&](qmap::Index a, qmap::Index b) {
+    const auto key = std::minmax(a, b);
+    const auto [it, added] = mid.try_emplace(key, qmap::Index(out.positions.size()));
+    if (added) out.positions.push_back((in.positions[a] + in.positions[b]) * 0.5);
+    return it->second;
+  };
+  for (std::size_t f = 0; f < in.num_faces(); ++f) {
+    const qmap::Index* v = in.face_vertices(f);
+    if (in.face_size(f) != 3) {
+      out.add_face(std::vector<qmap::Index>(v, v + in.face_size(f)));
+      continue;
+    }
+    const qmap::Index ab = midpoint(v[0], v[1]), bc = midpoint(v[1], v[2]),
+                      ca = midpoint(v[2], v[0]);
+    out.add_face({v[0], ab, ca});
+    out.add_face({ab, v[1], bc});
+    out.add_face({ca, bc, v[2]});
+    out.add_face({ab, bc, ca});
+  }
+  return out;
+}
+
+// Remesh time against input size (PIPELINE: near-linear speed): the Bunny
+// and its 1-to-4 split, remeshed at default options in their own processes,
+// `repeats` runs each; the medians per stage, peak memory, and the ratio of
+// the totals (4.0 would be linear in the input's triangles).
+void bench_scaling(const std::string& data, int repeats) {
+  const qmap::PolyMesh bunny = qmap::read_mesh_file(data + "/stanford-bunny.obj").mesh;
+  std::printf(
+      "\nscaling: qmap::remesh at default options of stanford-bunny.obj and of its 1-to-4 "
+      "triangle split (median of %d runs each, each in its own process; seconds I simplify, II "
+      "map, III resample, T total; peak = the largest max RSS)\n",
+      repeats);
+  std::printf("%-8s %8s %6s %7s %7s %7s %7s %8s %8s\n", "input", "tris", "base", "I_s", "II_s",
+              "III_s", "T_s", "H/d_B", "peak_MB");
+  std::fflush(stdout);
+  double first_total = 0;
+  std::size_t first_tris = 0;
+  qmap::PolyMesh mesh = bunny;
+  for (int times = 1; times <= 4; times *= 4) {
+    if (times > 1) mesh = split_triangles(bunny);
+    std::vector<std::array<double, 4>> runs;
+    double peak = 0, h = 0;
+    std::size_t base = 0;
+    for (int run = 0; run < repeats; ++run) {
+      const auto [line, run_peak] = run_forked([&] {
+        const qmap::RemeshResult r = qmap::remesh(mesh, qmap::RemeshOptions{});
+        char buf[256];
+        std::snprintf(buf, sizeof buf, "%.6f %.6f %.6f %.6f %zu %.6f", r.seconds.simplify,
+                      r.seconds.map, r.seconds.resample, r.seconds.total, r.base_quads,
+                      r.metrics.hausdorff_over_diag);
+        return std::string(buf);
+      });
+      std::array<double, 4> t{};
+      if (std::sscanf(line.c_str(), "%lf %lf %lf %lf %zu %lf", &t[0], &t[1], &t[2], &t[3], &base,
+                      &h) != 6)
+        throw std::runtime_error("remesh of the Bunny (" + std::to_string(mesh.num_faces()) +
+                                 " triangles) failed: " + line);
+      runs.push_back(t);
+      peak = std::max(peak, run_peak);
+    }
+    std::array<double, 4> med{};
+    for (int k = 0; k < 4; ++k) {
+      std::vector<double> col;
+      for (const auto& t : runs) col.push_back(t[std::size_t(k)]);
+      std::sort(col.begin(), col.end());
+      med[std::size_t(k)] = col[col.size() / 2];
+    }
+    char label[16];
+    std::snprintf(label, sizeof label, "x%d", times);
+    std::printf("%-8s %8zu %6zu %7.2f %7.2f %7.2f %7.2f %8.4f %8.1f\n", label, mesh.num_faces(),
+                base, med[0], med[1], med[2], med[3], h, peak);
+    if (times == 1) {
+      first_total = med[3];
+      first_tris = mesh.num_faces();
+    } else {
+      std::printf("total time ratio %.2f for %.2f times the triangles\n", med[3] / first_total,
+                  double(mesh.num_faces()) / double(first_tris));
+    }
+    std::fflush(stdout);
+  }
+}
+
 // The map onto the base domain (issue 4; what `qmap map` makes) for every
 // model at its coarsest base domain and at about 100 base quads: the
 // tracked map's folds, the layout (fold-free by construction where it is
@@ -176,7 +269,7 @@ void bench_map(const std::string& data, const std::vector<const char*>& models) 
 int main(int argc, char** argv) {
   int repeats = 7;
   std::string data = QMAP_TEST_DATA_DIR;
-  bool table1_only = false, map_only = false;
+  bool table1_only = false, map_only = false, scaling_only = false;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--repeats") && i + 1 < argc)
       repeats = std::max(1, std::atoi(argv[++i]));
@@ -186,8 +279,11 @@ int main(int argc, char** argv) {
       table1_only = true;
     else if (!std::strcmp(argv[i], "--map"))
       map_only = true;
+    else if (!std::strcmp(argv[i], "--scaling"))
+      scaling_only = true;
     else {
-      std::fprintf(stderr, "usage: qmap_bench [--repeats N] [--data DIR] [--table1 | --map]\n");
+      std::fprintf(stderr,
+                   "usage: qmap_bench [--repeats N] [--data DIR] [--table1 | --map | --scaling]\n");
       return 2;
     }
   }
@@ -199,6 +295,10 @@ int main(int argc, char** argv) {
   try {
     if (map_only) {
       bench_map(data, std::vector<const char*>(std::begin(models), std::end(models)));
+      return 0;
+    }
+    if (scaling_only) {
+      bench_scaling(data, repeats);
       return 0;
     }
     if (table1_only) {
