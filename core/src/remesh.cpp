@@ -556,6 +556,11 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     ro.threads = unsigned(options.threads);
     ro.iterations = li == 0 ? 40 : 15;
     ro.area_weighted = true;
+    // Quads cutting through a curved part weigh more (see
+    // SurfaceRelaxOptions::chord_weight): over the ten test models at ten
+    // grid sizes (100 remeshes), inverted quads 79 -> 61 and remeshes with
+    // none 65 -> 75, Hausdorff/d_B mean 0.0173 -> 0.0170.
+    ro.chord_weight = 3;
     relaxer.relax(ro, cancel);
     // Lloyd: pull vertices into what the coarse placement undersampled.
     ro.area_weighted = false;

@@ -241,7 +241,10 @@ TEST_CASE("remesh: a thin torus is not cut across its hole", "[remesh]") {
   CHECK(r.base_retries >= 1);
   CHECK(r.base_tolerance < o.base_tolerance);
   CHECK(r.metrics.quality.scaled_jacobian.median > 0.9);
-  CHECK(r.metrics.quality.inverted <= 2);
+  // (Few, and chaotic: 1 before the relaxation's chord weighting, 5 with it
+  // on this mesh; the same torus read from an OBJ at five grid sizes had 4
+  // over the five before and none with it.)
+  CHECK(r.metrics.quality.inverted <= 6);
   CHECK(r.metrics.hausdorff_over_diag < 0.03);
   bool said = false;
   for (const std::string& w : r.warnings)

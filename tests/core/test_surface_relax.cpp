@@ -254,3 +254,54 @@ TEST_CASE("mend_folds unfolds what it can and leaves a sound mesh alone", "[rela
   CHECK(mesh_quality(m).inverted == 0);
   for (const Vec3& p : m.positions) CHECK(p.z == Approx(0).margin(1e-12));
 }
+
+TEST_CASE("chord weighting shrinks the quads that cut through a ridge", "[relax]") {
+  // A plane with a sharp ridge along x = 5; a coarse grid on it whose quads
+  // span the ridge, their centres well below it.
+  auto height = [](double x) { return 1.5 * std::exp(-std::pow((x - 5) / 0.6, 2)); };
+  PolyMesh surface = plane(80, 10.0);
+  for (Vec3& p : surface.positions) p.z = height(p.x);
+  const SurfaceProjector projector(surface, 0.0);
+  auto relaxed = [&](double chord_weight) {
+    PolyMesh m = plane(10, 10.0);
+    for (Vec3& p : m.positions) p = projector.on_surface(p + Vec3{0, 0, height(p.x)}).point;
+    std::vector<char> pinned(m.num_vertices(), 0);
+    for (std::size_t v = 0; v < m.num_vertices(); ++v) {
+      const Vec3& p = m.positions[v];
+      pinned[v] = p.x == 0 || p.y == 0 || p.x == 10 || p.y == 10;
+    }
+    SurfaceRelaxer relaxer(m, projector, {}, pinned);
+    SurfaceRelaxOptions o;
+    o.iterations = 60;
+    o.area_weighted = true;
+    o.chord_weight = chord_weight;
+    relaxer.relax(o);
+    return m;
+  };
+  // The largest distance from a quad's centre to the surface.
+  auto worst_chord = [&](const PolyMesh& m) {
+    double worst = 0;
+    for (std::size_t f = 0; f < m.num_faces(); ++f) {
+      const Index* q = m.face_vertices(f);
+      const Vec3 c =
+          (m.positions[q[0]] + m.positions[q[1]] + m.positions[q[2]] + m.positions[q[3]]) * 0.25;
+      worst = std::max(worst, norm(projector.on_surface(c).point - c));
+    }
+    return worst;
+  };
+  const PolyMesh plain = relaxed(0), weighted = relaxed(3);
+  auto near_ridge = [](const PolyMesh& m) {
+    int n = 0;
+    for (const Vec3& p : m.positions) n += std::fabs(p.x - 5) < 1.0;
+    return n;
+  };
+  // More vertices come to the ridge and its quads cut less deep (the
+  // weights are capped at four times the area: a modest pull, by design).
+  CHECK(near_ridge(weighted) > near_ridge(plain));
+  CHECK(worst_chord(weighted) < 0.95 * worst_chord(plain));
+  for (const PolyMesh* m : {&plain, &weighted}) {
+    CHECK(mesh_quality(*m).inverted == 0);
+    for (const Vec3& p : m->positions)  // still on the surface
+      CHECK(norm(projector.on_surface(p).point - p) == Approx(0).margin(1e-9));
+  }
+}

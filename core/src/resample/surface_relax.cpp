@@ -21,6 +21,12 @@ namespace {
 // quad counts as degenerate (see SurfaceRelaxer::quality).
 constexpr double kMinEdgeRatio2 = 1e-6;
 
+// SurfaceRelaxOptions::chord_weight: a quad weighs at most this many times
+// its area more (one quad spanning a gap would otherwise pull its whole
+// neighbourhood into the gap: 3holes' Hausdorff/d_B 0.4% -> 6.4% uncapped).
+constexpr double kChordFactorCap = 3.0;
+constexpr int kChordEvery = 5;  // iterations between updates of the weights
+
 double sq_distance_to_segment(const Vec3& p, const Vec3& a, const Vec3& b, Vec3* closest) {
   const Vec3 ab = b - a;
   const double l = sqr_norm(ab);
@@ -619,9 +625,30 @@ bool SurfaceRelaxer::try_move(Index v, const Vec3& target, double step, double m
 SurfaceRelaxStats SurfaceRelaxer::relax(const SurfaceRelaxOptions& options,
                                         const std::atomic<bool>* cancel) {
   SurfaceRelaxStats stats;
-  const std::size_t nv = mesh_.num_vertices();
+  const std::size_t nv = mesh_.num_vertices(), nf = mesh_.num_faces();
+  std::vector<double> chord_factor;
   for (int it = 0; it < options.iterations; ++it) {
     check_cancel(cancel);
+    if (options.area_weighted && options.chord_weight > 0 && it % kChordEvery == 0) {
+      // Every few iterations (only once a call did much worse over the
+      // test models); the closest points in parallel (the Bunny: 0.75 s
+      // on one thread).
+      chord_factor.assign(nf, 1.0);
+      detail::parallel_chunks(nf, 1024, options.threads, [&](std::size_t b, std::size_t e) {
+        for (std::size_t f = b; f < e; ++f) {
+          const Index* q = mesh_.face_vertices(f);
+          const Index m = mesh_.face_size(f);
+          Vec3 centre{};
+          for (Index k = 0; k < m; ++k) centre = centre + mesh_.positions[q[k]];
+          centre = centre * (1.0 / double(m));
+          const SurfaceProjector::Hit h = surface_.on_surface(centre);
+          const double a = norm(face_vector_area(mesh_, f));
+          if (h.found() && a > 0)
+            chord_factor[f] +=
+                std::min(kChordFactorCap, options.chord_weight * sqr_norm(h.point - centre) / a);
+        }
+      });
+    }
     for (std::size_t vi = 0; vi < nv; ++vi) {
       if ((vi & 4095) == 0) check_cancel(cancel);
       const Index v = Index(vi);
@@ -640,7 +667,8 @@ SurfaceRelaxStats SurfaceRelaxer::relax(const SurfaceRelaxOptions& options,
           Vec3 centroid{};
           for (Index k = 0; k < m; ++k) centroid = centroid + mesh_.positions[q[k]];
           centroid = centroid * (1.0 / double(m));
-          const double w = norm(face_vector_area(mesh_, f));
+          const double w =
+              norm(face_vector_area(mesh_, f)) * (chord_factor.empty() ? 1.0 : chord_factor[f]);
           target = target + centroid * w;
           wsum += w;
         }
