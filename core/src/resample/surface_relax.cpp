@@ -641,7 +641,12 @@ SurfaceRelaxStats SurfaceRelaxer::relax(const SurfaceRelaxOptions& options,
           Vec3 centre{};
           for (Index k = 0; k < m; ++k) centre = centre + mesh_.positions[q[k]];
           centre = centre * (1.0 / double(m));
-          const SurfaceProjector::Hit h = surface_.on_surface(centre);
+          // (No farther than its nearest corner, which lies on the surface:
+          // a bound that prunes the search and changes nothing.)
+          double reach2 = HUGE_VAL;
+          for (Index k = 0; k < m; ++k)
+            reach2 = std::min(reach2, sqr_norm(mesh_.positions[q[k]] - centre));
+          const SurfaceProjector::Hit h = surface_.on_surface(centre, 1.0001 * std::sqrt(reach2));
           const double a = norm(face_vector_area(mesh_, f));
           if (h.found() && a > 0)
             chord_factor[f] +=
