@@ -27,6 +27,15 @@ constexpr double kMinEdgeRatio2 = 1e-6;
 constexpr double kChordFactorCap = 3.0;
 constexpr int kChordEvery = 5;  // iterations between updates of the weights
 
+// SurfaceRelaxer::raise_worst: past this fraction of the vertices in folded
+// or nearly folded quads, each vertex projects only its kRankedCandidates
+// best candidates by their tangent-plane score. On fertility's coarsest
+// remesh (60-95% of the vertices there): 198 -> 113 s, the same quality
+// (median scaled Jacobian 0.288 -> 0.277, inverted quads 267 -> 266,
+// Hausdorff/d_B 0.0841 -> 0.0846); 12 candidates: 132 s.
+constexpr double kRankAboveBadFraction = 0.2;
+constexpr std::size_t kRankedCandidates = 6;
+
 double sq_distance_to_segment(const Vec3& p, const Vec3& a, const Vec3& b, Vec3* closest) {
   const Vec3 ab = b - a;
   const double l = sqr_norm(ab);
@@ -812,6 +821,12 @@ bool SurfaceRelaxer::place_toward(Index v, const Vec3& target, double step,
 
 std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* cancel) {
   const std::size_t nv = mesh_.num_vertices(), nf = mesh_.num_faces();
+  struct Candidate {
+    double estimate;
+    Vec3 target;
+    double step;
+  };
+  std::vector<Candidate> candidates;
   for (int sweep = 0; sweep < sweeps; ++sweep) {
     check_cancel(cancel);
     // Vertices of folded or nearly folded quads.
@@ -824,6 +839,13 @@ std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* can
         for (Index k = 0; k < mesh_.face_size(f); ++k) bad[q[k]] = 1;
       }
     if (!any) break;
+    // On a grid this badly folded (a coarse domain's), the candidates are
+    // ranked first (see below): fertility's coarsest remesh spent two
+    // minutes here. At default options no test model comes near it (at
+    // most 8% of the vertices), so their remeshes are as before.
+    std::size_t bad_count = 0;
+    for (char b : bad) bad_count += b;
+    const bool ranked = double(bad_count) > kRankAboveBadFraction * double(nv);
     std::size_t moved_now = 0;
     for (std::size_t vi = 0; vi < nv; ++vi) {
       const Index v = Index(vi);
@@ -836,8 +858,29 @@ std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* can
       double best = worst;
       Vec3 best_p = p, best_n = normal_[v];
       Index best_host = host_[v], best_segment = segment_[v];
+      // Ranked: candidates by their score in the vertex's tangent plane (no
+      // search on the surface), only the best few projected and scored for
+      // real (a curve vertex's candidates all: they slide on the curve).
+      candidates.clear();
       for (const Vec3& t : targets)
         for (double step : {0.5, 0.25, 0.1}) {
+          Vec3 d = t - p;
+          if (role_[v] != kCurve) d = d - normal_[v] * dot(d, normal_[v]);
+          const double estimate =
+              (role_[v] == kCurve || !ranked) ? 0.0 : graded_score(v, p + d * step, normal_[v]);
+          candidates.push_back({estimate, t, step});
+        }
+      const std::size_t keep = (role_[v] == kCurve || !ranked)
+                                   ? candidates.size()
+                                   : std::min<std::size_t>(kRankedCandidates, candidates.size());
+      if (keep < candidates.size())
+        std::partial_sort(
+            candidates.begin(), candidates.begin() + std::ptrdiff_t(keep), candidates.end(),
+            [](const Candidate& a, const Candidate& b) { return a.estimate > b.estimate; });
+      for (std::size_t ci = 0; ci < keep; ++ci) {
+        const Vec3& t = candidates[ci].target;
+        const double step = candidates[ci].step;
+        {
           Index segment = segment_[v];
           SurfaceProjector::Hit h;
           if (!place_toward(v, t, step, h, segment)) continue;
@@ -850,6 +893,7 @@ std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* can
             best_segment = segment;
           }
         }
+      }
       if (best > worst) {
         mesh_.positions[v] = best_p;
         normal_[v] = best_n;
