@@ -30,6 +30,16 @@ std::vector<std::array<Index, 2>> boundary_edges(const PolyMesh& m) {
   return out;
 }
 
+// Per vertex of a grid made by plane(n, size): pinned on the square's outline.
+std::vector<char> pinned_outline(const PolyMesh& m, double size) {
+  std::vector<char> pinned(m.num_vertices(), 0);
+  for (std::size_t v = 0; v < m.num_vertices(); ++v) {
+    const Vec3& p = m.positions[v];
+    pinned[v] = p.x == 0 || p.y == 0 || p.x == size || p.y == size;
+  }
+  return pinned;
+}
+
 }  // namespace
 
 TEST_CASE("relaxation on a plane regularises a distorted grid without folding it", "[relax]") {
@@ -159,12 +169,7 @@ TEST_CASE("Lloyd iterations spread a squeezed grid over the surface", "[relax]")
       weights.push_back(1);
     }
   // The boundary held (pinned: not the subject here).
-  std::vector<char> pinned(m.num_vertices(), 0);
-  for (std::size_t v = 0; v < m.num_vertices(); ++v) {
-    const Vec3& p = m.positions[v];
-    pinned[v] = p.x == 0 || p.y == 0 || p.x == 10 || p.y == 10;
-  }
-  SurfaceRelaxer relaxer(m, projector, {}, pinned);
+  SurfaceRelaxer relaxer(m, projector, {}, pinned_outline(m, 10));
   SurfaceRelaxOptions o;
   const SurfaceRelaxStats s = relaxer.lloyd(samples, normals, weights, 30, o);
   CHECK(s.moves > 0);
@@ -265,12 +270,7 @@ TEST_CASE("chord weighting shrinks the quads that cut through a ridge", "[relax]
   auto relaxed = [&](double chord_weight) {
     PolyMesh m = plane(10, 10.0);
     for (Vec3& p : m.positions) p = projector.on_surface(p + Vec3{0, 0, height(p.x)}).point;
-    std::vector<char> pinned(m.num_vertices(), 0);
-    for (std::size_t v = 0; v < m.num_vertices(); ++v) {
-      const Vec3& p = m.positions[v];
-      pinned[v] = p.x == 0 || p.y == 0 || p.x == 10 || p.y == 10;
-    }
-    SurfaceRelaxer relaxer(m, projector, {}, pinned);
+    SurfaceRelaxer relaxer(m, projector, {}, pinned_outline(m, 10));
     SurfaceRelaxOptions o;
     o.iterations = 60;
     o.area_weighted = true;

@@ -115,10 +115,11 @@ struct SurfaceRelaxOptions {
   // centroids (evens out the density) instead of their neighbours' mean
   // (evens out the shapes).
   bool area_weighted = false;
-  // With area_weighted: each quad weighs as its area times 1 + chord_weight
-  // (d / l)^2, d the distance from its centre to the surface and l the
-  // square root of its area, so quads that cut through a curved part pull
-  // their neighbours in and shrink. 0 = area only.
+  // With area_weighted: each quad weighs as its area times
+  // 1 + min(3, chord_weight (d / l)^2), d the distance from its centre to the
+  // surface (updated every 5 iterations) and l the square root of its area,
+  // so quads that cut through a curved part pull their neighbours in and
+  // shrink. 0 = area only.
   double chord_weight = 0;
   unsigned threads = 0;  // for the Lloyd iterations' queries; 0 = all cores
 };

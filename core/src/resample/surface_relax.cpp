@@ -640,8 +640,7 @@ SurfaceRelaxStats SurfaceRelaxer::relax(const SurfaceRelaxOptions& options,
     check_cancel(cancel);
     if (options.area_weighted && options.chord_weight > 0 && it % kChordEvery == 0) {
       // Every few iterations (only once a call did much worse over the
-      // test models); the closest points in parallel (the Bunny: 0.75 s
-      // on one thread).
+      // test models), the closest points in parallel.
       chord_factor.assign(nf, 1.0);
       detail::parallel_chunks(nf, 1024, options.threads, [&](std::size_t b, std::size_t e) {
         for (std::size_t f = b; f < e; ++f) {
@@ -880,18 +879,16 @@ std::size_t SurfaceRelaxer::raise_worst(int sweeps, const std::atomic<bool>* can
       for (std::size_t ci = 0; ci < keep; ++ci) {
         const Vec3& t = candidates[ci].target;
         const double step = candidates[ci].step;
-        {
-          Index segment = segment_[v];
-          SurfaceProjector::Hit h;
-          if (!place_toward(v, t, step, h, segment)) continue;
-          const double q = graded_score(v, h.point, h.normal);
-          if (q > best + 1e-9) {
-            best = q;
-            best_p = h.point;
-            best_n = h.normal;
-            best_host = h.triangle;
-            best_segment = segment;
-          }
+        Index segment = segment_[v];
+        SurfaceProjector::Hit h;
+        if (!place_toward(v, t, step, h, segment)) continue;
+        const double q = graded_score(v, h.point, h.normal);
+        if (q > best + 1e-9) {
+          best = q;
+          best_p = h.point;
+          best_n = h.normal;
+          best_host = h.triangle;
+          best_segment = segment;
         }
       }
       if (best > worst) {
