@@ -179,7 +179,7 @@ void bench_scaling(const std::string& data, int repeats) {
   double first_total = 0;
   std::size_t first_tris = 0;
   qmap::PolyMesh mesh = bunny;
-  for (int times = 1; times <= 4; times *= 4) {
+  for (const int times : {1, 4}) {
     if (times > 1) mesh = split_triangles(bunny);
     std::vector<std::array<double, 4>> runs;
     double peak = 0, h = 0;
