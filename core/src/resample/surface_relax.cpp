@@ -30,9 +30,9 @@ constexpr int kChordEvery = 5;  // iterations between updates of the weights
 // SurfaceRelaxer::raise_worst: past this fraction of the vertices in folded
 // or nearly folded quads, each vertex projects only its kRankedCandidates
 // best candidates by their tangent-plane score. On fertility's coarsest
-// remesh (60-95% of the vertices there): 198 -> 113 s, the same quality
-// (median scaled Jacobian 0.288 -> 0.277, inverted quads 267 -> 266,
-// Hausdorff/d_B 0.0841 -> 0.0846); 12 candidates: 132 s.
+// remesh (a third to nearly all of its vertices there, sweep by sweep):
+// 198 -> 113 s at the same quality (median scaled Jacobian 0.288 -> 0.277,
+// inverted quads 267 -> 266, Hausdorff/d_B 0.0841 -> 0.0846); 12: 132 s.
 constexpr double kRankAboveBadFraction = 0.2;
 constexpr std::size_t kRankedCandidates = 6;
 
