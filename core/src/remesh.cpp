@@ -231,8 +231,8 @@ void validate(const RemeshOptions& o) {
 }
 
 BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
-                           const ProgressFn& progress, const std::atomic<bool>* cancel,
-                           bool layout) {
+                           const ProgressFn& progress, const std::atomic<bool>* cancel, bool layout,
+                           const LayoutMapOptions& layout_options) {
   validate(options);
   auto report = [&](std::string_view stage, double f) {
     if (progress) progress(stage, f);
@@ -387,7 +387,7 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
     // warnings).
     b.relaxation.before = b.relaxation.after = count_map_flips(charts, b.triangles, b.node_base);
     b.tracked = b.node_base;
-    LayoutMapOptions lo;
+    LayoutMapOptions lo = layout_options;
     lo.threads = options.threads;
     const LayoutFeatures features{s.input_feature_edges, s.base_feature_edges};
     b.layout =

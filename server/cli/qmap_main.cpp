@@ -55,7 +55,9 @@ const char* kUsage =
     "every\n"
     "          [--base-quads N | --max-extraordinary N]   vertex at its image on the base\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--base-tolerance T]   domain;\n"
-    "          [--allow-folds] [--progress | --no-progress]   JSON summary\n"
+    "          [--guide-weights W[,W...]] [--allow-folds] [--progress | --no-progress]\n"
+    "          (JSON summary; --guide-weights: the layout's routing guide, each weight\n"
+    "          tried in turn until the paths get apart; default 50,5)\n"
     "  remesh IN -o OUT                   the whole pipeline: quad remesh with UVs + metrics\n"
     "          [--base-quads N | --max-extraordinary N] [--target-vertices N | --level L]\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--metrics FILE] [--base FILE]\n"
@@ -356,8 +358,22 @@ int cmd_map(const Args& a) {
   qmap::validate(opt);
   const qmap::ReadResult in = qmap::read_mesh_file(a.positional[0]);
   for (const std::string& w : in.warnings) std::cerr << "qmap: warning: " << w << "\n";
+  qmap::LayoutMapOptions lo;
+  if (auto s = a.get("--guide-weights")) {
+    lo.guide_weights.clear();
+    std::size_t at = 0;
+    for (;;) {
+      const std::size_t comma = s->find(',', at);
+      const double w = parse_number("--guide-weights", s->substr(at, comma - at));
+      if (w < 0) throw UsageError("option --guide-weights needs weights >= 0, got '" + *s + "'");
+      lo.guide_weights.push_back(w);
+      if (comma == std::string::npos) break;
+      at = comma + 1;
+    }
+  }
   std::optional<ProgressBar> bar(a);
-  const qmap::BaseMap m = qmap::map_to_base_domain(in.mesh, opt, bar->fn());
+  const qmap::BaseMap m =
+      qmap::map_to_base_domain(in.mesh, opt, bar->fn(), nullptr, /*layout=*/true, lo);
   bar.reset();
   for (const std::string& w : m.warnings) std::cerr << "qmap: warning: " << w << "\n";
   const qmap::PolyMesh& base = m.simplified.base;
@@ -398,6 +414,7 @@ int cmd_map(const Args& a) {
                           {"shortcuts", lay.shortcuts},
                           {"rounds", lay.rounds},
                           {"corner_direction_weight", lay.corner_direction_weight},
+                          {"guide_weight", lay.guide_weight},
                           {"regions", lay.regions},
                           {"flipped", lay.flipped},
                           {"degenerate", lay.degenerate},
@@ -491,10 +508,11 @@ int main(int argc, char** argv) {
                                       "--keyframe-distance", "--keyframes-dir", "--feature-angle"},
                                      {"--progress", "--no-progress"}));
     if (cmd == "map")
-      return cmd_map(parse_args(argc, argv,
-                                {"-o", "--base", "--base-quads", "--max-extraordinary",
-                                 "--keyframe-distance", "--feature-angle", "--base-tolerance"},
-                                {"--allow-folds", "--progress", "--no-progress"}));
+      return cmd_map(
+          parse_args(argc, argv,
+                     {"-o", "--base", "--base-quads", "--max-extraordinary", "--keyframe-distance",
+                      "--feature-angle", "--base-tolerance", "--guide-weights"},
+                     {"--allow-folds", "--progress", "--no-progress"}));
     if (cmd == "remesh")
       return cmd_remesh(parse_args(
           argc, argv,

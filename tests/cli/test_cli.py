@@ -306,11 +306,14 @@ class CliTest(unittest.TestCase):
     def test_map_debug_view(self):
         model = os.path.join(DATA, "decimated-knight.off")
         out, base = self.path("mapped.obj"), self.path("base.obj")
-        # About 100 base quads, one of issue 4's sizes. No layout is found
-        # on this coarse, creased model (its paths still share nodes), so
-        # the tracked map is kept with its folded sub-triangles: exit code 4
-        # with the outputs written, 0 with --allow-folds.
-        r = run("map", model, "-o", out, "--base", base, "--base-quads", "100")
+        # About 100 base quads, one of issue 4's sizes. With the routing
+        # guided at weight 50 alone no layout is found on this coarse,
+        # creased model (its paths still share nodes), so the tracked map is
+        # kept with its folded sub-triangles: exit code 4 with the outputs
+        # written, 0 with --allow-folds. (At the default weights, 50 then 5,
+        # the layout holds: below.)
+        strong = ("--guide-weights", "50")
+        r = run("map", model, "-o", out, "--base", base, "--base-quads", "100", *strong)
         self.assertEqual(r.returncode, 4, r.stderr)
         self.assertIn("mapping_failed: no fold-free layout (", r.stderr)
         j = json.loads(r.stdout)
@@ -355,9 +358,20 @@ class CliTest(unittest.TestCase):
             m = json.load(f)
         self.assertLess(m["map"]["folded_triangles"],
                         m["map"]["folded_triangles_before_relaxation"])
-        r = run("map", model, "-o", out, "--base-quads", "100", "--allow-folds")
+        r = run("map", model, "-o", out, "--base-quads", "100", "--allow-folds", *strong)
         self.assertEqual(r.returncode, 0, r.stderr)
         self.assertEqual(json.loads(r.stdout)["map"], j["map"])  # deterministic
+        # The default weights: the routing starts again at 5 and holds.
+        r = run("map", model, "-o", out, "--base-quads", "100")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        lay = json.loads(r.stdout)["map"]["layout"]
+        self.assertTrue(lay["bijective"])
+        self.assertEqual(lay["guide_weight"], 5)
+        self.assertEqual(lay["regions"], json.loads(r.stdout)["base_quads"])
+        for bad in ("50,x", "-1", ""):
+            r = run("map", model, "-o", out, "--guide-weights", bad)
+            self.assertEqual(r.returncode, 2, bad)
+            self.assertIn("--guide-weights", r.stderr)
         r = run("map", model, "-o", out, "--base-quads", "5", "--max-extraordinary", "5")
         self.assertEqual(r.returncode, 2)
         self.assertIn("exclude", r.stderr)

@@ -228,9 +228,9 @@ TEST_CASE("layout map on every model at its coarsest domain and at 100 base quad
   // Issue 4's checks. Every node of M gets one base point in the unit square
   // of a base quad; where the layout says bijective, the covering check
   // above confirms it independently; where it fails, the failure has a
-  // reason and the warnings say the map kept folds. 18 of these 20 hold
-  // (qmap_bench --map; the knight at 100 quads and fertility at its
-  // coarsest do not yet).
+  // reason and the warnings say the map kept folds. 19 of these 20 hold
+  // (qmap_bench --map; fertility at its coarsest does not yet; the knight
+  // at 100 quads holds with the second guide weight only).
   const char* models[] = {"decimated-knight.off",
                           "suzanne.obj",
                           "horse_quad.obj",
@@ -271,5 +271,5 @@ TEST_CASE("layout map on every model at its coarsest domain and at 100 base quad
       }
     }
   CHECK(cases == 20);
-  CHECK(bijective >= 18);
+  CHECK(bijective >= 19);
 }

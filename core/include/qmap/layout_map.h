@@ -68,9 +68,14 @@ struct LayoutFeatures {
 };
 
 struct LayoutMapOptions {
-  // Path cost per edge: 3D length x (1 + guide_weight x the mean distance of
-  // its nodes' tracked images from the base edge, in units of the quad).
-  double guide_weight = 50;
+  // Path cost per edge: 3D length x (1 + a guide weight x the mean distance
+  // of its nodes' tracked images from the base edge, in units of the quad).
+  // When the routing fails at the first weight, the next is tried on the
+  // same M (with each deal at the corners, below) before splitting for
+  // room: a map folded where a path must go can lead the paths of the
+  // knight's 100-quad domain into places they cannot get apart from,
+  // which a weaker guide lets them leave (qmap_bench --map).
+  std::vector<double> guide_weights{50, 5};
   // Cost factor of M's feature edges on a feature base edge's path.
   double feature_weight = 0.02;
   // Steps at the corners (2. above) dealt to fit the tracked images, plus
@@ -109,6 +114,7 @@ struct LayoutMapStats {
   std::size_t paths = 0;               // base edges traced
   std::size_t shortcuts = 0;           // chords paths were cut short along
   int rounds = 0;                      // of routing until no two paths shared a node
+  double guide_weight = 0;             // of the try that held (or the last)
   double corner_direction_weight = 0;  // of the deal at the corners that held (or the last)
   std::size_t regions = 0;
   // Triangles with negative / zero signed area in their region's square.

@@ -145,9 +145,11 @@ struct BaseMap {
 // it the map is the relaxed tracked one over M's vertices, which remesh()
 // resamples through for now (the resampling is not yet robust to the layout
 // map's distribution: README "Mapping").
+// `layout_options`: the layout's own (its threads come from `options`).
 BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options = {},
                            const ProgressFn& progress = {},
-                           const std::atomic<bool>* cancel = nullptr, bool layout = true);
+                           const std::atomic<bool>* cancel = nullptr, bool layout = true,
+                           const LayoutMapOptions& layout_options = {});
 
 // `input` is any polygon mesh as read (it is repaired first). Progress stages:
 // "repair", "split", "simplify", "map", "resample", "metrics". Throws the

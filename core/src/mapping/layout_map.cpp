@@ -162,8 +162,9 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
                               const std::vector<Vec3>& node_position,
                               const std::vector<std::array<Index, 3>>& tris,
                               std::vector<BasePoint>& node_base, const LayoutFeatures& features,
-                              const LayoutMapOptions& options, double corner_direction_weight,
-                              const std::atomic<bool>* cancel, std::vector<Index>& trouble) {
+                              const LayoutMapOptions& options, double guide_weight,
+                              double corner_direction_weight, const std::atomic<bool>* cancel,
+                              std::vector<Index>& trouble) {
   LayoutMapStats st;
   const auto t_start = std::chrono::steady_clock::now();
   auto t_embed = t_start;  // (set when the paths are done)
@@ -534,7 +535,7 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
         // (Along M's feature edges a feature base edge's path costs little.)
         const double way = base_feature[e] && feature_edge[g.adjacent[k].second]
                                ? options.feature_weight
-                               : 1 + options.guide_weight * 0.5 * (gu + guide_at(w));
+                               : 1 + guide_weight * 0.5 * (gu + guide_at(w));
         const double nd = d + len * way * (1 + double(history[w])) * (1 + present * double(use[w]));
         if (stamp[w] != run || nd < dist[w]) {
           stamp[w] = run;
@@ -1039,84 +1040,103 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
   }
   double route_seconds = 0, embed_seconds = 0, refine_seconds = seconds_since(t_uniform);
   constexpr std::size_t kCloseTrouble = 128;
-  std::size_t fewest_trouble = SIZE_MAX;
-  int since_fewest = 0;
-  for (int round = 0;; ++round) {
-    std::vector<Index> trouble;
-    std::vector<BasePoint> attempt;
-    // Each deal at the corners in turn, on the same M, until one lets the
-    // paths through (which one does differs from case to case, see
-    // corner_direction_weights); a try that fails before routing fails so
-    // whatever the deal. Splits for room go where any deal was in trouble.
-    const std::vector<double> deals = options.corner_direction_weights.empty()
-                                          ? std::vector<double>{0}
-                                          : options.corner_direction_weights;
-    std::vector<Index> all_trouble;
-    for (double deal : deals) {
-      attempt = node_base;
-      trouble.clear();
-      st = layout_attempt(base, charts, node_position, tris, attempt, features, options, deal,
-                          cancel, trouble);
-      st.corner_direction_weight = deal;
-      route_seconds += st.route_seconds;
-      embed_seconds += st.embed_seconds;
-      all_trouble.insert(all_trouble.end(), trouble.begin(), trouble.end());
-      if (st.failure.empty() || st.rounds == 0) break;
+  // Each guide weight in turn, from M as split so far, until a layout holds.
+  const std::vector<double> guides =
+      options.guide_weights.empty() ? std::vector<double>{0} : options.guide_weights;
+  const std::size_t uniform_nodes = node_base.size();
+  const LayoutFeatures uniform_features = features;
+  const std::vector<std::array<Index, 3>> uniform_tris =
+      guides.size() > 1 ? tris : std::vector<std::array<Index, 3>>{};
+  bool held = false;
+  for (std::size_t gi = 0; gi < guides.size() && !held; ++gi) {
+    const double guide = guides[gi];
+    if (gi > 0) {
+      tris = uniform_tris;
+      node_position.resize(uniform_nodes);
+      node_base.resize(uniform_nodes);
+      features = uniform_features;
     }
-    if (!st.failure.empty()) trouble = std::move(all_trouble);
-    st.refinements = round;
-    st.uniform_splits = uniform_splits;
-    if (st.failure.empty()) {
-      node_base = std::move(attempt);
-      break;
+    std::size_t fewest_trouble = SIZE_MAX;
+    int since_fewest = 0;
+    for (int round = 0;; ++round) {
+      std::vector<Index> trouble;
+      std::vector<BasePoint> attempt;
+      // Each deal at the corners in turn, on the same M, until one lets the
+      // paths through (which one does differs from case to case, see
+      // corner_direction_weights); a try that fails before routing fails so
+      // whatever the deal. Splits for room go where any deal was in trouble.
+      const std::vector<double> deals = options.corner_direction_weights.empty()
+                                            ? std::vector<double>{0}
+                                            : options.corner_direction_weights;
+      std::vector<Index> all_trouble;
+      for (double deal : deals) {
+        attempt = node_base;
+        trouble.clear();
+        st = layout_attempt(base, charts, node_position, tris, attempt, features, options, guide,
+                            deal, cancel, trouble);
+        st.guide_weight = guide;
+        st.corner_direction_weight = deal;
+        route_seconds += st.route_seconds;
+        embed_seconds += st.embed_seconds;
+        all_trouble.insert(all_trouble.end(), trouble.begin(), trouble.end());
+        if (st.failure.empty() || st.rounds == 0) break;
+      }
+      if (!st.failure.empty()) trouble = std::move(all_trouble);
+      st.refinements = round;
+      st.uniform_splits = uniform_splits;
+      if (st.failure.empty()) {
+        node_base = std::move(attempt);
+        held = true;
+        break;
+      }
+      // (Past the third split, go on only while the routing is close, a few
+      // places in trouble, and they keep getting fewer than the fewest yet,
+      // allowing one try that does not: far from a layout, more splits only
+      // cost time. Only tries that got as far as routing count: the first
+      // ones can fail on a corner too close to another, one place in
+      // trouble, and the routing their splits make room for has more: spot's
+      // coarsest domain was given up after 1, 1, 37, 32 places, and its sixth
+      // try holds.)
+      const bool routed = st.rounds > 0;
+      if (routed && trouble.size() < fewest_trouble) {
+        fewest_trouble = trouble.size();
+        since_fewest = 0;
+      } else if (routed) {
+        ++since_fewest;
+      }
+      const bool stalled =
+          routed && round >= 3 && (since_fewest >= 2 || trouble.size() > kCloseTrouble);
+      if (trouble.empty() || round >= options.max_refinements || stalled) break;
+      // Room where the layout ran out of it: the triangles within two rings
+      // of the trouble nodes, split.
+      check_cancel(cancel);
+      const auto t_refine = std::chrono::steady_clock::now();
+      const TriangleGraph g = build_graph(node_base.size(), tris);
+      std::vector<char> near(node_base.size(), 0);
+      std::vector<Index> ring = trouble;
+      for (Index v : ring) near[v] = 1;
+      for (int r = 0; r < options.refine_rings; ++r) {
+        std::vector<Index> next;
+        for (Index v : ring)
+          for (Index k = g.start[v]; k < g.start[v + 1]; ++k)
+            if (!near[g.adjacent[k].first]) {
+              near[g.adjacent[k].first] = 1;
+              next.push_back(g.adjacent[k].first);
+            }
+        ring = std::move(next);
+      }
+      std::vector<char> marked(tris.size(), 0);
+      for (std::size_t t = 0; t < tris.size(); ++t)
+        marked[t] = near[tris[t][0]] || near[tris[t][1]] || near[tris[t][2]];
+      refine_triangles(charts, marked, node_position, node_base, tris, features.nodes);
+      refine_seconds += seconds_since(t_refine);
     }
-    // (Past the third split, go on only while the routing is close, a few
-    // places in trouble, and they keep getting fewer than the fewest yet,
-    // allowing one try that does not: far from a layout, more splits only
-    // cost time. Only tries that got as far as routing count: the first
-    // ones can fail on a corner too close to another, one place in
-    // trouble, and the routing their splits make room for has more: spot's
-    // coarsest domain was given up after 1, 1, 37, 32 places, and its sixth
-    // try holds.)
-    const bool routed = st.rounds > 0;
-    if (routed && trouble.size() < fewest_trouble) {
-      fewest_trouble = trouble.size();
-      since_fewest = 0;
-    } else if (routed) {
-      ++since_fewest;
-    }
-    const bool stalled =
-        routed && round >= 3 && (since_fewest >= 2 || trouble.size() > kCloseTrouble);
-    if (trouble.empty() || round >= options.max_refinements || stalled) {
-      // No layout: M and the tracked map as they came.
-      tris = std::move(original_tris);
-      node_position.resize(original_nodes);
-      node_base.resize(original_nodes);
-      break;
-    }
-    // Room where the layout ran out of it: the triangles within two rings
-    // of the trouble nodes, split.
-    check_cancel(cancel);
-    const auto t_refine = std::chrono::steady_clock::now();
-    const TriangleGraph g = build_graph(node_base.size(), tris);
-    std::vector<char> near(node_base.size(), 0);
-    std::vector<Index> ring = trouble;
-    for (Index v : ring) near[v] = 1;
-    for (int r = 0; r < options.refine_rings; ++r) {
-      std::vector<Index> next;
-      for (Index v : ring)
-        for (Index k = g.start[v]; k < g.start[v + 1]; ++k)
-          if (!near[g.adjacent[k].first]) {
-            near[g.adjacent[k].first] = 1;
-            next.push_back(g.adjacent[k].first);
-          }
-      ring = std::move(next);
-    }
-    std::vector<char> marked(tris.size(), 0);
-    for (std::size_t t = 0; t < tris.size(); ++t)
-      marked[t] = near[tris[t][0]] || near[tris[t][1]] || near[tris[t][2]];
-    refine_triangles(charts, marked, node_position, node_base, tris, features.nodes);
-    refine_seconds += seconds_since(t_refine);
+  }
+  if (!held) {
+    // No layout: M and the tracked map as they came.
+    tris = std::move(original_tris);
+    node_position.resize(original_nodes);
+    node_base.resize(original_nodes);
   }
   st.route_seconds = route_seconds;
   st.embed_seconds = embed_seconds;
