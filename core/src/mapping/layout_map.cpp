@@ -1048,8 +1048,13 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
   const std::vector<std::array<Index, 3>> uniform_tris =
       guides.size() > 1 ? tris : std::vector<std::array<Index, 3>>{};
   bool held = false;
+  std::size_t closest = SIZE_MAX;  // fewest places in trouble of a routed try
   for (std::size_t gi = 0; gi < guides.size() && !held; ++gi) {
     const double guide = guides[gi];
+    // (The next weight only where some try at the one before came close, at most
+    // kCloseTrouble places in trouble: fertility's coarsest domain is never
+    // near at either weight, and trying both took 331 s instead of 190.)
+    if (gi > 0 && closest > kCloseTrouble) break;
     if (gi > 0) {
       tris = uniform_tris;
       node_position.resize(uniform_nodes);
@@ -1058,6 +1063,7 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
     }
     std::size_t fewest_trouble = SIZE_MAX;
     int since_fewest = 0;
+    closest = SIZE_MAX;
     for (int round = 0;; ++round) {
       std::vector<Index> trouble;
       std::vector<BasePoint> attempt;
@@ -1079,6 +1085,7 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
         route_seconds += st.route_seconds;
         embed_seconds += st.embed_seconds;
         all_trouble.insert(all_trouble.end(), trouble.begin(), trouble.end());
+        if (st.rounds > 0) closest = std::min(closest, trouble.size());
         if (st.failure.empty() || st.rounds == 0) break;
       }
       if (!st.failure.empty()) trouble = std::move(all_trouble);
