@@ -205,9 +205,13 @@ RepairReport repair_mesh(PolyMesh& mesh, const RepairOptions& options) {
       ++rep.non_simple_faces;
       continue;
     }
+    // (Relative to the first corner, so that a model far from the origin
+    // keeps its small faces: the products of large coordinates cancel to
+    // noise of the order of those faces' areas.)
     Vec3 area;
-    for (std::size_t i = 0; i < fv.size(); ++i)
-      area += cross(mesh.positions[fv[i]], mesh.positions[fv[(i + 1) % fv.size()]]);
+    const Vec3& o = mesh.positions[fv[0]];
+    for (std::size_t i = 1; i + 1 < fv.size(); ++i)
+      area += cross(mesh.positions[fv[i]] - o, mesh.positions[fv[i + 1]] - o);
     if (norm(area) * 0.5 <= min_area) {
       ++rep.zero_area_faces;
       continue;

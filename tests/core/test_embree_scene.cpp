@@ -338,3 +338,51 @@ TEST_CASE("TriangleBvh from raw triangles", "[distance]") {
   CHECK_FALSE(empty.closest_point({0, 0, 0}).found());
   CHECK_FALSE(empty.intersect({0, 0, 0}, {1, 0, 0}));
 }
+
+TEST_CASE("far from the origin: closest points and rays as at the origin", "[distance]") {
+  // A millimetre-sized bumpy sphere a kilometre out (a scan in site
+  // coordinates): float coordinates there are 6e-5 apart, a tenth of the
+  // model's triangles. Embree gets the points less the centre of the box,
+  // so its culling stays tight and its rays hit the right triangle.
+  PolyMesh far = bumpy_sphere(40, 25);
+  const Vec3 offset{1000, -2000, 500};
+  for (Vec3& p : far.positions) p = p * 1e-3 + offset;
+  const TriangleBvh bvh(far);
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(-1.6e-3, 1.6e-3);
+  for (int i = 0; i < 500; ++i) {
+    const Vec3 p = offset + Vec3{u(rng), u(rng), u(rng)};
+    const ClosestHit h = bvh.closest_point(p);
+    const ClosestHit want = brute_force(bvh, p);
+    REQUIRE(h.found());
+    CHECK(h.sq_distance == want.sq_distance);
+    CHECK(h.triangle == want.triangle);
+  }
+  // Rays from outside toward the centre cross the surface once on the way
+  // in: the hit is the nearest crossing, within rounding of the double
+  // refinement.
+  std::size_t wrong = 0;
+  for (int i = 0; i < 500; ++i) {
+    const Vec3 from = offset + normalized(Vec3{u(rng), u(rng), u(rng)}) * 5e-3;
+    const Vec3 dir = offset - from;
+    const auto h = bvh.intersect(from, dir);
+    REQUIRE(h);
+    double best = HUGE_VAL;
+    for (std::size_t t = 0; t < bvh.num_triangles(); ++t) {
+      const auto& tri = bvh.triangle(Index(t));
+      const Vec3 &a = far.positions[tri[0]], &b = far.positions[tri[1]], &c = far.positions[tri[2]];
+      // Moeller-Trumbore in double.
+      const Vec3 e1 = b - a, e2 = c - a, pv = cross(dir, e2);
+      const double det = dot(e1, pv);
+      if (std::fabs(det) < 1e-300) continue;
+      const Vec3 tv = from - a;
+      const double bu = dot(tv, pv) / det;
+      const Vec3 qv = cross(tv, e1);
+      const double bv = dot(dir, qv) / det, t_hit = dot(e2, qv) / det;
+      if (bu >= 0 && bv >= 0 && bu + bv <= 1 && t_hit >= 0) best = std::min(best, t_hit);
+    }
+    REQUIRE(best < HUGE_VAL);
+    wrong += std::fabs(h->t - best) > 1e-9;
+  }
+  CHECK(wrong == 0);
+}

@@ -1,9 +1,11 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <limits>
+#include <string>
 
 #include "mesh_builders.h"
 #include "qmap/errors.h"
+#include "qmap/io/read_mesh.h"
 #include "qmap/mesh_repair.h"
 #include "qmap/topology.h"
 
@@ -173,4 +175,20 @@ TEST_CASE("what cannot be repaired is refused with a message", "[repair]") {
     m.positions[2].y = std::numeric_limits<double>::quiet_NaN();
     CHECK_THAT(error_code<InvalidMeshError>(m), Catch::StartsWith("non_finite"));
   }
+}
+
+TEST_CASE("a model far from the origin keeps its small faces", "[repair]") {
+  // spot scaled to a millimetre and moved a kilometre out: the faces' areas
+  // summed from the coordinates themselves cancelled to noise, and ten of its
+  // faces came out as zero-area, leaving nine holes.
+  PolyMesh m = read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/spot.obj").mesh;
+  PolyMesh at_origin = m;
+  for (Vec3& p : m.positions) p = p * 1e-3 + Vec3{1000, 1000, 1000};
+  const RepairReport near = repair_mesh(at_origin);
+  const RepairReport r = repair_mesh(m);
+  CHECK(r.zero_area_faces == near.zero_area_faces);
+  CHECK(r.zero_area_faces == 0);
+  CHECK(m.num_faces() == at_origin.num_faces());
+  const TopologyReport t = analyze_topology(m);
+  CHECK(t.boundary_loops == 0);
 }

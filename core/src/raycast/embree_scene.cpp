@@ -212,7 +212,10 @@ struct TriangleBvh::Impl {
   std::vector<Vec3> positions;
   FanTriangulation tris;
   BoundingBox box;
-  double coord_scale = 0;  // largest |coordinate| of a used vertex
+  // Embree gets every point less `shift` (the centre of the used vertices'
+  // box): a model far from the origin keeps its float precision there.
+  Vec3 shift;
+  double coord_scale = 0;  // largest |coordinate - shift| of a used vertex
   RTCScene scene = nullptr;
 
   Impl() = default;
@@ -244,10 +247,15 @@ void TriangleBvh::Impl::build() {
       throw InvalidMeshError(
           "invalid_position",
           "vertex " + std::to_string(v) + " has a non-finite coordinate or one beyond 1e18");
-    coord_scale = std::max(coord_scale, m);
     box.extend(p);
   }
   if (tris.size() == 0) return;
+  shift = box.center();
+  for (std::size_t v = 0; v < nv; ++v)
+    if (used[v]) {
+      const Vec3 d = positions[v] - shift;
+      coord_scale = std::max({coord_scale, std::fabs(d.x), std::fabs(d.y), std::fabs(d.z)});
+    }
   if (tris.size() > 0xfffffff0u)
     throw InvalidMeshError("too_large", "more than 4 billion triangles");
 
@@ -269,7 +277,7 @@ void TriangleBvh::Impl::build() {
   }
   for (std::size_t v = 0; v < nv; ++v) {
     // Unused vertices may hold anything; Embree never reads them for bounds.
-    const Vec3& p = used[v] ? positions[v] : Vec3{};
+    const Vec3 p = used[v] ? positions[v] - shift : Vec3{};
     vb[3 * v + 0] = static_cast<float>(p.x);
     vb[3 * v + 1] = static_cast<float>(p.y);
     vb[3 * v + 2] = static_cast<float>(p.z);
@@ -393,7 +401,8 @@ ClosestHit TriangleBvh::closest_point(const Vec3& p, double max_dist) const {
   const Impl& im = *impl_;
   if (!im.scene || !is_finite(p) || !(max_dist >= 0)) return hit;
 
-  const double pm = std::max({std::fabs(p.x), std::fabs(p.y), std::fabs(p.z)});
+  const Vec3 ps = p - im.shift;
+  const double pm = std::max({std::fabs(ps.x), std::fabs(ps.y), std::fabs(ps.z)});
   if (!(pm < 1e30)) return hit;  // beyond float: Embree cannot place it
   PointQueryState s;
   s.positions = im.positions.data();
@@ -406,9 +415,9 @@ ClosestHit TriangleBvh::closest_point(const Vec3& p, double max_dist) const {
   s.best_tri = kInvalidIndex;
 
   RTCPointQuery q;
-  q.x = static_cast<float>(p.x);
-  q.y = static_cast<float>(p.y);
-  q.z = static_cast<float>(p.z);
+  q.x = static_cast<float>(ps.x);
+  q.y = static_cast<float>(ps.y);
+  q.z = static_cast<float>(ps.z);
   q.time = 0;
   q.radius =
       max_dist == kInf ? std::numeric_limits<float>::infinity() : culling_radius(max_dist, s.slack);
@@ -432,9 +441,10 @@ std::optional<RayHit> TriangleBvh::intersect(const Vec3& origin, const Vec3& dir
   if (!(tnear >= 0) || !(tnear <= tfar)) return {};
 
   RTCRayHit rh;
-  rh.ray.org_x = static_cast<float>(origin.x);
-  rh.ray.org_y = static_cast<float>(origin.y);
-  rh.ray.org_z = static_cast<float>(origin.z);
+  const Vec3 os = origin - im.shift;
+  rh.ray.org_x = static_cast<float>(os.x);
+  rh.ray.org_y = static_cast<float>(os.y);
+  rh.ray.org_z = static_cast<float>(os.z);
   rh.ray.dir_x = static_cast<float>(dir.x);
   rh.ray.dir_y = static_cast<float>(dir.y);
   rh.ray.dir_z = static_cast<float>(dir.z);
