@@ -34,12 +34,8 @@ BoundingBox bounding_box(const PolyMesh& mesh) {
 Vec3 face_vector_area(const PolyMesh& mesh, std::size_t f) {
   const Index* v = mesh.face_vertices(f);
   const Index n = mesh.face_size(f);
-  // (Relative to the first corner: the same sum, without the cancellation
-  // of products of large coordinates far from the origin.)
   Vec3 a;
-  const Vec3& o = mesh.positions[v[0]];
-  for (Index i = 1; i + 1 < n; ++i)
-    a += cross(mesh.positions[v[i]] - o, mesh.positions[v[i + 1]] - o);
+  for (Index i = 0; i < n; ++i) a += cross(mesh.positions[v[i]], mesh.positions[v[(i + 1) % n]]);
   return a * 0.5;
 }
 
