@@ -1047,23 +1047,13 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
   const LayoutFeatures uniform_features = features;
   const std::vector<std::array<Index, 3>> uniform_tris =
       guides.size() > 1 ? tris : std::vector<std::array<Index, 3>>{};
-  bool held = false;
-  std::size_t closest = SIZE_MAX;  // fewest places in trouble of a routed try
-  for (std::size_t gi = 0; gi < guides.size() && !held; ++gi) {
-    const double guide = guides[gi];
-    // (The next weight only where some try at the one before came close, at most
-    // kCloseTrouble places in trouble: fertility's coarsest domain is never
-    // near at either weight, and trying both took 331 s instead of 190.)
-    if (gi > 0 && closest > kCloseTrouble) break;
-    if (gi > 0) {
-      tris = uniform_tris;
-      node_position.resize(uniform_nodes);
-      node_base.resize(uniform_nodes);
-      features = uniform_features;
-    }
+  // One guide weight's schedule: tries on M, split for room around the
+  // places in trouble between them, until a layout holds (true) or the
+  // splits stop paying. `closest`: the fewest places in trouble of a try
+  // that got as far as routing.
+  auto schedule = [&](double guide, std::size_t& closest) -> bool {
     std::size_t fewest_trouble = SIZE_MAX;
     int since_fewest = 0;
-    closest = SIZE_MAX;
     for (int round = 0;; ++round) {
       std::vector<Index> trouble;
       std::vector<BasePoint> attempt;
@@ -1093,8 +1083,7 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
       st.uniform_splits = uniform_splits;
       if (st.failure.empty()) {
         node_base = std::move(attempt);
-        held = true;
-        break;
+        return true;
       }
       // (Past the third split, go on only while the routing is close, a few
       // places in trouble, and they keep getting fewer than the fewest yet,
@@ -1113,7 +1102,7 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
       }
       const bool stalled =
           routed && round >= 3 && (since_fewest >= 2 || trouble.size() > kCloseTrouble);
-      if (trouble.empty() || round >= options.max_refinements || stalled) break;
+      if (trouble.empty() || round >= options.max_refinements || stalled) return false;
       // Room where the layout ran out of it: the triangles within two rings
       // of the trouble nodes, split.
       check_cancel(cancel);
@@ -1138,6 +1127,23 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
       refine_triangles(charts, marked, node_position, node_base, tris, features.nodes);
       refine_seconds += seconds_since(t_refine);
     }
+  };
+  bool held = false;
+  std::size_t closest = SIZE_MAX;
+  for (std::size_t gi = 0; gi < guides.size() && !held; ++gi) {
+    if (gi > 0) {
+      // (The next weight only where some try at the one before came close,
+      // at most kCloseTrouble places in trouble: fertility's coarsest
+      // domain is never near at either weight, and trying both took 331 s
+      // instead of 190.)
+      if (closest > kCloseTrouble) break;
+      tris = uniform_tris;
+      node_position.resize(uniform_nodes);
+      node_base.resize(uniform_nodes);
+      features = uniform_features;
+    }
+    closest = SIZE_MAX;
+    held = schedule(guides[gi], closest);
   }
   if (!held) {
     // No layout: M and the tracked map as they came.
