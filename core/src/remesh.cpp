@@ -390,12 +390,17 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
     LayoutMapOptions lo = layout_options;
     lo.threads = options.threads;
     const LayoutFeatures features{s.input_feature_edges, s.base_feature_edges};
-    b.layout =
-        layout_map(s.base, charts, b.node_position, b.node_base, b.triangles, features, lo, cancel);
+    // (Progress: the first layout the map stage's first half, the second
+    // one, after the relaxation, its second.)
+    auto share = [&](double from) -> ProgressFn {
+      return [&report, from](std::string_view, double f) { report("map", from + 0.5 * f); };
+    };
+    b.layout = layout_map(s.base, charts, b.node_position, b.node_base, b.triangles, features, lo,
+                          cancel, share(0));
     if (!b.layout.bijective) {
       relax();
       b.layout = layout_map(s.base, charts, b.node_position, b.node_base, b.triangles, features, lo,
-                            cancel);
+                            cancel, share(0.5));
     }
     // (The layout's count is exact, each sub-triangle in its own region's
     // square; count_map_flips unfolds charts the short way round a base

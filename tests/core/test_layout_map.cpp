@@ -7,6 +7,7 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <string>
+#include <string_view>
 
 #include "mesh_builders.h"
 #include "qmap/base_charts.h"
@@ -178,8 +179,20 @@ TEST_CASE("layout map: when no layout is found, M and the tracked map come back 
   lo.max_rounds = 1;
   lo.max_refinements = 0;
   lo.min_nodes_per_quad = 0;
+  std::vector<double> seen;
+  bool other_stage = false;
   const LayoutMapStats st =
-      layout_map(m.simplified.base, BaseCharts(m.simplified.base), pos, nodes, tris, {}, lo);
+      layout_map(m.simplified.base, BaseCharts(m.simplified.base), pos, nodes, tris, {}, lo,
+                 nullptr, [&](std::string_view stage, double f) {
+                   other_stage = other_stage || stage != "layout";
+                   seen.push_back(f);
+                 });
+  // Progress after each try and at the end, never going back.
+  CHECK_FALSE(other_stage);
+  REQUIRE(seen.size() >= 2);
+  CHECK(seen.front() == 0);
+  CHECK(seen.back() == 1);
+  CHECK(std::is_sorted(seen.begin(), seen.end()));
   REQUIRE_FALSE(st.failure.empty());
   CHECK_FALSE(st.bijective);
   CHECK(st.nodes_added == 0);

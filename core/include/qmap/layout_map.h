@@ -55,6 +55,7 @@
 #include "qmap/base_charts.h"
 #include "qmap/base_grid.h"
 #include "qmap/mesh.h"
+#include "qmap/progress.h"
 
 namespace qmap {
 
@@ -133,11 +134,14 @@ struct LayoutMapStats {
 // domain oriented alike); `node_base`: the tracked map. When the layout
 // holds, node_base is replaced by the embedding; splits for room append
 // nodes (edge midpoints, on M) and replace split triangles by their parts,
-// the nodes before keeping their numbers. Throws CancelledError.
+// the nodes before keeping their numbers. Throws CancelledError. Progress:
+// stage "layout", after each try (a failing layout can take minutes on a
+// coarse domain of high genus), 1 at the end.
 LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
                           std::vector<Vec3>& node_position, std::vector<BasePoint>& node_base,
                           std::vector<std::array<Index, 3>>& tris,
                           const LayoutFeatures& features = {}, const LayoutMapOptions& options = {},
-                          const std::atomic<bool>* cancel = nullptr);
+                          const std::atomic<bool>* cancel = nullptr,
+                          const ProgressFn& progress = {});
 
 }  // namespace qmap

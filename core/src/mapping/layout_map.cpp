@@ -1021,7 +1021,7 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
                           std::vector<Vec3>& node_position, std::vector<BasePoint>& node_base,
                           std::vector<std::array<Index, 3>>& tris,
                           const LayoutFeatures& features_in, const LayoutMapOptions& options,
-                          const std::atomic<bool>* cancel) {
+                          const std::atomic<bool>* cancel, const ProgressFn& progress) {
   LayoutMapStats st;
   LayoutFeatures features = features_in;
   int uniform_splits = 0;
@@ -1051,10 +1051,15 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
   // places in trouble between them, until a layout holds (true) or the
   // splits stop paying. `closest`: the fewest places in trouble of a try
   // that got as far as routing.
-  auto schedule = [&](double guide, std::size_t& closest) -> bool {
+  // (Progress: each weight's share of the way, split into its rounds.)
+  auto report = [&](double f) {
+    if (progress) progress("layout", std::min(f, 1.0));
+  };
+  auto schedule = [&](double guide, std::size_t& closest, double from, double share) -> bool {
     std::size_t fewest_trouble = SIZE_MAX;
     int since_fewest = 0;
     for (int round = 0;; ++round) {
+      report(from + share * round / (options.max_refinements + 1.0));
       std::vector<Index> trouble;
       std::vector<BasePoint> attempt;
       // Each deal at the corners in turn, on the same M, until one lets the
@@ -1143,8 +1148,10 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
       features = uniform_features;
     }
     closest = SIZE_MAX;
-    held = schedule(guides[gi], closest);
+    held = schedule(guides[gi], closest, double(gi) / double(guides.size()),
+                    1.0 / double(guides.size()));
   }
+  report(1);
   if (!held) {
     // No layout: M and the tracked map as they came.
     tris = std::move(original_tris);
