@@ -71,11 +71,12 @@ struct LayoutFeatures {
 struct LayoutMapOptions {
   // Path cost per edge: 3D length x (1 + a guide weight x the mean distance
   // of its nodes' tracked images from the base edge, in units of the quad).
-  // When the routing fails at the first weight, the next is tried on the
-  // same M (with each deal at the corners, below) before splitting for
-  // room: a map folded where a path must go can lead the paths of the
-  // knight's 100-quad domain into places they cannot get apart from,
-  // which a weaker guide lets them leave (qmap_bench --map).
+  // When the routing fails at the first weight through every split for
+  // room, it starts again at the next from M as first split, if some try
+  // came close (at most 128 places in trouble): a map folded where a path
+  // must go can lead the paths of the knight's 100-quad domain into places
+  // they cannot get apart from, which a weaker guide lets them leave
+  // (qmap_bench --map).
   std::vector<double> guide_weights{50, 5};
   // Cost factor of M's feature edges on a feature base edge's path.
   double feature_weight = 0.02;

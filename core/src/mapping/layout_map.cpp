@@ -1047,14 +1047,14 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
   const LayoutFeatures uniform_features = features;
   const std::vector<std::array<Index, 3>> uniform_tris =
       guides.size() > 1 ? tris : std::vector<std::array<Index, 3>>{};
-  // One guide weight's schedule: tries on M, split for room around the
-  // places in trouble between them, until a layout holds (true) or the
-  // splits stop paying. `closest`: the fewest places in trouble of a try
-  // that got as far as routing.
   // (Progress: each weight's share of the way, split into its rounds.)
   auto report = [&](double f) {
     if (progress) progress("layout", std::min(f, 1.0));
   };
+  // One guide weight's schedule: tries on M, split for room around the
+  // places in trouble between them, until a layout holds (true) or the
+  // splits stop paying. `closest`: the fewest places in trouble of a try
+  // that got as far as routing.
   auto schedule = [&](double guide, std::size_t& closest, double from, double share) -> bool {
     std::size_t fewest_trouble = SIZE_MAX;
     int since_fewest = 0;
