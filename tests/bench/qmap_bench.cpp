@@ -38,6 +38,14 @@
 
 namespace {
 
+// (The mean of the middle two for an even count.)
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
+}
+
 double median_seconds(int repeats, const std::function<void()>& fn) {
   std::vector<double> t;
   for (int i = 0; i < repeats; ++i) {
@@ -45,8 +53,7 @@ double median_seconds(int repeats, const std::function<void()>& fn) {
     fn();
     t.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   }
-  std::sort(t.begin(), t.end());
-  return t[t.size() / 2];
+  return median(std::move(t));
 }
 
 // Runs `fn` in a child process (so that its peak memory, the max RSS from
@@ -205,8 +212,7 @@ void bench_scaling(const std::string& data, int repeats) {
     for (int k = 0; k < 4; ++k) {
       std::vector<double> col;
       for (const auto& t : runs) col.push_back(t[std::size_t(k)]);
-      std::sort(col.begin(), col.end());
-      med[std::size_t(k)] = col[col.size() / 2];
+      med[std::size_t(k)] = median(std::move(col));
     }
     char label[16];
     std::snprintf(label, sizeof label, "x%d", times);
@@ -398,11 +404,8 @@ int main(int argc, char** argv) {
         times.push_back(t);
         peak = std::max(peak, run_peak);
       }
-      std::sort(times.begin(), times.end());
-      const std::size_t n = times.size();
-      const double median = n % 2 ? times[n / 2] : (times[n / 2 - 1] + times[n / 2]) / 2;
       std::printf("%-22s %8zu %6zu %6zu %6zu %9.3f %8.1f %8zu\n", name, quads, base, extra,
-                  keyframes, median, peak, inverted);
+                  keyframes, median(times), peak, inverted);
       std::fflush(stdout);
     }
     bench_map(data, std::vector<const char*>(std::begin(models), std::end(models)));

@@ -36,6 +36,15 @@ constexpr int kChordEvery = 5;  // iterations between updates of the weights
 constexpr double kRankAboveBadFraction = 0.2;
 constexpr std::size_t kRankedCandidates = 6;
 
+// The mean of face f's corners.
+Vec3 corner_mean(const PolyMesh& mesh, std::size_t f) {
+  const Index* q = mesh.face_vertices(f);
+  const Index m = mesh.face_size(f);
+  Vec3 c{};
+  for (Index k = 0; k < m; ++k) c = c + mesh.positions[q[k]];
+  return c * (1.0 / double(m));
+}
+
 double sq_distance_to_segment(const Vec3& p, const Vec3& a, const Vec3& b, Vec3* closest) {
   const Vec3 ab = b - a;
   const double l = sqr_norm(ab);
@@ -646,9 +655,7 @@ SurfaceRelaxStats SurfaceRelaxer::relax(const SurfaceRelaxOptions& options,
         for (std::size_t f = b; f < e; ++f) {
           const Index* q = mesh_.face_vertices(f);
           const Index m = mesh_.face_size(f);
-          Vec3 centre{};
-          for (Index k = 0; k < m; ++k) centre = centre + mesh_.positions[q[k]];
-          centre = centre * (1.0 / double(m));
+          const Vec3 centre = corner_mean(mesh_, f);
           // (No farther than its nearest corner, which lies on the surface:
           // a bound that prunes the search and changes nothing.)
           double reach2 = HUGE_VAL;
@@ -675,11 +682,7 @@ SurfaceRelaxStats SurfaceRelaxer::relax(const SurfaceRelaxOptions& options,
         double wsum = 0;
         for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) {
           const Index f = vf_[c];
-          const Index* q = mesh_.face_vertices(f);
-          const Index m = mesh_.face_size(f);
-          Vec3 centroid{};
-          for (Index k = 0; k < m; ++k) centroid = centroid + mesh_.positions[q[k]];
-          centroid = centroid * (1.0 / double(m));
+          const Vec3 centroid = corner_mean(mesh_, f);
           const double w =
               norm(face_vector_area(mesh_, f)) * (chord_factor.empty() ? 1.0 : chord_factor[f]);
           target = target + centroid * w;
