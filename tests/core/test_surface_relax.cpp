@@ -3,6 +3,7 @@
 
 #include "mesh_builders.h"
 #include "qmap/quad_quality.h"
+#include "qmap/raycast/embree_scene.h"
 #include "qmap/surface_relax.h"
 
 using namespace qmap;
@@ -303,5 +304,52 @@ TEST_CASE("chord weighting shrinks the quads that cut through a ridge", "[relax]
     CHECK(mesh_quality(*m).inverted == 0);
     for (const Vec3& p : m->positions)  // still on the surface
       CHECK(norm(projector.on_surface(p).point - p) == Approx(0).margin(1e-9));
+  }
+}
+
+TEST_CASE("cover moves a patch onto a tip where a single corner cannot go", "[relax]") {
+  // A bump ten grid cells tall and about five wide out of a plane; the
+  // grid's smoothing has pulled its vertices down off it.
+  PolyMesh surface = plane(100, 10.0);
+  for (Vec3& p : surface.positions) {
+    const double r2 = (p.x - 5.3) * (p.x - 5.3) + (p.y - 5.3) * (p.y - 5.3);
+    p.z = 5.0 * std::exp(-r2);
+  }
+  const SurfaceProjector projector(surface, 0.0);
+  struct Result {
+    std::size_t moved = 0;
+    double farthest = 0;  // of the surface's vertices from the grid
+    MeshQuality quality;
+    double off_surface = 0;  // of the grid's vertices
+  };
+  auto cover = [&](int patch_rings) {
+    PolyMesh m = plane(20, 10.0);
+    for (Vec3& p : m.positions) p = projector.on_surface(p).point;
+    SurfaceRelaxer relaxer(m, projector, {}, pinned_outline(m, 10));
+    SurfaceRelaxOptions ro;
+    ro.iterations = 20;
+    relaxer.relax(ro);
+    CoverOptions o;
+    o.patch_rings = patch_rings;
+    Result r;
+    for (int round = 0; round < 5; ++round)
+      r.moved += relaxer.cover(surface.positions, 0.25, nullptr, o);
+    const TriangleBvh bvh(m);
+    for (const Vec3& p : surface.positions)
+      r.farthest = std::max(r.farthest, bvh.closest_point(p).distance());
+    r.quality = mesh_quality(m);
+    for (const Vec3& p : m.positions)
+      r.off_surface = std::max(r.off_surface, norm(projector.on_surface(p).point - p));
+    return r;
+  };
+  const Result single = cover(0), patch = cover(4);
+  // Single moves leave the bump's side uncovered (or cover it with a
+  // spike); patch moves reach more of it and leave the grid better shaped.
+  CHECK(patch.moved > single.moved);
+  CHECK(patch.farthest < 0.9 * single.farthest);
+  CHECK(patch.quality.scaled_jacobian.min >= single.quality.scaled_jacobian.min);
+  for (const Result* r : {&single, &patch}) {
+    CHECK(r->quality.inverted == 0);
+    CHECK(r->off_surface == Approx(0).margin(1e-9));
   }
 }

@@ -124,6 +124,21 @@ struct SurfaceRelaxOptions {
   unsigned threads = 0;  // for the Lloyd iterations' queries; 0 = all cores
 };
 
+// cover()'s patch moves: a corner that cannot move onto an uncovered point
+// alone goes there with the vertices of `rings` rings around it (2, then 4,
+// ... up to patch_rings), which follow it by tangential smoothing on the
+// surface with the patch's outermost ring held, so the cells stretch over a
+// tip instead of one quad spiking up to it. The move is kept only when no
+// quad of the patch ends below patch_min_quality (or below the patch's worst
+// before, if that was lower) and no more of them are folded; a corner whose
+// patch moves failed is not tried again in the same call. (Over the test
+// models at 17 grid sizes, 170 remeshes: Hausdorff/d_B mean 0.0170 ->
+// 0.0152, inverted quads 111 -> 89; README "Resampling".)
+struct CoverOptions {
+  int patch_rings = 4;  // 0: single moves only
+  double patch_min_quality = 0.3;
+};
+
 struct SurfaceRelaxStats {
   std::size_t moves = 0;     // accepted
   std::size_t rejected = 0;  // refused by the quality or surface checks
@@ -158,9 +173,12 @@ class SurfaceRelaxer {
   // surface) farther than `tolerance` from the mesh, farthest first, the
   // nearest free corner of the closest face moves onto it (when that folds
   // no quad) and is pinned there. Smoothing pulls vertices off tips and
-  // thin protrusions; this puts them back. Returns the vertices moved.
+  // thin protrusions; this puts them back. Where no corner can go alone
+  // (the point is a tip several cells out, or the ring would fold), a
+  // corner goes with a patch around it (CoverOptions). Returns the
+  // vertices moved.
   std::size_t cover(const std::vector<Vec3>& points, double tolerance,
-                    const std::atomic<bool>* cancel = nullptr);
+                    const std::atomic<bool>* cancel = nullptr, const CoverOptions& options = {});
 
   // Tangles the guarded moves cannot undo (folded quads among bunched
   // vertices): the folded quads and `rings` rings of quads around them are
@@ -192,6 +210,10 @@ class SurfaceRelaxer {
 
  private:
   enum Role : std::uint8_t { kFree, kCurve, kFixed };
+  // cover()'s patch move of v onto `target` (see CoverOptions); on success
+  // v is pinned there and the patch marked in `touched`.
+  bool cover_with_patch(Index v, const SurfaceProjector::Hit& target, int rings, double min_quality,
+                        std::vector<char>& touched);
   double quality(Index f, Index v, const Vec3& p, const Vec3& n) const;
   double face_quality(Index f) const;  // quality() as the mesh stands
   double ring_quality(Index v, const Vec3& p, const Vec3& n, double stop_below) const;
@@ -223,6 +245,7 @@ class SurfaceRelaxer {
   std::vector<std::vector<Index>> nbr_, curve_nbr_;
   std::vector<std::uint8_t> role_;
   std::vector<std::uint8_t> covered_;  // pinned by cover()
+  std::vector<int> patch_ring_;        // cover_with_patch's scratch
   std::vector<Index> segment_;
   std::vector<Vec3> normal_;
   std::vector<Index> host_;

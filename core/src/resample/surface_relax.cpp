@@ -1109,7 +1109,7 @@ std::size_t SurfaceRelaxer::untangle(int rings, int iterations, const std::atomi
 }
 
 std::size_t SurfaceRelaxer::cover(const std::vector<Vec3>& points, double tolerance,
-                                  const std::atomic<bool>* cancel) {
+                                  const std::atomic<bool>* cancel, const CoverOptions& options) {
   check_cancel(cancel);
   const TriangleBvh bvh(mesh_);
   std::vector<std::pair<double, Index>> far;
@@ -1122,7 +1122,7 @@ std::size_t SurfaceRelaxer::cover(const std::vector<Vec3>& points, double tolera
     return a.first != b.first ? a.first > b.first : a.second < b.second;
   });
   std::size_t pinned = 0;
-  std::vector<char> touched(mesh_.num_vertices(), 0);
+  std::vector<char> touched(mesh_.num_vertices(), 0), patch_failed(mesh_.num_vertices(), 0);
   for (const auto& [dist, i] : far) {
     const Vec3& target = points[i];
     const ClosestHit h = bvh.closest_point(target);
@@ -1136,6 +1136,7 @@ std::size_t SurfaceRelaxer::cover(const std::vector<Vec3>& points, double tolera
     for (Index k = 0; k < m; ++k)
       corners.push_back({sqr_norm(mesh_.positions[q[k]] - target), q[k]});
     std::sort(corners.begin(), corners.end());
+    bool moved = false;
     for (const auto& [d2, v] : corners) {
       if (role_[v] != kFree || touched[v]) continue;
       if (ring_quality(v, sh.point, sh.normal, 0.05) < 0.05) continue;
@@ -1146,11 +1147,120 @@ std::size_t SurfaceRelaxer::cover(const std::vector<Vec3>& points, double tolera
       covered_[v] = 1;
       touched[v] = 1;
       for (Index w : nbr_[v]) touched[w] = 1;
-      ++pinned;
+      moved = true;
       break;
     }
+    // Else a corner with a patch around it, nearest corner and smallest
+    // patch first; a corner whose patch moves failed is not tried again
+    // this round (the points near one another try the same corners).
+    for (std::size_t k = 0; k < corners.size() && !moved; ++k) {
+      const Index v = corners[k].second;
+      if (role_[v] != kFree || touched[v] || patch_failed[v]) continue;
+      for (int rings = 2; rings <= options.patch_rings && !moved; rings *= 2)
+        moved = cover_with_patch(v, sh, rings, options.patch_min_quality, touched);
+      if (!moved) patch_failed[v] = 1;
+    }
+    pinned += moved;
   }
   return pinned;
+}
+
+bool SurfaceRelaxer::cover_with_patch(Index v, const SurfaceProjector::Hit& target, int rings,
+                                      double min_quality, std::vector<char>& touched) {
+  // The patch: v and the vertices up to `rings` edges from it. The outermost
+  // ring holds still; the free vertices inside it follow v.
+  std::vector<int>& ring_of = patch_ring_;  // -1 outside every patch between calls
+  if (ring_of.size() != mesh_.num_vertices()) ring_of.assign(mesh_.num_vertices(), -1);
+  std::vector<Index> verts{v};
+  ring_of[v] = 0;
+  for (std::size_t i = 0; i < verts.size(); ++i) {
+    const Index a = verts[i];
+    if (ring_of[a] == rings) continue;
+    for (Index w : nbr_[a])
+      if (ring_of[w] < 0) {
+        ring_of[w] = ring_of[a] + 1;
+        verts.push_back(w);
+      }
+  }
+  std::vector<Index> free, faces;
+  for (Index a : verts) {
+    for (Index c = vf_start_[a]; c < vf_start_[a + 1]; ++c) faces.push_back(vf_[c]);
+    if (a != v && ring_of[a] < rings && role_[a] == kFree && !touched[a]) free.push_back(a);
+  }
+  for (Index a : verts) ring_of[a] = -1;
+  std::sort(faces.begin(), faces.end());
+  faces.erase(std::unique(faces.begin(), faces.end()), faces.end());
+  auto worst_and_folded = [&] {
+    std::pair<double, std::size_t> r{1.0, 0};
+    for (Index f : faces) {
+      const double q = face_quality(f);
+      r.first = std::min(r.first, q);
+      r.second += q <= 0;
+    }
+    return r;
+  };
+  const auto [worst_before, folded_before] = worst_and_folded();
+  std::vector<Index> moving = free;
+  moving.push_back(v);
+  std::vector<Vec3> saved_pos, saved_normal;
+  std::vector<Index> saved_host;
+  for (Index a : moving) {
+    saved_pos.push_back(mesh_.positions[a]);
+    saved_normal.push_back(normal_[a]);
+    saved_host.push_back(host_[a]);
+  }
+  mesh_.positions[v] = target.point;
+  normal_[v] = target.normal;
+  host_[v] = target.triangle;
+  // Jacobi sweeps toward the neighbours' mean, tangentially (so a vertex
+  // stays on its sheet), back onto the surface near where it was every
+  // fourth sweep and after the last (the projection is most of the cost,
+  // and a try is kept only rarely).
+  std::vector<Vec3> mean(free.size()), last(free.size());
+  for (std::size_t i = 0; i < free.size(); ++i) last[i] = mesh_.positions[free[i]];
+  const int sweeps = 4 * rings;
+  for (int it = 0; it < sweeps; ++it) {
+    for (std::size_t i = 0; i < free.size(); ++i) {
+      Vec3 sum{};
+      for (Index w : nbr_[free[i]]) sum = sum + mesh_.positions[w];
+      mean[i] = sum * (1.0 / double(nbr_[free[i]].size()));
+    }
+    const bool project = it % 4 == 3 || it + 1 == sweeps;
+    for (std::size_t i = 0; i < free.size(); ++i) {
+      const Index a = free[i];
+      Vec3 d = mean[i] - mesh_.positions[a];
+      d = d - normal_[a] * dot(d, normal_[a]);
+      mesh_.positions[a] = mesh_.positions[a] + d;
+      if (!project) continue;
+      // The closest point when it faces the vertex's way (nearly always;
+      // the connected search near() does is slow on a dense input), else
+      // the closest on the vertex's own sheet.
+      SurfaceProjector::Hit h = surface_.on_surface(mesh_.positions[a]);
+      if (!h.found() || dot(h.normal, normal_[a]) <= 0.5)
+        h = surface_.near(mesh_.positions[a], host_[a], 2 * norm(mesh_.positions[a] - last[i]));
+      if (h.found()) {
+        mesh_.positions[a] = h.point;
+        normal_[a] = h.normal;
+        host_[a] = h.triangle;
+      } else {
+        mesh_.positions[a] = last[i];
+      }
+      last[i] = mesh_.positions[a];
+    }
+  }
+  const auto [worst_after, folded_after] = worst_and_folded();
+  if (worst_after >= std::min(min_quality, worst_before) && folded_after <= folded_before) {
+    role_[v] = kFixed;
+    covered_[v] = 1;
+    for (Index a : verts) touched[a] = 1;
+    return true;
+  }
+  for (std::size_t i = 0; i < moving.size(); ++i) {
+    mesh_.positions[moving[i]] = saved_pos[i];
+    normal_[moving[i]] = saved_normal[i];
+    host_[moving[i]] = saved_host[i];
+  }
+  return false;
 }
 
 }  // namespace qmap
