@@ -1123,8 +1123,9 @@ std::size_t SurfaceRelaxer::cover(const std::vector<Vec3>& points, double tolera
   });
   std::size_t pinned = 0;
   std::vector<char> touched(mesh_.num_vertices(), 0), patch_failed(mesh_.num_vertices(), 0);
-  for (const auto& [dist, i] : far) {
-    const Vec3& target = points[i];
+  for (std::size_t n = 0; n < far.size(); ++n) {
+    if ((n & 63) == 0) check_cancel(cancel);  // patch moves make each point dearer
+    const Vec3& target = points[far[n].second];
     const ClosestHit h = bvh.closest_point(target);
     const SurfaceProjector::Hit sh = surface_.on_surface(target);
     if (!sh.found()) continue;
