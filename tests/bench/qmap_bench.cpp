@@ -1,5 +1,5 @@
 // qmap_bench: the figures the issues ask for, as medians over repeated runs.
-//   qmap_bench [--repeats N] [--data DIR] [--table1 | --map | --scaling]
+//   qmap_bench [--repeats N] [--data DIR] [--table1 | --map | --scaling | --sweep [SIZES]]
 // Prints, for tests/data/stanford-bunny.obj: read time, repair time, quad
 // split time, metrics (against its own quad split) time; per model: the
 // counts after repair and the split, the simplification to the coarsest
@@ -7,7 +7,10 @@
 // base quads (--map: only that), and the paper's Table 1 for a remesh at
 // default options (--table1: only that). --scaling: the Bunny's remesh at
 // default options as it is and split 1-to-4 (the same shape from four times
-// the triangles), to show how the time grows with the input. Machines are
+// the triangles), to show how the time grows with the input. --sweep: every
+// model at default options at eleven grid sizes around 10,000 vertices (or
+// the SIZES given), the quality figures per model and over all (see
+// bench_sweep). Machines are
 // shared and noisy: read the medians, and compare ratios within one run.
 
 #include <sys/resource.h>
@@ -18,6 +21,7 @@
 #include <array>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <functional>
 #include <map>
@@ -270,12 +274,72 @@ void bench_map(const std::string& data, const std::vector<const char*>& models) 
     }
 }
 
+// The resampling is chaotic: a grid a few cells larger or smaller can move
+// a model's Hausdorff distance by half or leave an inverted quad where the
+// next has none, so one remesh per model (Table 1) says little about a
+// change. --sweep remeshes every model at default options but for
+// target_vertices, at each of `sizes`, and prints per model and over all:
+// Hausdorff/d_B (median, mean, worst; how many within 1%), inverted quads
+// (in all; remeshes with none) and how many of the remeshes differ (sizes
+// whose cells per chord round alike give the same grid).
+void bench_sweep(const std::string& data, const std::vector<const char*>& models,
+                 const std::vector<std::size_t>& sizes) {
+  std::printf(
+      "\nsweep: qmap::remesh at default options at %zu values of target_vertices (", sizes.size());
+  for (std::size_t i = 0; i < sizes.size(); ++i) std::printf(i ? " %zu" : "%zu", sizes[i]);
+  std::printf(
+      "); H = Hausdorff/d_B; distinct = remeshes that differ (vertex count, H and SJ median)\n");
+  std::printf("%-22s %8s %8s %8s %6s %6s %6s %6s %9s\n", "model", "H_med", "H_mean", "H_max",
+              "H<=1%", "inv", "no_inv", "SJ_med", "distinct");
+  std::fflush(stdout);
+  std::vector<double> all_h;
+  std::size_t all_ok = 0, all_inv = 0, all_clean = 0, all_distinct = 0;
+  for (const char* name : models) {
+    const qmap::PolyMesh mesh = qmap::read_mesh_file(data + "/" + name).mesh;
+    std::vector<double> h, sj;
+    std::size_t ok = 0, inv = 0, clean = 0;
+    std::vector<std::array<double, 3>> seen;
+    for (const std::size_t size : sizes) {
+      qmap::RemeshOptions o;
+      o.target_vertices = size;
+      const qmap::RemeshResult r = qmap::remesh(mesh, o);
+      const double hd = r.metrics.hausdorff_over_diag;
+      const std::size_t bad = r.metrics.quality.inverted;
+      h.push_back(hd);
+      sj.push_back(r.metrics.quality.scaled_jacobian.median);
+      ok += hd <= 0.01;
+      inv += bad;
+      clean += bad == 0;
+      const std::array<double, 3> key{double(r.remesh.num_vertices()), hd,
+                                      r.metrics.quality.scaled_jacobian.median};
+      if (std::find(seen.begin(), seen.end(), key) == seen.end()) seen.push_back(key);
+    }
+    double mean = 0;
+    for (double x : h) mean += x / double(h.size());
+    std::printf("%-22s %8.4f %8.4f %8.4f %6zu %6zu %6zu %6.3f %9zu\n", name, median(h), mean,
+                *std::max_element(h.begin(), h.end()), ok, inv, clean, median(sj), seen.size());
+    std::fflush(stdout);
+    all_h.insert(all_h.end(), h.begin(), h.end());
+    all_ok += ok;
+    all_inv += inv;
+    all_clean += clean;
+    all_distinct += seen.size();
+  }
+  double mean = 0;
+  for (double x : all_h) mean += x / double(all_h.size());
+  std::printf("%-22s %8.4f %8.4f %8.4f %6zu %6zu %6zu %6s %9zu  (of %zu remeshes)\n", "all",
+              median(all_h), mean, *std::max_element(all_h.begin(), all_h.end()), all_ok, all_inv,
+              all_clean, "", all_distinct, all_h.size());
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   int repeats = 7;
   std::string data = QMAP_TEST_DATA_DIR;
-  bool table1_only = false, map_only = false, scaling_only = false;
+  bool table1_only = false, map_only = false, scaling_only = false, sweep_only = false;
+  std::vector<std::size_t> sweep_sizes{9400, 9600, 9700, 9800, 9900, 10000,
+                                       10100, 10200, 10300, 10400, 10600};
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--repeats") && i + 1 < argc)
       repeats = std::max(1, std::atoi(argv[++i]));
@@ -287,9 +351,26 @@ int main(int argc, char** argv) {
       map_only = true;
     else if (!std::strcmp(argv[i], "--scaling"))
       scaling_only = true;
-    else {
+    else if (!std::strcmp(argv[i], "--sweep")) {
+      sweep_only = true;
+      // An optional list of sizes: --sweep 9000,10000,11000
+      if (i + 1 < argc && argv[i + 1][0] != '-') {
+        sweep_sizes.clear();
+        for (const char* at = argv[++i]; *at;) {
+          char* end = nullptr;
+          const unsigned long v = std::strtoul(at, &end, 10);
+          if (end == at || v < 16) {
+            std::fprintf(stderr, "qmap_bench: --sweep needs sizes >= 16 separated by commas\n");
+            return 2;
+          }
+          sweep_sizes.push_back(std::size_t(v));
+          at = *end == ',' ? end + 1 : end;
+        }
+      }
+    } else {
       std::fprintf(stderr,
-                   "usage: qmap_bench [--repeats N] [--data DIR] [--table1 | --map | --scaling]\n");
+                   "usage: qmap_bench [--repeats N] [--data DIR] [--table1 | --map | --scaling | "
+                   "--sweep [SIZE,SIZE,...]]\n");
       return 2;
     }
   }
@@ -305,6 +386,11 @@ int main(int argc, char** argv) {
     }
     if (scaling_only) {
       bench_scaling(data, repeats);
+      return 0;
+    }
+    if (sweep_only) {
+      bench_sweep(data, std::vector<const char*>(std::begin(models), std::end(models)),
+                  sweep_sizes);
       return 0;
     }
     if (table1_only) {
