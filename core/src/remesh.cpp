@@ -230,9 +230,26 @@ void validate(const RemeshOptions& o) {
     throw OptionError("bad_option", "option 'keyframe_distance' must be in (0, 1]");
 }
 
+namespace {
+
+// The tracked points as base points (u, v in the face's unit square), for
+// `nodes` nodes (those not tracked stay unmapped).
+std::vector<BasePoint> base_points(const std::vector<TrackedLocation>& at, std::size_t nodes) {
+  std::vector<BasePoint> out(nodes, BasePoint{});
+  for (std::size_t i = 0; i < at.size() && i < nodes; ++i) {
+    const TrackedLocation& l = at[i];
+    if (l.face == kInvalidIndex) continue;
+    const Vec2 uv = subtriangle_uv(l.k, l.w0, l.w1, 1 - l.w0 - l.w1);
+    out[i] = {l.face, std::clamp(uv.u, 0.0, 1.0), std::clamp(uv.v, 0.0, 1.0)};
+  }
+  return out;
+}
+
+}  // namespace
+
 BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
                            const ProgressFn& progress, const std::atomic<bool>* cancel, bool layout,
-                           const LayoutMapOptions& layout_options) {
+                           const LayoutMapOptions& layout_options, bool levels) {
   validate(options);
   auto report = [&](std::string_view stage, double f) {
     if (progress) progress(stage, f);
@@ -267,6 +284,29 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
   const PolyMesh& quads = b.quads;
   b.seconds.split = seconds_since(t);
   check_cancel(cancel);
+
+  // The map's nodes (M's vertices, then, for the layout, its quad
+  // centroids) and the triangles between them: each quad's four
+  // sub-triangles round its centroid, or its two halves across the
+  // shorter diagonal.
+  {
+    const std::size_t nv = quads.num_vertices(), nf = quads.num_faces();
+    b.node_position = quads.positions;
+    b.node_base.assign(layout ? nv + nf : nv, BasePoint{});
+    b.triangles.reserve((layout ? 4 : 2) * nf);
+    const Vec3* P = quads.positions.data();
+    for (std::size_t f = 0; f < nf; ++f) {
+      const Index* q = quads.face_vertices(f);
+      if (!layout) {
+        const int d = sqr_norm(P[q[2]] - P[q[0]]) <= sqr_norm(P[q[3]] - P[q[1]]) ? 0 : 1;
+        b.triangles.push_back({q[d], q[d + 1], q[(d + 2) % 4]});
+        b.triangles.push_back({q[(d + 2) % 4], q[(d + 3) % 4], q[d]});
+        continue;
+      }
+      b.node_position.push_back((P[q[0]] + P[q[1]] + P[q[2]] + P[q[3]]) * 0.25);
+      for (int k = 0; k < 4; ++k) b.triangles.push_back({q[k], q[(k + 1) % 4], Index(nv + f)});
+    }
+  }
 
   // Simplify.
   t = Clock::now();
@@ -303,6 +343,23 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
     }
     progress(stage, f);
   };
+  if (levels) {
+    // (Each simplification starts the list anew: a retry's levels replace
+    // the first's.)
+    const std::size_t nodes = b.node_base.size();
+    so.on_level = [&b, nodes](const PolyMesh& domain, const std::vector<TrackedLocation>& at) {
+      if (!b.levels.empty() && domain.num_faces() > b.levels.back().quads) b.levels.clear();
+      MapLevel level;
+      level.quads = domain.num_faces();
+      level.extraordinary = mesh_quality(domain).extraordinary.total();
+      level.flips = count_map_flips(BaseCharts(domain), b.triangles, base_points(at, nodes));
+      // (The base domain at the end replaces a level of as many quads.)
+      if (!b.levels.empty() && b.levels.back().quads == level.quads)
+        b.levels.back() = level;
+      else
+        b.levels.push_back(level);
+    };
+  }
   SimplifyResult& s = b.simplified;
   s = simplify_to_base_domain(quads, so, held, cancel);
   b.base_tolerance = so.max_distance;
@@ -332,34 +389,10 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
   if (!s.target_reached)
     b.warnings.push_back("the base domain target was not reached: " + s.stop_reason);
 
-  // The map: every node of M (its vertices, then, for the layout, its quad
-  // centroids) at the base point the tracking left it, and the triangles
-  // between them: each quad's four sub-triangles round its centroid, or
-  // its two halves across the shorter diagonal.
+  // The map: every node of M at the base point the tracking left it.
   t = Clock::now();
   report("map", 0);
-  const std::size_t nv = quads.num_vertices(), nf = quads.num_faces();
-  b.node_position = quads.positions;
-  b.node_base.assign(layout ? nv + nf : nv, BasePoint{});
-  b.triangles.reserve((layout ? 4 : 2) * nf);
-  const Vec3* P = quads.positions.data();
-  for (std::size_t f = 0; f < nf; ++f) {
-    const Index* q = quads.face_vertices(f);
-    if (!layout) {
-      const int d = sqr_norm(P[q[2]] - P[q[0]]) <= sqr_norm(P[q[3]] - P[q[1]]) ? 0 : 1;
-      b.triangles.push_back({q[d], q[d + 1], q[(d + 2) % 4]});
-      b.triangles.push_back({q[(d + 2) % 4], q[(d + 3) % 4], q[d]});
-      continue;
-    }
-    b.node_position.push_back((P[q[0]] + P[q[1]] + P[q[2]] + P[q[3]]) * 0.25);
-    for (int k = 0; k < 4; ++k) b.triangles.push_back({q[k], q[(k + 1) % 4], Index(nv + f)});
-  }
-  for (std::size_t i = 0; i < s.point_map.size(); ++i) {
-    const SimplifyResult::BaseLocation& l = s.point_map[i];
-    if (l.face == kInvalidIndex) continue;
-    const Vec2 uv = subtriangle_uv(l.k, l.w0, l.w1, 1 - l.w0 - l.w1);
-    b.node_base[i] = {l.face, std::clamp(uv.u, 0.0, 1.0), std::clamp(uv.v, 0.0, 1.0)};
-  }
+  b.node_base = base_points(s.point_map, b.node_base.size());
   // Straight triangles between tracked images fold where the map squeezes
   // M hard; relax those nodes in the base charts (M's boundary stays).
   // (The map itself is built inside the simplification, stage I; this
@@ -368,7 +401,7 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
     const BaseCharts charts(s.base);
     std::vector<char> fixed(b.node_base.size(), 0);
     const VertexValences val = vertex_valences(quads);
-    for (std::size_t v = 0; v < nv; ++v) fixed[v] = val.on_boundary[v];
+    for (std::size_t v = 0; v < quads.num_vertices(); ++v) fixed[v] = val.on_boundary[v];
     auto relax = [&] {
       b.relaxation = untangle_map(charts, b.triangles, b.node_base, fixed, 300, cancel);
       b.tracked = b.node_base;

@@ -581,6 +581,7 @@ class Simplifier {
         // has lost another 5% of its quads, let the boundary catch up.
         if (active_quads() < next_boundary_check_) {
           next_boundary_check_ = active_quads() - active_quads() / 20;
+          if (!split) report_level();
           if (opt_.track_points && opt_.max_distance > 0) {
             finish_tracking();
             tracked_distance_ = tracked_deviation();
@@ -1522,6 +1523,31 @@ class Simplifier {
     for (std::size_t q = 0; q < tp_host_.size(); ++q)
       for (const Hosted& h : tp_host_[q]) out[h.id] = {Index(q), h.k, h.w0, h.w1};
     return out;
+  }
+  // Where every tracked point is on snapshot()'s faces (the alive quads in
+  // id order; an untracked point or one on no alive quad: kInvalidIndex).
+  std::vector<TrackedLocation> tracked_on_snapshot() const {
+    std::unordered_map<Index, Index> face;
+    const std::vector<Index> alive = alive_in_order();
+    for (std::size_t f = 0; f < alive.size(); ++f) face.emplace(alive[f], Index(f));
+    const std::vector<Tracked> points = tracked();
+    std::vector<TrackedLocation> out;
+    out.reserve(points.size());
+    for (const Tracked& t : points) {
+      const auto it = t.quad == kInvalidIndex ? face.end() : face.find(t.quad);
+      out.push_back(it == face.end() ? TrackedLocation{}
+                                     : TrackedLocation{it->second, t.k, t.w0, t.w1});
+    }
+    return out;
+  }
+  // SimplifyOptions::on_level, with the domain as it is now.
+  void report_level() {
+    if (!opt_.on_level || !opt_.track_points) return;
+    if (level_quads_ == 0) level_quads_ = input_quads_;
+    if (2 * alive_quads_ > level_quads_) return;
+    level_quads_ = alive_quads_;
+    finish_tracking();
+    opt_.on_level(snapshot(), tracked_on_snapshot());
   }
   std::size_t tracked_transfers() const { return track_transfers_; }
   std::size_t tracked_fallbacks() const { return track_fallbacks_; }
@@ -2521,6 +2547,7 @@ class Simplifier {
   }
 
   SimplifyOptions opt_;
+  std::size_t level_quads_ = 0;  // report_level()'s last (0: none yet)
   const std::atomic<bool>* cancel_;
   std::shared_ptr<const InputSurface> input_;
   // Split phase (empty otherwise): frozen quads (by id; quads made later are
@@ -2858,19 +2885,8 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
   r.base = s.snapshot(&remap);
   if (options.track_points) {
     // Base faces are the alive quads in id order (snapshot's order).
-    std::unordered_map<Index, Index> face;
-    const std::vector<Index> alive = s.alive_in_order();
-    for (std::size_t f = 0; f < alive.size(); ++f) face.emplace(alive[f], Index(f));
-    const auto tracked = s.tracked();
-    r.point_map.reserve(tracked.size());
-    for (const auto& t : tracked) {
-      const auto it = t.quad == kInvalidIndex ? face.end() : face.find(t.quad);
-      if (it == face.end()) {
-        r.point_map.push_back({});
-        continue;
-      }
-      r.point_map.push_back({it->second, t.k, t.w0, t.w1});
-    }
+    r.point_map = s.tracked_on_snapshot();
+    if (options.on_level) options.on_level(r.base, r.point_map);
     r.tracked_transfers = s.tracked_transfers();
     r.tracked_fallbacks = s.tracked_fallbacks();
     r.tracked_distance = s.tracked_distance();

@@ -373,7 +373,8 @@ int cmd_map(const Args& a) {
   }
   std::optional<ProgressBar> bar(a);
   const qmap::BaseMap m =
-      qmap::map_to_base_domain(in.mesh, opt, bar->fn(), nullptr, /*layout=*/true, lo);
+      qmap::map_to_base_domain(in.mesh, opt, bar->fn(), nullptr, /*layout=*/true, lo,
+                               /*levels=*/true);
   bar.reset();
   for (const std::string& w : m.warnings) std::cerr << "qmap: warning: " << w << "\n";
   const qmap::PolyMesh& base = m.simplified.base;
@@ -394,6 +395,17 @@ int cmd_map(const Args& a) {
   const bool bijective =
       unmapped == 0 && (lay.bijective || (m.flips.flipped == 0 && m.flips.unchecked == 0));
   const bool folded = !bijective;
+  // The tracked map level by level: where its folds come in as the domain
+  // gets coarser (the last level is the base domain, before the relaxation).
+  nlohmann::json levels = nlohmann::json::array();
+  std::size_t worst_folds = 0;
+  for (const qmap::MapLevel& l : m.levels) {
+    levels.push_back({{"quads", l.quads},
+                      {"extraordinary", l.extraordinary},
+                      {"folded_triangles", l.flips.flipped},
+                      {"unchecked_triangles", l.flips.unchecked}});
+    worst_folds = std::max(worst_folds, l.flips.flipped);
+  }
   nlohmann::json j = {{"input_quads", m.quads.num_faces()},
                       {"base_quads", m.simplified.base_quads},
                       {"base_extraordinary", m.simplified.extraordinary},
@@ -403,7 +415,9 @@ int cmd_map(const Args& a) {
                       {"unmapped_vertices", unmapped},
                       {"triangles", m.triangles.size()},
                       {"map",
-                       {{"tracked_folded_before_relaxation", rel.before.flipped},
+                       {{"levels", levels},
+                        {"worst_level_folds", worst_folds},
+                        {"tracked_folded_before_relaxation", rel.before.flipped},
                         {"tracked_folded_after_relaxation", rel.after.flipped},
                         {"relaxation_sweeps", rel.sweeps},
                         {"relaxation_moves", rel.moves},

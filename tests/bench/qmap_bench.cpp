@@ -241,12 +241,15 @@ void bench_map(const std::string& data, const std::vector<const char*>& models) 
   std::printf(
       "\nmap onto the base domain (qmap::map_to_base_domain, as `qmap map`): base = quads of "
       "the base domain (1 = the coarsest); tracked = M's sub-triangles folded by the tracked map "
-      "(before -> after its relaxation, which runs only when the first layout fails); layout = "
+      "(before -> after its relaxation, which runs only when the first layout fails; sweeps = "
+      "its sweeps); levels = domains the tracked map was checked on as the quads halved, down "
+      "to the base, worst = the most folded sub-triangles on one of them; layout = "
       "bijective or why not; cg = most CG iterations of a region; seconds: route (corners and "
-      "paths), embed (Tutte + pull), refine (splits for room), map = the whole map stage\n");
-  std::printf("%-22s %5s %5s %17s %-9s %6s %5s %4s %7s %7s %7s %7s %8s\n", "model", "asked", "base",
-              "tracked", "layout", "rounds", "refs", "cg", "route_s", "embed_s", "refine_s",
-              "map_s", "simpl_s");
+      "paths), embed (Tutte + pull), refine (splits for room), map = the whole map stage, simpl "
+      "= the simplification with the tracking (and the levels' counts)\n");
+  std::printf("%-22s %5s %5s %17s %6s %6s %6s %-9s %6s %5s %4s %7s %7s %7s %7s %8s\n", "model",
+              "asked", "base", "tracked", "sweeps", "levels", "worst", "layout", "rounds", "refs",
+              "cg", "route_s", "embed_s", "refine_s", "map_s", "simpl_s");
   std::fflush(stdout);
   for (const char* name : models)
     for (const std::size_t asked : {std::size_t(1), std::size_t(100)}) {
@@ -254,16 +257,21 @@ void bench_map(const std::string& data, const std::vector<const char*>& models) 
         const qmap::PolyMesh mesh = qmap::read_mesh_file(data + "/" + name).mesh;
         qmap::RemeshOptions o;
         o.base_quads = asked;
-        const qmap::BaseMap b = qmap::map_to_base_domain(mesh, o);
+        const qmap::BaseMap b =
+            qmap::map_to_base_domain(mesh, o, {}, nullptr, /*layout=*/true, {}, /*levels=*/true);
         const qmap::LayoutMapStats& l = b.layout;
         char tracked[64];
         std::snprintf(tracked, sizeof tracked, "%zu -> %zu", b.relaxation.before.flipped,
                       b.relaxation.after.flipped);
+        std::size_t worst = 0;
+        for (const qmap::MapLevel& level : b.levels) worst = std::max(worst, level.flips.flipped);
         char buf[512];
-        std::snprintf(buf, sizeof buf, "%5zu %17s %-9s %6d %5d %4d %7.2f %7.2f %7.2f %7.2f %8.2f",
-                      b.simplified.base.num_faces(), tracked, l.bijective ? "bijective" : "FAILED",
-                      l.rounds, l.refinements, l.cg_iterations, l.route_seconds, l.embed_seconds,
-                      l.refine_seconds, b.seconds.map, b.seconds.simplify);
+        std::snprintf(buf, sizeof buf,
+                      "%5zu %17s %6d %6zu %6zu %-9s %6d %5d %4d %7.2f %7.2f %7.2f %7.2f %8.2f",
+                      b.simplified.base.num_faces(), tracked, b.relaxation.sweeps, b.levels.size(),
+                      worst, l.bijective ? "bijective" : "FAILED", l.rounds, l.refinements,
+                      l.cg_iterations, l.route_seconds, l.embed_seconds, l.refine_seconds,
+                      b.seconds.map, b.seconds.simplify);
         std::string out = buf;
         if (!l.bijective) out += "  (" + l.failure + ")";
         return out;
@@ -284,8 +292,8 @@ void bench_map(const std::string& data, const std::vector<const char*>& models) 
 // whose cells per chord round alike give the same grid).
 void bench_sweep(const std::string& data, const std::vector<const char*>& models,
                  const std::vector<std::size_t>& sizes) {
-  std::printf(
-      "\nsweep: qmap::remesh at default options at %zu values of target_vertices (", sizes.size());
+  std::printf("\nsweep: qmap::remesh at default options at %zu values of target_vertices (",
+              sizes.size());
   for (std::size_t i = 0; i < sizes.size(); ++i) std::printf(i ? " %zu" : "%zu", sizes[i]);
   std::printf(
       "); H = Hausdorff/d_B; distinct = remeshes that differ (vertex count, H and SJ median)\n");
@@ -338,7 +346,7 @@ int main(int argc, char** argv) {
   int repeats = 7;
   std::string data = QMAP_TEST_DATA_DIR;
   bool table1_only = false, map_only = false, scaling_only = false, sweep_only = false;
-  std::vector<std::size_t> sweep_sizes{9400, 9600, 9700, 9800, 9900, 10000,
+  std::vector<std::size_t> sweep_sizes{9400,  9600,  9700,  9800,  9900, 10000,
                                        10100, 10200, 10300, 10400, 10600};
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--repeats") && i + 1 < argc)

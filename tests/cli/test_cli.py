@@ -302,6 +302,22 @@ class CliTest(unittest.TestCase):
         self.assertGreater(j["map"]["tracked_folded_after_relaxation"], 0)
         self.assertEqual(j["nodes"], j["input_quads"] + len(read_obj(out)[0]) + lay["nodes_added"])
         self.assertFalse(any("no fold-free map" in w for w in j["warnings"]))
+        # The tracked map level by level, coarser and coarser (each at most
+        # half the quads of the one before), down to the base domain, whose
+        # count is the one before the relaxation.
+        levels = j["map"]["levels"]
+        self.assertGreaterEqual(len(levels), 3)
+        quads = [l["quads"] for l in levels]
+        self.assertLessEqual(quads[0] * 2, j["input_quads"])
+        for a, b in zip(quads[:-1], quads[1:-1]):
+            self.assertLessEqual(2 * b, a + 1)
+        self.assertLess(quads[-1], quads[-2])
+        self.assertEqual(quads[-1], j["base_quads"])
+        self.assertEqual(levels[-1]["extraordinary"], j["base_extraordinary"])
+        self.assertEqual(levels[-1]["folded_triangles"],
+                         j["map"]["tracked_folded_before_relaxation"])
+        self.assertEqual(j["map"]["worst_level_folds"],
+                         max(l["folded_triangles"] for l in levels))
 
     def test_map_debug_view(self):
         model = os.path.join(DATA, "decimated-knight.off")

@@ -133,6 +133,43 @@ TEST_CASE("map_to_base_domain: every node of M mapped once, the relaxation's fig
   CHECK(same);
 }
 
+TEST_CASE("map_to_base_domain: the tracked map level by level, without changing it",
+          "[remesh][map]") {
+  const PolyMesh knight =
+      read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/decimated-knight.off").mesh;
+  RemeshOptions o;
+  o.base_quads = 20;
+  const BaseMap plain = map_to_base_domain(knight, o, {}, nullptr, /*layout=*/false);
+  const BaseMap m = map_to_base_domain(knight, o, {}, nullptr, /*layout=*/false, {}, true);
+  CHECK(plain.levels.empty());
+  // Waiting for the tracking at each level changes nothing of the map.
+  REQUIRE(m.node_base.size() == plain.node_base.size());
+  bool same = true;
+  for (std::size_t i = 0; same && i < m.node_base.size(); ++i)
+    same = m.node_base[i].quad == plain.node_base[i].quad &&
+           m.node_base[i].u == plain.node_base[i].u && m.node_base[i].v == plain.node_base[i].v;
+  CHECK(same);
+  CHECK(m.simplified.base_quads == plain.simplified.base_quads);
+  // Each level at most half the quads of the one before (M first), then
+  // the base domain, whose folds are the relaxation's "before".
+  REQUIRE(m.levels.size() >= 3);
+  std::size_t before = m.quads.num_faces();
+  for (std::size_t i = 0; i < m.levels.size(); ++i) {
+    const MapLevel& l = m.levels[i];
+    CHECK(l.quads < before);
+    if (i + 1 < m.levels.size()) CHECK(2 * l.quads <= before + 1);
+    CHECK(l.flips.flipped + l.flips.unchecked <= m.triangles.size());
+    before = l.quads;
+  }
+  CHECK(m.levels.back().quads == m.simplified.base_quads);
+  CHECK(m.levels.back().extraordinary == m.simplified.extraordinary);
+  CHECK(m.levels.back().flips.flipped == m.relaxation.before.flipped);
+  CHECK(m.levels.back().flips.unchecked == m.relaxation.before.unchecked);
+  // Folds come in as the domain gets coarse: the base has more than the
+  // first level (the knight: a few at half of M's quads, hundreds at 20).
+  CHECK(m.levels.back().flips.flipped > m.levels.front().flips.flipped);
+}
+
 TEST_CASE("map_to_base_domain: on a flat grid the tracked map is the identity but near its folds",
           "[remesh][map]") {
   // Tracking keeps every node where it is in space when the surface is

@@ -103,6 +103,14 @@ struct RemeshResult {
   std::vector<std::string> warnings;
 };
 
+// The tracked map at one level of the simplification (BaseMap::levels):
+// the domain's size and M's sub-triangles folded on it.
+struct MapLevel {
+  std::size_t quads = 0;
+  std::size_t extraordinary = 0;
+  MapFlips flips;  // of the tracked map onto this domain, as it is
+};
+
 // The first half of remesh(): repair, long-edge refinement, quad split, the
 // base domain (made again when it comes out of thin quads) and the map of M
 // onto it, relaxed. remesh() resamples through it; `qmap map` shows it.
@@ -131,6 +139,11 @@ struct BaseMap {
   // The tracked map after its relaxation, at M's own nodes (vertices, and
   // quad centroids with the layout): the layout's guide, kept for inspection.
   std::vector<BasePoint> tracked;
+  // With `levels`: the tracked map each time the domain's quads have
+  // halved (SimplifyOptions::on_level) and at the base domain (last; before
+  // the relaxation, `relaxation` has both counts), of the simplification
+  // the map was made from.
+  std::vector<MapLevel> levels;
   RepairReport repairs;
   TopologyReport input_topology;
   EdgeRefineStats refinement;
@@ -146,10 +159,12 @@ struct BaseMap {
 // resamples through for now (the resampling is not yet robust to the layout
 // map's distribution: README "Mapping").
 // `layout_options`: the layout's own (its threads come from `options`).
+// `levels`: fill BaseMap::levels (each level waits for the tracking and
+// counts the folds over all of M; `qmap map` reports them).
 BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options = {},
                            const ProgressFn& progress = {},
                            const std::atomic<bool>* cancel = nullptr, bool layout = true,
-                           const LayoutMapOptions& layout_options = {});
+                           const LayoutMapOptions& layout_options = {}, bool levels = false);
 
 // `input` is any polygon mesh as read (it is repaired first). Progress stages:
 // "repair", "split", "simplify", "map", "resample", "metrics". Throws the

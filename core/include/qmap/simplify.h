@@ -35,6 +35,7 @@
 #include <array>
 #include <atomic>
 #include <cstddef>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -42,6 +43,19 @@
 #include "qmap/progress.h"
 
 namespace qmap {
+
+// Where a tracked point of M is on a domain: face, its sub-triangle k
+// (corners k, k+1 and the centroid) and the weights of the first two.
+struct TrackedLocation {
+  Index face = kInvalidIndex;
+  int k = 0;
+  double w0 = 0, w1 = 0;
+};
+
+// A level of the simplification with the tracked map onto it (see
+// SimplifyOptions::on_level): the domain as it is, and where every tracked
+// point is on it (TrackedLocation::face indexes the domain's faces).
+using LevelFn = std::function<void(const PolyMesh& domain, const std::vector<TrackedLocation>&)>;
 
 struct SimplifyOptions {
   // Stop when the domain has at most this many quads; 0 = no quad target.
@@ -112,6 +126,13 @@ struct SimplifyOptions {
   // same Hausdorff distance (median 0.0178 -> 0.0155 of d_B, mean 0.0180 ->
   // 0.0183) and inverted quads 36 -> 44 over the fifty remeshes.
   bool valence_collapses = false;
+  // With track_points: called with the domain and the tracked map onto it
+  // each time the quads have halved since the last call (checked with the
+  // deviation, every 5% of the quads removed) once the domain is simplified
+  // whole (not in the split phase), and with the base domain at the end.
+  // Each call waits for the tracking to catch up and copies the domain:
+  // for reports (`qmap map`), not for the remesh.
+  LevelFn on_level;
 };
 
 struct SimplifyStats {
@@ -137,11 +158,7 @@ struct SimplifyResult {
   // (with track_centroids) ended on the base domain: base face, its
   // sub-triangle k (corners k, k+1 and the centroid) and the weights of the
   // first two.
-  struct BaseLocation {
-    Index face = kInvalidIndex;
-    int k = 0;
-    double w0 = 0, w1 = 0;
-  };
+  using BaseLocation = TrackedLocation;
   std::vector<BaseLocation> point_map;
   std::size_t tracked_transfers = 0;  // operations that moved tracked points
   std::size_t tracked_fallbacks = 0;  // of them, regions mapped by closest point
