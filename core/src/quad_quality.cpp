@@ -62,9 +62,10 @@ MeshQuality mesh_quality(const PolyMesh& mesh) {
       q.extraordinary.boundary += k != 3;
     }
   }
-  std::vector<double> sj, angles;
+  std::vector<double> sj, angles, sides;
   sj.reserve(q.faces);
   angles.reserve(mesh.num_corners());
+  sides.reserve(mesh.num_corners());
   for (std::size_t f = 0; f < q.faces; ++f) {
     const Index* v = mesh.face_vertices(f);
     const Index n = mesh.face_size(f);
@@ -73,6 +74,7 @@ MeshQuality mesh_quality(const PolyMesh& mesh) {
       const Vec3 b = mesh.positions[v[(i + 1) % n]] - mesh.positions[v[i]];
       // atan2 of |a x b| and a.b is accurate for angles near 0 and 180 degrees.
       angles.push_back(std::atan2(norm(cross(a, b)), dot(a, b)) * 180.0 / std::numbers::pi);
+      sides.push_back(norm(b));
     }
     if (n == 4) {
       const double s = quad_scaled_jacobian(mesh.positions[v[0]], mesh.positions[v[1]],
@@ -83,6 +85,16 @@ MeshQuality mesh_quality(const PolyMesh& mesh) {
   }
   q.scaled_jacobian = statistics(std::move(sj));
   q.angle_deg = statistics(std::move(angles));
+  q.edge_length = statistics(sides);
+  const double crushed = kCrushedEdgeFraction * q.edge_length.median;
+  std::size_t at = 0;
+  for (std::size_t f = 0; f < q.faces; ++f) {
+    bool short_side = false;
+    for (Index i = 0; i < mesh.face_size(f); ++i)
+      short_side = short_side || sides[at + i] < crushed;
+    at += mesh.face_size(f);
+    q.crushed_faces += short_side;
+  }
   return q;
 }
 

@@ -717,6 +717,11 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
                          " quads are inverted (scaled Jacobian <= 0): the relaxation could not "
                          "untangle them (usually around thin parts or where the map folded)");
   }
+  if (r.metrics.quality.crushed_faces > 0)
+    r.warnings.push_back(std::to_string(r.metrics.quality.crushed_faces) + " of " +
+                         std::to_string(r.metrics.quality.faces) +
+                         " quads are crushed (a side under 2% of the median edge): usually in a "
+                         "narrow groove where the base domain has sliver quads");
   r.seconds.total = seconds_since(t_start);
   report("done", 1);
   return r;

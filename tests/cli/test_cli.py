@@ -275,6 +275,11 @@ class CliTest(unittest.TestCase):
         inverted = m["scaled_jacobian"]["inverted"]
         self.assertEqual(m["approximate"], inverted > 0)
         self.assertEqual(any("are inverted" in w for w in m["warnings"]), inverted > 0)
+        # Crushed quads (a side under 2% of the median) are counted and said.
+        crushed = m["edge_length"]["crushed_faces"]
+        self.assertEqual(any("are crushed" in w for w in m["warnings"]), crushed > 0)
+        self.assertGreater(m["edge_length"]["median"], 0)
+        self.assertLessEqual(m["edge_length"]["min"], m["edge_length"]["median"])
         with open(out) as f:
             lines = f.read().splitlines()
         faces = [l for l in lines if l.startswith("f ")]

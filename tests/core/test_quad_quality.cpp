@@ -52,6 +52,26 @@ TEST_CASE("quality of grids and cubes", "[quality]") {
     CHECK(q.inverted == 0);
     CHECK(q.angle_deg.median == Approx(90.0));
     CHECK(q.angle_deg.stddev == Approx(0.0).margin(1e-9));
+    CHECK(q.edge_length.median == Approx(1.0));
+    CHECK(q.edge_length.min == Approx(1.0));
+    CHECK(q.crushed_faces == 0);
+  }
+  SECTION("a column crushed into a groove: rectangles all, but crushed") {
+    // The grid's columns 0.99, 0.01 and 2 wide: all rectangles (scaled
+    // Jacobian 1), the middle one's sides 1% of the median side (1).
+    PolyMesh m = test::grid(3);
+    for (Vec3& p : m.positions) p.x = p.x == 1.0 ? 0.99 : p.x == 2.0 ? 1.0 : p.x;
+    const MeshQuality q = mesh_quality(m);
+    CHECK(q.scaled_jacobian.min == Approx(1.0));
+    CHECK(q.inverted == 0);
+    CHECK(q.edge_length.median == Approx(1.0));
+    CHECK(q.edge_length.min == Approx(0.01));
+    CHECK(q.edge_length.max == Approx(2.0));
+    CHECK(q.crushed_faces == 3);
+    // 0.03 wide instead: 3% of the median side, not crushed.
+    for (Vec3& p : m.positions)
+      if (p.x == 1.0) p.x = 1.02;
+    CHECK(mesh_quality(m).crushed_faces == 0);
   }
   SECTION("cube: 8 valence-3 corners") {
     const MeshQuality q = mesh_quality(test::cube());

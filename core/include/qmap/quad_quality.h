@@ -42,7 +42,15 @@ struct MeshQuality {
   Statistics scaled_jacobian;  // over quads only
   std::size_t inverted = 0;    // quads with scaled Jacobian <= 0
   Statistics angle_deg;        // every corner angle of every face, degrees
+  // Every side of every face (an edge between two faces twice), lengths.
+  Statistics edge_length;
+  // Faces with a side shorter than kCrushedEdgeFraction of the median
+  // side: crushed into a groove or a sliver, whatever their shape says
+  // (the scaled Jacobian sees directions only).
+  std::size_t crushed_faces = 0;
 };
+
+inline constexpr double kCrushedEdgeFraction = 0.02;
 
 MeshQuality mesh_quality(const PolyMesh& mesh);
 
