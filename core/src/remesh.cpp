@@ -720,8 +720,10 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   if (r.metrics.quality.crushed_faces > 0)
     r.warnings.push_back(std::to_string(r.metrics.quality.crushed_faces) + " of " +
                          std::to_string(r.metrics.quality.faces) +
-                         " quads are crushed (a side under 2% of the median edge): usually in a "
-                         "narrow groove where the base domain has sliver quads");
+                         " quads are crushed (a side under " +
+                         std::to_string(int(100 * kCrushedEdgeFraction + 0.5)) +
+                         "% of the median edge): usually in a narrow groove where the base "
+                         "domain has sliver quads");
   r.seconds.total = seconds_since(t_start);
   report("done", 1);
   return r;

@@ -20,6 +20,11 @@ using namespace qmap;
 
 namespace {
 
+// A shipped model as read.
+PolyMesh model(const std::string& name) {
+  return read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/" + name).mesh;
+}
+
 void check_guarantees(const PolyMesh& input, const RemeshResult& r) {
   PolyMesh original = input;
   repair_mesh(original);
@@ -86,8 +91,7 @@ TEST_CASE("map_to_base_domain: every node of M mapped once, the relaxation's fig
           "[remesh][map]") {
   // The first half of remesh(), which `qmap map` shows: at about 100 base
   // quads (one of issue 4's sizes) on the knight.
-  const PolyMesh knight =
-      read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/decimated-knight.off").mesh;
+  const PolyMesh knight = model("decimated-knight.off");
   RemeshOptions o;
   o.base_quads = 100;
   const BaseMap m = map_to_base_domain(knight, o);
@@ -135,8 +139,7 @@ TEST_CASE("map_to_base_domain: every node of M mapped once, the relaxation's fig
 
 TEST_CASE("map_to_base_domain: the tracked map level by level, without changing it",
           "[remesh][map]") {
-  const PolyMesh knight =
-      read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/decimated-knight.off").mesh;
+  const PolyMesh knight = model("decimated-knight.off");
   RemeshOptions o;
   o.base_quads = 20;
   const BaseMap plain = map_to_base_domain(knight, o, {}, nullptr, /*layout=*/false);
@@ -302,7 +305,7 @@ TEST_CASE("remesh: a model far from the origin is remeshed in place, as near it"
   // zero-area), median scaled Jacobian 0.42, 132 inverted quads,
   // Hausdorff/d_B 0.13. (Moving the model to the origin for the whole
   // pipeline as well changed nothing measurable, so it is not done.)
-  PolyMesh far = read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/spot.obj").mesh;
+  PolyMesh far = model("spot.obj");
   const Vec3 offset{10000, -20000, 5000};
   for (Vec3& p : far.positions) p = p * 1e-4 + offset;
   RemeshOptions o;
@@ -345,7 +348,7 @@ TEST_CASE("remesh: far-off debris does not loosen the tolerance for the main par
   // inverted quads, median scaled Jacobian 0.84, Hausdorff 13% of the
   // Bunny's diagonal (checked with the old tolerance). The tolerance is
   // measured against the largest part's diagonal instead.
-  PolyMesh m = read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/stanford-bunny.obj").mesh;
+  PolyMesh m = model("stanford-bunny.obj");
   const double bunny = bounding_box(m).diagonal();
   const PolyMesh speck = test::uv_sphere(8, 4);
   const Index offset = Index(m.num_vertices());
@@ -384,7 +387,7 @@ TEST_CASE("remesh: every model at default options keeps its guarantees", "[remes
   };
   for (const Floor& m : models) {
     INFO(m.file);
-    const PolyMesh input = read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/" + m.file).mesh;
+    const PolyMesh input = model(m.file);
     const RemeshResult r = remesh(input);
     check_guarantees(input, r);
     CHECK(r.metrics.quality.scaled_jacobian.median >= m.sj_median);
