@@ -644,6 +644,14 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
     if (li + 1 == sizes.size())
       for (int round = 0; round < 3; ++round)
         if (relaxer.cover(surface_mesh.positions, cover_tol, cancel) == 0) break;
+    // And the other side: quads whose middles leave the input although
+    // their corners lie on it (a quad spanning a crease or a groove) pull a
+    // corner toward it where that brings the quad nearer and uncovers
+    // nothing (see SurfaceRelaxer::tighten). Over the ten test models at
+    // eleven grid sizes (`qmap_bench --sweep`, 110 remeshes): Hausdorff/d_B
+    // within 1% on 51 against 45, mean 0.0143 -> 0.0132, inverted quads the
+    // same.
+    if (li + 1 == sizes.size()) relaxer.tighten(surface_mesh.positions, cover_tol, cancel);
     hosts = relaxer.host_triangles();
     report("resample", 0.3 + 0.6 * double(li + 1) / double(sizes.size()));
     grid = std::move(g);

@@ -353,3 +353,62 @@ TEST_CASE("cover moves a patch onto a tip where a single corner cannot go", "[re
     CHECK(r->off_surface == Approx(0).margin(1e-9));
   }
 }
+
+TEST_CASE("tighten pulls a corner of the quad spanning a bump up onto it", "[relax]") {
+  // A bump 1 high in the middle of a unit cell of a grid on a plane: the
+  // cell's corners lie on the surface at the bump's foot, its middle far
+  // under the top.
+  PolyMesh surface = plane(100, 10.0);
+  for (Vec3& p : surface.positions)
+    p.z = std::exp(-((p.x - 5.5) * (p.x - 5.5) + (p.y - 5.5) * (p.y - 5.5)) / 0.18);
+  const SurfaceProjector projector(surface, 0.0);
+  PolyMesh m = plane(10, 10.0);
+  for (Vec3& p : m.positions) p = projector.on_surface(p + Vec3{0, 0, 0.1}).point;
+  // The largest distance from the grid's triangles to the surface and from
+  // the surface's vertices to the grid.
+  auto grid_to_surface = [&](const PolyMesh& g) {
+    double worst = 0;
+    for (std::size_t f = 0; f < g.num_faces(); ++f) {
+      const Index* q = g.face_vertices(f);
+      for (int t = 0; t < 2; ++t)
+        for (int i = 0; i <= 8; ++i)
+          for (int j = 0; i + j <= 8; ++j) {
+            const Vec3 p = (g.positions[q[0]] * double(8 - i - j) +
+                            g.positions[q[t + 1]] * double(i) + g.positions[q[t + 2]] * double(j)) *
+                           (1.0 / 8);
+            worst = std::max(worst, norm(projector.on_surface(p).point - p));
+          }
+    }
+    return worst;
+  };
+  auto surface_to_grid = [&](const PolyMesh& g) {
+    const TriangleBvh bvh(g);
+    double worst = 0;
+    for (const Vec3& p : surface.positions)
+      worst = std::max(worst, bvh.closest_point(p).distance());
+    return worst;
+  };
+  const double before = grid_to_surface(m), uncovered_before = surface_to_grid(m);
+  REQUIRE(before > 0.25);
+  SurfaceRelaxer relaxer(m, projector, {}, pinned_outline(m, 10));
+  const double tolerance = 0.25;  // a quarter of a cell, as in the remesh
+  std::size_t moves = 0;
+  moves += relaxer.tighten(surface.positions, tolerance);
+  CHECK(moves > 0);
+  const double after = grid_to_surface(m);
+  INFO("grid to surface " << before << " -> " << after << " moves " << moves);
+  CHECK(after < 0.8 * before);
+  // The other side does not get worse than it was (or than the tolerance).
+  CHECK(surface_to_grid(m) <= std::max(tolerance, uncovered_before) + 1e-9);
+  CHECK(mesh_quality(m).inverted == 0);
+  for (const Vec3& p : m.positions)  // still on the surface
+    CHECK(norm(projector.on_surface(p).point - p) == Approx(0).margin(1e-9));
+  INFO("grid to surface " << before << " -> " << after);
+  // Nothing to do on a grid that lies on the surface within the tolerance.
+  PolyMesh flat = plane(10, 10.0);
+  const PolyMesh flat_before = flat;
+  const SurfaceProjector flat_projector(plane(50, 10.0), 0.0);
+  SurfaceRelaxer flat_relaxer(flat, flat_projector, {}, {});
+  CHECK(flat_relaxer.tighten(plane(50, 10.0).positions, 0.01) == 0);
+  CHECK(flat.positions == flat_before.positions);
+}

@@ -23,6 +23,7 @@
 #include <cstdint>
 #include <initializer_list>
 #include <memory>
+#include <utility>
 #include <vector>
 
 #include "qmap/mesh.h"
@@ -139,6 +140,16 @@ struct CoverOptions {
   double patch_min_quality = 0.3;
 };
 
+// tighten()'s moves (see there). The quality bound is that of cover()'s
+// single moves: these moves trade a little shape for distance where a quad
+// cuts across the surface.
+struct TightenOptions {
+  int patch_rings = 4;        // patches of 1, 2, 4, ... rings up to this
+  double min_quality = 0.05;  // no quad of a patch ends below (or below its worst before)
+  double progress = 0.98;     // the quad's mean deviation must fall below this fraction of it
+  int rounds = 3;             // or until a round moves nothing
+};
+
 struct SurfaceRelaxStats {
   std::size_t moves = 0;     // accepted
   std::size_t rejected = 0;  // refused by the quality or surface checks
@@ -180,6 +191,24 @@ class SurfaceRelaxer {
   std::size_t cover(const std::vector<Vec3>& points, double tolerance,
                     const std::atomic<bool>* cancel = nullptr, const CoverOptions& options = {});
 
+  // The other side of cover(): quads whose middles leave the surface by
+  // more than `tolerance` although their corners lie on it (a quad spanning
+  // a crease or a groove), worst first. A corner of the quad moves toward
+  // the surface point nearest the quad's farthest point, all the way or
+  // part of it, alone or with a patch around it that follows (as in cover).
+  // A move is kept only when the quad's mean deviation falls (by 2% or
+  // more), no quad of the patch ends below TightenOptions::min_quality (or
+  // below its worst before) or folded, no quad of the patch ends farther
+  // from the surface than it was unless within the tolerance or below the
+  // quad's deviation before, and none of `points` (on the surface) that
+  // the patch had nearest ends farther from the mesh than it was unless
+  // within the tolerance: neither side's largest distance grows. The corner
+  // is pinned there. Up to TightenOptions::rounds rounds (a corner moves
+  // once a round). Returns the moves kept.
+  std::size_t tighten(const std::vector<Vec3>& points, double tolerance,
+                      const std::atomic<bool>* cancel = nullptr,
+                      const TightenOptions& options = {});
+
   // Tangles the guarded moves cannot undo (folded quads among bunched
   // vertices): the folded quads and `rings` rings of quads around them are
   // re-placed as a whole by unguarded Laplacian smoothing on the surface
@@ -214,6 +243,27 @@ class SurfaceRelaxer {
   // v is pinned there and the patch marked in `touched`.
   bool cover_with_patch(Index v, const SurfaceProjector::Hit& target, int rings, double min_quality,
                         std::vector<char>& touched);
+  // A patch move (cover_with_patch, tighten): v and the vertices up to
+  // `rings` edges out; `free` are those inside the outermost ring that may
+  // follow (free role, not in `touched`), `faces` every quad touching the
+  // patch; the positions before the move, to undo it.
+  struct PatchMove {
+    std::vector<Index> verts, faces, free, moving;  // moving: free, then v
+    std::vector<Vec3> saved_pos, saved_normal;
+    std::vector<Index> saved_host;
+  };
+  PatchMove patch_around(Index v, int rings, const std::vector<char>& touched);
+  // Puts v on `target` and lets the free vertices follow for `sweeps`
+  // tangential smoothing sweeps on the surface (the outline held).
+  void apply_patch_move(PatchMove& m, const SurfaceProjector::Hit& target, int sweeps);
+  void revert_patch_move(const PatchMove& m);
+  // The worst quality among `faces` and how many of them are folded.
+  std::pair<double, std::size_t> worst_and_folded(const std::vector<Index>& faces) const;
+  // The largest distance to the surface over the points (i, j, k) / steps
+  // of each of f's fan triangles (the triangles the metrics sample), where
+  // it is, and the mean over those points.
+  double face_deviation(Index f, Vec3* worst = nullptr, double* mean = nullptr,
+                        int steps = 6) const;
   double quality(Index f, Index v, const Vec3& p, const Vec3& n) const;
   double face_quality(Index f) const;  // quality() as the mesh stands
   double ring_quality(Index v, const Vec3& p, const Vec3& n, double stop_below) const;

@@ -1166,50 +1166,234 @@ std::size_t SurfaceRelaxer::cover(const std::vector<Vec3>& points, double tolera
   return pinned;
 }
 
-bool SurfaceRelaxer::cover_with_patch(Index v, const SurfaceProjector::Hit& target, int rings,
-                                      double min_quality, std::vector<char>& touched) {
+double SurfaceRelaxer::face_deviation(Index f, Vec3* worst, double* mean, int steps) const {
+  // Points (i, j, k) / steps of each triangle but its corners (which are
+  // on the surface).
+  const int kSteps = steps;
+  const Index* q = mesh_.face_vertices(f);
+  const Index n = mesh_.face_size(f);
+  double far = 0, sum = 0;
+  int count = 0;
+  for (Index t = 0; t + 2 < n; ++t) {
+    const Vec3 &a = mesh_.positions[q[0]], &b = mesh_.positions[q[t + 1]],
+               &c = mesh_.positions[q[t + 2]];
+    for (int i = 0; i <= kSteps; ++i)
+      for (int j = 0; i + j <= kSteps; ++j) {
+        const int k = kSteps - i - j;
+        if (i == kSteps || j == kSteps || k == kSteps) continue;
+        const Vec3 p = (a * double(i) + b * double(j) + c * double(k)) * (1.0 / kSteps);
+        const SurfaceProjector::Hit h = surface_.on_surface(p);
+        if (!h.found()) continue;
+        const double d = norm(p - h.point);
+        sum += d;
+        ++count;
+        if (d > far) {
+          far = d;
+          if (worst) *worst = p;
+        }
+      }
+  }
+  if (mean) *mean = count > 0 ? sum / count : 0.0;
+  return far;
+}
+
+std::size_t SurfaceRelaxer::tighten(const std::vector<Vec3>& points, double tolerance,
+                                    const std::atomic<bool>* cancel,
+                                    const TightenOptions& options) {
+  check_cancel(cancel);
+  const std::size_t nf = mesh_.num_faces();
+  // What the moves are judged by: each quad's deviation (dev) and each
+  // point's distance from the mesh (dist; once a move has changed the quad
+  // nearest it, an upper bound: its distance to the quads that moved), the
+  // point counted with the quad nearest it when the call starts (owned).
+  // Only the moves change them, so they are measured once for all rounds.
+  std::vector<double> dev(nf), dist(points.size(), 0);
+  for (std::size_t f = 0; f < nf; ++f) {
+    if ((f & 1023) == 0) check_cancel(cancel);
+    // A coarse look first (13 points instead of 50): a quad it finds well
+    // within the tolerance keeps that figure, a lower bound, and is no
+    // target.
+    dev[f] = face_deviation(Index(f), nullptr, nullptr, 3);
+    if (dev[f] > 0.5 * tolerance) dev[f] = face_deviation(Index(f));
+  }
+  std::vector<std::vector<Index>> owned(nf);
+  {
+    const TriangleBvh bvh(mesh_);
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      if ((i & 4095) == 0) check_cancel(cancel);
+      const ClosestHit h = bvh.closest_point(points[i]);
+      if (!h.found()) continue;
+      owned[h.face].push_back(Index(i));
+      dist[i] = h.distance();
+    }
+  }
+  const auto distance_to_faces = [&](const Vec3& p, const std::vector<Index>& faces) {
+    double best = HUGE_VAL;
+    for (Index f : faces) {
+      const Index* q = mesh_.face_vertices(f);
+      for (Index t = 0; t + 2 < mesh_.face_size(f); ++t)
+        best = std::min(
+            best, closest_point_on_triangle(p, mesh_.positions[q[0]], mesh_.positions[q[t + 1]],
+                                            mesh_.positions[q[t + 2]])
+                      .sq_distance);
+    }
+    return std::sqrt(best);
+  };
+  std::vector<char> touched(mesh_.num_vertices()), moving(mesh_.num_vertices(), 0);
+  std::size_t kept = 0;
+  for (int round = 0; round < options.rounds; ++round) {
+    std::vector<std::pair<double, Index>> far;  // worst first
+    for (std::size_t f = 0; f < nf; ++f)
+      if (dev[f] > tolerance) far.push_back({dev[f], Index(f)});
+    std::sort(far.begin(), far.end(), [](const auto& a, const auto& b) {
+      return a.first != b.first ? a.first > b.first : a.second < b.second;
+    });
+    std::fill(touched.begin(), touched.end(), 0);
+    std::size_t kept_now = 0;
+    for (std::size_t n = 0; n < far.size(); ++n) {
+      if ((n & 15) == 0) check_cancel(cancel);
+      const Index f = far[n].second;
+      const double before = dev[f];
+      if (before <= tolerance) continue;  // an earlier move mended it
+      // Where a corner should go: the surface point nearest the quad's
+      // farthest point. The quad's progress is judged by its mean deviation
+      // (one move may mend one of the two edges with which a quad spans a
+      // groove, which leaves its largest deviation as it was).
+      Vec3 aim;
+      double measure = 0;
+      face_deviation(f, &aim, &measure);
+      const SurfaceProjector::Hit goal = surface_.on_surface(aim);
+      if (!goal.found()) continue;
+      const Index* q = mesh_.face_vertices(f);
+      std::vector<std::pair<double, Index>> corners;
+      for (Index k = 0; k < mesh_.face_size(f); ++k)
+        corners.push_back({sqr_norm(mesh_.positions[q[k]] - goal.point), q[k]});
+      std::sort(corners.begin(), corners.end());
+      bool moved = false;
+      for (std::size_t k = 0; k < corners.size() && !moved; ++k) {
+        const Index v = corners[k].second;
+        if (role_[v] != kFree || touched[v]) continue;
+        // All the way, then part of the way; alone, then with 2 and 4 rings.
+        for (double frac : {1.0, 0.5, 0.25}) {
+          if (moved) break;
+          for (int rings = 1; rings <= std::max(1, options.patch_rings) && !moved; rings *= 2) {
+            const SurfaceProjector::Hit target =
+                surface_.on_surface(mesh_.positions[v] + (goal.point - mesh_.positions[v]) * frac);
+            if (!target.found()) continue;
+            PatchMove m = patch_around(v, rings, touched);
+            // Only the quads with a moved corner change, and only the points
+            // they had nearest may end farther from the mesh.
+            for (Index a : m.moving) moving[a] = 1;
+            std::vector<Index> changed, guard;
+            for (Index g : m.faces) {
+              const Index* c = mesh_.face_vertices(g);
+              bool moves = false;
+              for (Index k2 = 0; k2 < mesh_.face_size(g); ++k2) moves |= moving[c[k2]] != 0;
+              if (!moves) continue;
+              changed.push_back(g);
+              guard.insert(guard.end(), owned[g].begin(), owned[g].end());
+            }
+            for (Index a : m.moving) moving[a] = 0;
+            const auto [worst_before, folded_before] = worst_and_folded(changed);
+            apply_patch_move(m, target, 4 * rings);
+            // Kept when the quad comes nearer, no quad gets worse than the
+            // bound or folds, no quad ends farther from the surface than it
+            // was unless within the tolerance or below the quad's deviation
+            // before, and no point farther from the mesh (from the changed
+            // quads: an upper bound) than it was unless within the
+            // tolerance: neither side's largest distance grows.
+            const auto [worst_after, folded_after] = worst_and_folded(changed);
+            bool ok = worst_after >= std::min(options.min_quality, worst_before) &&
+                      folded_after <= folded_before;
+            // The quad itself first (the cheapest refusal).
+            double now = measure;
+            if (ok) {
+              face_deviation(f, nullptr, &now);
+              ok = now < options.progress * measure;
+            }
+            std::vector<double> dev_after(changed.size()), guard_after(guard.size());
+            for (std::size_t i = 0; i < changed.size() && ok; ++i) {
+              const Index g = changed[i];
+              dev_after[i] = face_deviation(g);
+              ok = dev_after[i] <= std::max(tolerance, dev[g]) || dev_after[i] < before;
+            }
+            for (std::size_t i = 0; i < guard.size() && ok; ++i) {
+              guard_after[i] = distance_to_faces(points[guard[i]], changed);
+              ok = guard_after[i] <= std::max(tolerance, dist[guard[i]]);
+            }
+            if (!ok) {
+              revert_patch_move(m);
+              continue;
+            }
+            for (std::size_t i = 0; i < changed.size(); ++i) dev[changed[i]] = dev_after[i];
+            for (std::size_t i = 0; i < guard.size(); ++i) dist[guard[i]] = guard_after[i];
+            role_[v] = kFixed;
+            covered_[v] = 1;
+            for (Index a : m.verts) touched[a] = 1;
+            moved = true;
+          }
+        }
+      }
+      kept_now += moved;
+    }
+    kept += kept_now;
+    if (kept_now == 0) break;
+  }
+  return kept;
+}
+
+SurfaceRelaxer::PatchMove SurfaceRelaxer::patch_around(Index v, int rings,
+                                                       const std::vector<char>& touched) {
   // The patch: v and the vertices up to `rings` edges from it. The outermost
   // ring holds still; the free vertices inside it follow v.
+  PatchMove m;
   std::vector<int>& ring_of = patch_ring_;  // -1 outside every patch between calls
   if (ring_of.size() != mesh_.num_vertices()) ring_of.assign(mesh_.num_vertices(), -1);
-  std::vector<Index> verts{v};
+  m.verts.push_back(v);
   ring_of[v] = 0;
-  for (std::size_t i = 0; i < verts.size(); ++i) {
-    const Index a = verts[i];
+  for (std::size_t i = 0; i < m.verts.size(); ++i) {
+    const Index a = m.verts[i];
     if (ring_of[a] == rings) continue;
     for (Index w : nbr_[a])
       if (ring_of[w] < 0) {
         ring_of[w] = ring_of[a] + 1;
-        verts.push_back(w);
+        m.verts.push_back(w);
       }
   }
-  std::vector<Index> free, faces;
-  for (Index a : verts) {
-    for (Index c = vf_start_[a]; c < vf_start_[a + 1]; ++c) faces.push_back(vf_[c]);
-    if (a != v && ring_of[a] < rings && role_[a] == kFree && !touched[a]) free.push_back(a);
+  for (Index a : m.verts) {
+    for (Index c = vf_start_[a]; c < vf_start_[a + 1]; ++c) m.faces.push_back(vf_[c]);
+    if (a != v && ring_of[a] < rings && role_[a] == kFree && !touched[a]) m.free.push_back(a);
   }
-  for (Index a : verts) ring_of[a] = -1;
-  std::sort(faces.begin(), faces.end());
-  faces.erase(std::unique(faces.begin(), faces.end()), faces.end());
-  auto worst_and_folded = [&] {
-    std::pair<double, std::size_t> r{1.0, 0};
-    for (Index f : faces) {
-      const double q = face_quality(f);
-      r.first = std::min(r.first, q);
-      r.second += q <= 0;
-    }
-    return r;
-  };
-  const auto [worst_before, folded_before] = worst_and_folded();
-  std::vector<Index> moving = free;
-  moving.push_back(v);
-  std::vector<Vec3> saved_pos, saved_normal;
-  std::vector<Index> saved_host;
-  for (Index a : moving) {
-    saved_pos.push_back(mesh_.positions[a]);
-    saved_normal.push_back(normal_[a]);
-    saved_host.push_back(host_[a]);
+  for (Index a : m.verts) ring_of[a] = -1;
+  std::sort(m.faces.begin(), m.faces.end());
+  m.faces.erase(std::unique(m.faces.begin(), m.faces.end()), m.faces.end());
+  m.moving = m.free;
+  m.moving.push_back(v);
+  return m;
+}
+
+std::pair<double, std::size_t> SurfaceRelaxer::worst_and_folded(
+    const std::vector<Index>& faces) const {
+  std::pair<double, std::size_t> r{1.0, 0};
+  for (Index f : faces) {
+    const double q = face_quality(f);
+    r.first = std::min(r.first, q);
+    r.second += q <= 0;
   }
+  return r;
+}
+
+void SurfaceRelaxer::apply_patch_move(PatchMove& m, const SurfaceProjector::Hit& target,
+                                      int sweeps) {
+  m.saved_pos.clear();
+  m.saved_normal.clear();
+  m.saved_host.clear();
+  for (Index a : m.moving) {
+    m.saved_pos.push_back(mesh_.positions[a]);
+    m.saved_normal.push_back(normal_[a]);
+    m.saved_host.push_back(host_[a]);
+  }
+  const Index v = m.moving.back();
   mesh_.positions[v] = target.point;
   normal_[v] = target.normal;
   host_[v] = target.triangle;
@@ -1217,9 +1401,9 @@ bool SurfaceRelaxer::cover_with_patch(Index v, const SurfaceProjector::Hit& targ
   // stays on its sheet), back onto the surface near where it was every
   // fourth sweep and after the last (the projection is most of the cost,
   // and a try is kept only rarely).
+  const std::vector<Index>& free = m.free;
   std::vector<Vec3> mean(free.size()), last(free.size());
   for (std::size_t i = 0; i < free.size(); ++i) last[i] = mesh_.positions[free[i]];
-  const int sweeps = 4 * rings;
   for (int it = 0; it < sweeps; ++it) {
     for (std::size_t i = 0; i < free.size(); ++i) {
       Vec3 sum{};
@@ -1249,18 +1433,29 @@ bool SurfaceRelaxer::cover_with_patch(Index v, const SurfaceProjector::Hit& targ
       last[i] = mesh_.positions[a];
     }
   }
-  const auto [worst_after, folded_after] = worst_and_folded();
+}
+
+void SurfaceRelaxer::revert_patch_move(const PatchMove& m) {
+  for (std::size_t i = 0; i < m.moving.size(); ++i) {
+    mesh_.positions[m.moving[i]] = m.saved_pos[i];
+    normal_[m.moving[i]] = m.saved_normal[i];
+    host_[m.moving[i]] = m.saved_host[i];
+  }
+}
+
+bool SurfaceRelaxer::cover_with_patch(Index v, const SurfaceProjector::Hit& target, int rings,
+                                      double min_quality, std::vector<char>& touched) {
+  PatchMove m = patch_around(v, rings, touched);
+  const auto [worst_before, folded_before] = worst_and_folded(m.faces);
+  apply_patch_move(m, target, 4 * rings);
+  const auto [worst_after, folded_after] = worst_and_folded(m.faces);
   if (worst_after >= std::min(min_quality, worst_before) && folded_after <= folded_before) {
     role_[v] = kFixed;
     covered_[v] = 1;
-    for (Index a : verts) touched[a] = 1;
+    for (Index a : m.verts) touched[a] = 1;
     return true;
   }
-  for (std::size_t i = 0; i < moving.size(); ++i) {
-    mesh_.positions[moving[i]] = saved_pos[i];
-    normal_[moving[i]] = saved_normal[i];
-    host_[moving[i]] = saved_host[i];
-  }
+  revert_patch_move(m);
   return false;
 }
 
