@@ -148,6 +148,10 @@ struct TightenOptions {
   double min_quality = 0.05;  // no quad of a patch ends below (or below its worst before)
   double progress = 0.98;     // the quad's mean deviation must fall below this fraction of it
   int rounds = 3;             // or until a round moves nothing
+  // At most this many targets a round per quad of the mesh (the worst):
+  // 250 on a 10,000-quad grid, more than any test model has at default
+  // options; a grid far off everywhere would have thousands.
+  double targets_per_face = 0.025;
 };
 
 struct SurfaceRelaxStats {
@@ -203,8 +207,9 @@ class SurfaceRelaxer {
   // quad's deviation before, and none of `points` (on the surface) that
   // the patch had nearest ends farther from the mesh than it was unless
   // within the tolerance: neither side's largest distance grows. The corner
-  // is pinned there. Up to TightenOptions::rounds rounds (a corner moves
-  // once a round). Returns the moves kept.
+  // is pinned there. No move is tried among folded quads (the untangling
+  // and the climbs have had their go there). Up to TightenOptions::rounds
+  // rounds (a corner moves once a round). Returns the moves kept.
   std::size_t tighten(const std::vector<Vec3>& points, double tolerance,
                       const std::atomic<bool>* cancel = nullptr,
                       const TightenOptions& options = {});

@@ -1248,6 +1248,10 @@ std::size_t SurfaceRelaxer::tighten(const std::vector<Vec3>& points, double tole
     std::sort(far.begin(), far.end(), [](const auto& a, const auto& b) {
       return a.first != b.first ? a.first > b.first : a.second < b.second;
     });
+    // The worst few only: on a grid that misses the input everywhere (a
+    // very coarse domain) there are thousands, each up to 36 tries.
+    if (far.size() > options.targets_per_face * double(nf))
+      far.resize(std::size_t(options.targets_per_face * double(nf)));
     std::fill(touched.begin(), touched.end(), 0);
     std::size_t kept_now = 0;
     for (std::size_t n = 0; n < far.size(); ++n) {
@@ -1295,6 +1299,9 @@ std::size_t SurfaceRelaxer::tighten(const std::vector<Vec3>& points, double tole
             }
             for (Index a : m.moving) moving[a] = 0;
             const auto [worst_before, folded_before] = worst_and_folded(changed);
+            // Not among folded quads: the untangling and the climbs have
+            // had their go there, and the projections in a tangle are slow.
+            if (folded_before > 0) continue;
             apply_patch_move(m, target, 4 * rings);
             // Kept when the quad comes nearer, no quad gets worse than the
             // bound or folds, no quad ends farther from the surface than it
