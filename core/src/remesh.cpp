@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <string>
 
 #include "edge_index.h"
@@ -228,6 +229,8 @@ void validate(const RemeshOptions& o) {
     throw OptionError("bad_option", "option 'feature_angle' must be in [0, 180) degrees");
   if (!(o.keyframe_distance > 0 && o.keyframe_distance <= 1))
     throw OptionError("bad_option", "option 'keyframe_distance' must be in (0, 1]");
+  if (!(o.retry_hausdorff >= 0))
+    throw OptionError("bad_option", "option 'retry_hausdorff' must be 0 (off) or positive");
 }
 
 namespace {
@@ -453,8 +456,68 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
   return b;
 }
 
+namespace {
+
+RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
+                         const ProgressFn& progress, const std::atomic<bool>* cancel);
+
+}  // namespace
+
 RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const ProgressFn& progress,
                     const std::atomic<bool>* cancel) {
+  const auto t_start = Clock::now();
+  // ("done" once, at the end.)
+  const ProgressFn first_progress = [&progress](std::string_view stage, double f) {
+    if (progress && stage != "done") progress(stage, f);
+  };
+  RemeshResult r = remesh_once(input, options, first_progress, cancel);
+  // A remesh at the deviation stop that ends far off the input
+  // (RemeshOptions::retry_hausdorff, default 0.05) is made again at half the
+  // tolerance. The test models at default options end at 0.0323 at most
+  // (the cow; over the 110 remeshes of `qmap_bench --sweep`); a torus of
+  // 3,072 triangles, tube radius 0.5 on a ring of radius 2, ended at 0.069
+  // with 5 inverted quads (two cells spanning its tube next to a fold of
+  // the map) and comes out at 0.0013 with none at half the tolerance.
+  const bool by_tolerance = options.base_quads == 0 && options.max_extraordinary < 0;
+  if (!by_tolerance || !(options.retry_hausdorff > 0) ||
+      !(r.metrics.hausdorff_over_diag > options.retry_hausdorff) ||
+      r.base_retries >= kBaseRetries) {
+    if (progress) progress("done", 1);
+    return r;
+  }
+  RemeshOptions again_options = options;
+  again_options.base_tolerance = options.base_tolerance / double(1 << (r.base_retries + 1));
+  // (Its progress goes out as "retry: <stage>": a stage the server does not
+  // know, so a job's progress holds where the first attempt left it.)
+  const ProgressFn retry_progress = [&progress](std::string_view stage, double f) {
+    if (progress && stage != "done") progress("retry: " + std::string(stage), f);
+  };
+  RemeshResult again = remesh_once(input, again_options, retry_progress, cancel);
+  const auto better = [](const RemeshResult& a, const RemeshResult& b) {
+    return a.metrics.quality.inverted != b.metrics.quality.inverted
+               ? a.metrics.quality.inverted < b.metrics.quality.inverted
+               : a.metrics.hausdorff_over_diag < b.metrics.hausdorff_over_diag;
+  };
+  char text[300];
+  std::snprintf(text, sizeof text,
+                "the remesh at base_tolerance %.3g was %.3g of d_B off the input (Hausdorff, %zu "
+                "inverted quads), over %.2g: made again at %.3g (%.3g, %zu inverted quads); kept "
+                "the %s",
+                options.base_tolerance / double(1 << r.base_retries), r.metrics.hausdorff_over_diag,
+                r.metrics.quality.inverted, options.retry_hausdorff, again_options.base_tolerance,
+                again.metrics.hausdorff_over_diag, again.metrics.quality.inverted,
+                better(again, r) ? "second" : "first");
+  RemeshResult& kept = better(again, r) ? again : r;
+  kept.warnings.insert(kept.warnings.begin(), text);
+  kept.seconds.total = seconds_since(t_start);
+  if (progress) progress("done", 1);
+  return std::move(kept);
+}
+
+namespace {
+
+RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
+                         const ProgressFn& progress, const std::atomic<bool>* cancel) {
   const auto t_start = Clock::now();
   auto report = [&](std::string_view stage, double f) {
     if (progress) progress(stage, f);
@@ -736,5 +799,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   report("done", 1);
   return r;
 }
+
+}  // namespace
 
 }  // namespace qmap

@@ -296,6 +296,51 @@ TEST_CASE("remesh: a thin torus is not cut across its hole", "[remesh]") {
   CHECK(plain.base_tolerance == o.base_tolerance);
 }
 
+TEST_CASE("remesh: a remesh far off the input is made again at half the tolerance", "[remesh]") {
+  // (A torus of 3,072 triangles, tube radius 0.5 on a ring of radius 2, read
+  // from an OBJ, ended at 0.069 of d_B with 5 inverted quads at the default
+  // tolerance and at 0.0013 with none at half of it; the same torus built
+  // here in double precision does not end far off, so the bound is lowered
+  // to make every remesh "far off".)
+  const PolyMesh sphere = test::uv_sphere(32, 16);
+  RemeshOptions o;
+  o.target_vertices = 1500;
+  o.retry_hausdorff = 1e-9;
+  std::vector<std::string> stages;
+  const RemeshResult r = remesh(sphere, o, [&](std::string_view stage, double) {
+    if (stages.empty() || stages.back() != stage) stages.emplace_back(stage);
+  });
+  check_guarantees(sphere, r);
+  REQUIRE_FALSE(r.warnings.empty());
+  const std::string& said = r.warnings.front();
+  CHECK(said.find("made again at 0.05") != std::string::npos);
+  // The kept one is the one the warning names, and it is the better one.
+  const bool second = said.find("kept the second") != std::string::npos;
+  CHECK((second || said.find("kept the first") != std::string::npos));
+  CHECK(r.base_tolerance == Approx(second ? 0.05 : 0.1));
+  RemeshOptions plain = o;
+  plain.retry_hausdorff = 0;
+  plain.base_tolerance = second ? 0.1 : 0.05;  // the other one
+  const RemeshResult other = remesh(sphere, plain);
+  CHECK(other.warnings.size() + 1 == r.warnings.size());  // no retry without the bound
+  CHECK((r.metrics.quality.inverted < other.metrics.quality.inverted ||
+         (r.metrics.quality.inverted == other.metrics.quality.inverted &&
+          r.metrics.hausdorff_over_diag <= other.metrics.hausdorff_over_diag)));
+  // The second attempt's stages are reported as such, and "done" once, last.
+  CHECK(std::count(stages.begin(), stages.end(), "done") == 1);
+  CHECK(stages.back() == "done");
+  CHECK(std::find(stages.begin(), stages.end(), "retry: resample") != stages.end());
+  // Not with an explicit target.
+  RemeshOptions sized = o;
+  sized.base_quads = 24;
+  const RemeshResult fixed = remesh(sphere, sized);
+  CHECK(fixed.base_tolerance == 0);
+  for (const std::string& w : fixed.warnings) CHECK(w.find("made again") == std::string::npos);
+  RemeshOptions bad;
+  bad.retry_hausdorff = -1;
+  CHECK_THROWS_AS(validate(bad), OptionError);
+}
+
 TEST_CASE("remesh: a model far from the origin is remeshed in place, as near it", "[remesh]") {
   // spot scaled to a tenth of a millimetre 20 km out (a detail of a scan
   // in site coordinates), where coordinates are 3.6e-12 apart and their

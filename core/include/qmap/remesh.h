@@ -41,6 +41,11 @@ struct RemeshOptions {
   double feature_angle = 0;
   // Keyframe spacing, relative to d_B (section 3.2).
   double keyframe_distance = 0.01;
+  // At the deviation stop (no base_quads / max_extraordinary), a remesh
+  // farther than this from the input (Hausdorff/d_B) is made again at half
+  // the tolerance and the better of the two kept (fewer inverted quads, then
+  // nearer), with a warning; 0 = never. (Not a server or CLI option.)
+  double retry_hausdorff = 0.05;
   // Metrics sampling (0 = automatic) and seed.
   std::size_t metric_samples = 0;
   unsigned threads = 0;  // 0 = all cores
