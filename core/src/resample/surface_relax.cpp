@@ -1280,10 +1280,10 @@ std::size_t SurfaceRelaxer::tighten(const std::vector<Vec3>& points, double tole
         // All the way, then part of the way; alone, then with 2 and 4 rings.
         for (double frac : {1.0, 0.5, 0.25}) {
           if (moved) break;
+          const SurfaceProjector::Hit target =
+              surface_.on_surface(mesh_.positions[v] + (goal.point - mesh_.positions[v]) * frac);
+          if (!target.found()) continue;
           for (int rings = 1; rings <= std::max(1, options.patch_rings) && !moved; rings *= 2) {
-            const SurfaceProjector::Hit target =
-                surface_.on_surface(mesh_.positions[v] + (goal.point - mesh_.positions[v]) * frac);
-            if (!target.found()) continue;
             PatchMove m = patch_around(v, rings, touched);
             // Only the quads with a moved corner change, and only the points
             // they had nearest may end farther from the mesh.
@@ -1313,15 +1313,15 @@ std::size_t SurfaceRelaxer::tighten(const std::vector<Vec3>& points, double tole
             bool ok = worst_after >= std::min(options.min_quality, worst_before) &&
                       folded_after <= folded_before;
             // The quad itself first (the cheapest refusal).
-            double now = measure;
+            double now = measure, now_far = before;
             if (ok) {
-              face_deviation(f, nullptr, &now);
+              now_far = face_deviation(f, nullptr, &now);
               ok = now < options.progress * measure;
             }
             std::vector<double> dev_after(changed.size()), guard_after(guard.size());
             for (std::size_t i = 0; i < changed.size() && ok; ++i) {
               const Index g = changed[i];
-              dev_after[i] = face_deviation(g);
+              dev_after[i] = g == f ? now_far : face_deviation(g);
               ok = dev_after[i] <= std::max(tolerance, dev[g]) || dev_after[i] < before;
             }
             for (std::size_t i = 0; i < guard.size() && ok; ++i) {
