@@ -306,7 +306,7 @@ components:
         status: {$ref: "#/components/schemas/Status"}
         stage:
           type: string
-          description: pipeline stage while running (repair, split, simplify, map, resample, metrics); "" otherwise
+          description: 'pipeline stage while running (repair, split, simplify, map, resample, metrics; "retry: <stage>" while a remesh far off the input is made again at half the tolerance, the progress holding meanwhile); "" otherwise'
         progress: {type: number, minimum: 0, maximum: 1}
         created_at: {$ref: "#/components/schemas/Timestamp"}
         started_at: {$ref: "#/components/schemas/Timestamp"}
