@@ -235,6 +235,12 @@ void validate(const RemeshOptions& o) {
 
 namespace {
 
+// Without a base_quads or max_extraordinary target the simplification
+// stops at base_tolerance.
+bool stops_by_tolerance(const RemeshOptions& o) {
+  return o.base_quads == 0 && o.max_extraordinary < 0;
+}
+
 // The tracked points as base points (u, v in the face's unit square), for
 // `nodes` nodes (those not tracked stay unmapped).
 std::vector<BasePoint> base_points(const std::vector<TrackedLocation>& at, std::size_t nodes) {
@@ -327,7 +333,7 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
   so.corners_only_at_boundary_corners = true;
   so.fine_level_rotations = true;  // (see the option)
   so.valence_collapses = true;     // (see the option)
-  const bool by_tolerance = options.base_quads == 0 && options.max_extraordinary < 0;
+  const bool by_tolerance = stops_by_tolerance(options);
   if (by_tolerance) {
     // (max_distance is relative to d_B: the tolerance, scaled to the
     // largest part's diagonal.)
@@ -466,11 +472,14 @@ RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
 RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const ProgressFn& progress,
                     const std::atomic<bool>* cancel) {
   const auto t_start = Clock::now();
-  // ("done" once, at the end.)
-  const ProgressFn first_progress = [&progress](std::string_view stage, double f) {
-    if (progress && stage != "done") progress(stage, f);
+  // Each attempt's progress without its "done" (sent once, at the end),
+  // its stages under `prefix`.
+  const auto attempt_progress = [&progress](std::string prefix) -> ProgressFn {
+    return [&progress, prefix](std::string_view stage, double f) {
+      if (progress && stage != "done") progress(prefix + std::string(stage), f);
+    };
   };
-  RemeshResult r = remesh_once(input, options, first_progress, cancel);
+  RemeshResult r = remesh_once(input, options, attempt_progress(""), cancel);
   // A remesh at the deviation stop that ends far off the input
   // (RemeshOptions::retry_hausdorff, default 0.05) is made again at half the
   // tolerance. The test models at default options end at 0.0323 at most
@@ -478,8 +487,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   // 3,072 triangles, tube radius 0.5 on a ring of radius 2, ended at 0.069
   // with 5 inverted quads (two cells spanning its tube next to a fold of
   // the map) and comes out at 0.0013 with none at half the tolerance.
-  const bool by_tolerance = options.base_quads == 0 && options.max_extraordinary < 0;
-  if (!by_tolerance || !(options.retry_hausdorff > 0) ||
+  if (!stops_by_tolerance(options) || !(options.retry_hausdorff > 0) ||
       !(r.metrics.hausdorff_over_diag > options.retry_hausdorff) ||
       r.base_retries >= kBaseRetries) {
     if (progress) progress("done", 1);
@@ -489,15 +497,11 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   again_options.base_tolerance = options.base_tolerance / double(1 << (r.base_retries + 1));
   // (Its progress goes out as "retry: <stage>": a stage the server does not
   // know, so a job's progress holds where the first attempt left it.)
-  const ProgressFn retry_progress = [&progress](std::string_view stage, double f) {
-    if (progress && stage != "done") progress("retry: " + std::string(stage), f);
-  };
-  RemeshResult again = remesh_once(input, again_options, retry_progress, cancel);
-  const auto better = [](const RemeshResult& a, const RemeshResult& b) {
-    return a.metrics.quality.inverted != b.metrics.quality.inverted
-               ? a.metrics.quality.inverted < b.metrics.quality.inverted
-               : a.metrics.hausdorff_over_diag < b.metrics.hausdorff_over_diag;
-  };
+  RemeshResult again = remesh_once(input, again_options, attempt_progress("retry: "), cancel);
+  // The better: fewer inverted quads, then nearer the input.
+  const bool second = again.metrics.quality.inverted != r.metrics.quality.inverted
+                          ? again.metrics.quality.inverted < r.metrics.quality.inverted
+                          : again.metrics.hausdorff_over_diag < r.metrics.hausdorff_over_diag;
   char text[300];
   std::snprintf(text, sizeof text,
                 "the remesh at base_tolerance %.3g was %.3g of d_B off the input (Hausdorff, %zu "
@@ -506,8 +510,8 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
                 options.base_tolerance / double(1 << r.base_retries), r.metrics.hausdorff_over_diag,
                 r.metrics.quality.inverted, options.retry_hausdorff, again_options.base_tolerance,
                 again.metrics.hausdorff_over_diag, again.metrics.quality.inverted,
-                better(again, r) ? "second" : "first");
-  RemeshResult& kept = better(again, r) ? again : r;
+                second ? "second" : "first");
+  RemeshResult& kept = second ? again : r;
   kept.warnings.insert(kept.warnings.begin(), text);
   kept.seconds.total = seconds_since(t_start);
   if (progress) progress("done", 1);
