@@ -241,6 +241,11 @@ bool stops_by_tolerance(const RemeshOptions& o) {
   return o.base_quads == 0 && o.max_extraordinary < 0;
 }
 
+// Levels of at most this many quads are kept for a layout carried down to
+// the base domain, from one with at least kReplayFactor times its quads.
+constexpr std::size_t kReplayQuads = 1024;
+constexpr std::size_t kReplayFactor = 3;
+
 // The tracked points as base points (u, v in the face's unit square), for
 // `nodes` nodes (those not tracked stay unmapped).
 std::vector<BasePoint> base_points(const std::vector<TrackedLocation>& at, std::size_t nodes) {
@@ -356,7 +361,9 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
     // (Each simplification starts the list anew: a retry's levels replace
     // the first's.)
     const std::size_t nodes = b.node_base.size();
-    so.on_level = [&b, nodes](const PolyMesh& domain, const std::vector<TrackedLocation>& at) {
+    so.on_level = [&b, nodes](const DomainLevel& l) {
+      const PolyMesh& domain = l.domain;
+      const std::vector<TrackedLocation>& at = l.tracked;
       if (!b.levels.empty() && domain.num_faces() > b.levels.back().quads) b.levels.clear();
       MapLevel level;
       level.quads = domain.num_faces();
@@ -369,8 +376,46 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
         b.levels.push_back(level);
     };
   }
+  // For a layout carried down from a finer level (layout_by_replay, when
+  // the base domain's own layout fails): the levels of at most
+  // kReplayQuads quads with their tracked maps, and every change of the
+  // domain after the first of them. (A simplification made again starts
+  // them anew.)
+  struct ReplayLevel {
+    PolyMesh domain;
+    std::vector<BasePoint> tracked;
+    std::vector<Index> vertex_ids, quad_ids;
+    std::size_t first_step = 0;  // into replay_steps
+  };
+  std::vector<ReplayLevel> replay_levels;
+  std::vector<DomainStep> replay_steps;
+  if (layout) {
+    so.step_quads = kReplayQuads;
+    so.on_step = [&replay_steps](const DomainStep& step) {
+      if (step.before.size() == step.after.size()) {
+        bool same = true;
+        for (std::size_t j = 0; j < step.before.size() && same; ++j)
+          same = step.before[j].id == step.after[j].id && step.before[j].v == step.after[j].v;
+        if (same) return;  // (a smoothing move: no change of the layout)
+      }
+      replay_steps.push_back(step);
+    };
+    const LevelFn report_level = so.on_level;
+    const std::size_t nodes = b.node_base.size();
+    so.on_level = [&, report_level, nodes](const DomainLevel& l) {
+      if (report_level) report_level(l);
+      if (l.domain.num_faces() <= kReplayQuads)
+        replay_levels.push_back({l.domain, base_points(l.tracked, nodes), l.vertex_ids, l.quad_ids,
+                                 replay_steps.size()});
+    };
+  }
+  auto simplify_domain = [&] {
+    replay_levels.clear();
+    replay_steps.clear();
+    return simplify_to_base_domain(quads, so, held, cancel);
+  };
   SimplifyResult& s = b.simplified;
-  s = simplify_to_base_domain(quads, so, held, cancel);
+  s = simplify_domain();
   b.base_tolerance = so.max_distance;
   // A tolerance relative to d_B lets thin parts (a tube much thinner than
   // the whole, a plate) be cut across; the base domain then comes out of
@@ -390,7 +435,7 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
                   so.max_distance, median, kMinBaseMedianQuality, so.max_distance / 2);
     b.warnings.push_back(text);
     so.max_distance /= 2;
-    s = simplify_to_base_domain(quads, so, held, cancel);
+    s = simplify_domain();
     b.base_tolerance = so.max_distance;
     ++b.base_retries;
   }
@@ -437,8 +482,69 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
     auto share = [&](double from) -> ProgressFn {
       return [&report, from](std::string_view, double f) { report("map", from + 0.5 * f); };
     };
-    b.layout = layout_map(s.base, charts, b.node_position, b.node_base, b.triangles, features, lo,
-                          cancel, share(0));
+    // Where the tracked map is too distorted to guide the base's layout, a
+    // finer level's layout carried down (the last level is the base's own):
+    // from the coarsest level with at least kReplayFactor times the base's
+    // quads whose own layout holds, then the next finer one.
+    auto carry_down = [&] {
+      if (!features.nodes.empty() || replay_levels.size() < 2) return false;
+      const ReplayLevel& last = replay_levels.back();
+      int tries = 0;
+      for (std::size_t i = replay_levels.size() - 1; i-- > 0 && tries < 2;) {
+        const ReplayLevel& level = replay_levels[i];
+        if (level.domain.num_faces() < kReplayFactor * s.base.num_faces() && i > 0) continue;
+        ++tries;
+        const std::string from =
+            "the level of " + std::to_string(level.domain.num_faces()) + " quads";
+        std::vector<Vec3> position = b.node_position;
+        std::vector<BasePoint> at = level.tracked;
+        std::vector<std::array<Index, 3>> tris = b.triangles;
+        LayoutReplay replay;
+        replay.fine = &level.domain;
+        replay.fine_vertex_ids = level.vertex_ids;
+        replay.fine_quad_ids = level.quad_ids;
+        const LayoutMapStats fine = layout_map(level.domain, BaseCharts(level.domain), position, at,
+                                               tris, {}, lo, cancel, {}, &replay.fine_layout);
+        if (!fine.bijective) {
+          b.warnings.push_back("no layout to carry down from " + from + ": " +
+                               (fine.failure.empty() ? "its embedding folds" : fine.failure));
+          continue;
+        }
+        replay.steps.assign(replay_steps.begin() + std::ptrdiff_t(level.first_step),
+                            replay_steps.end());
+        replay.base_vertex_ids = last.vertex_ids;
+        replay.base_quad_ids = last.quad_ids;
+        std::vector<BasePoint> mapped = at;
+        LayoutMapStats carried =
+            layout_by_replay(s.base, charts, replay, position, mapped, tris, lo, cancel);
+        carried.replayed_from_quads = level.domain.num_faces();
+        carried.route_seconds += fine.route_seconds;
+        carried.embed_seconds += fine.embed_seconds;
+        carried.refine_seconds += fine.refine_seconds;
+        if (!carried.bijective) {
+          b.warnings.push_back("the layout carried down from " + from +
+                               " failed: " + carried.failure);
+          continue;
+        }
+        b.node_position = std::move(position);
+        b.triangles = std::move(tris);
+        b.node_base = std::move(mapped);
+        b.layout = carried;
+        return true;
+      }
+      return false;
+    };
+    using CarryDown = LayoutMapOptions::CarryDown;
+    if (lo.carry_down == CarryDown::kFirst && carry_down()) {
+      report("map", 0.5);
+    } else {
+      b.layout = layout_map(s.base, charts, b.node_position, b.node_base, b.triangles, features, lo,
+                            cancel, share(0));
+      if (!b.layout.bijective && lo.carry_down == CarryDown::kFallback) {
+        carry_down();
+        report("map", 0.5);
+      }
+    }
     if (!b.layout.bijective) {
       relax();
       b.layout = layout_map(s.base, charts, b.node_position, b.node_base, b.triangles, features, lo,

@@ -1547,9 +1547,14 @@ class Simplifier {
     if (2 * alive_quads_ > level_quads_) return;
     level_quads_ = alive_quads_;
     finish_tracking();
-    opt_.on_level(snapshot(), tracked_on_snapshot());
+    std::vector<Index> remap;
+    const PolyMesh domain = snapshot(&remap);
+    const std::vector<TrackedLocation> at = tracked_on_snapshot();
+    opt_.on_level(DomainLevel{domain, at, ids_of(remap, domain.num_vertices()), alive_in_order(),
+                              steps_reported_});
   }
   std::size_t tracked_transfers() const { return track_transfers_; }
+  std::size_t steps_reported() const { return steps_reported_; }
   std::size_t tracked_fallbacks() const { return track_fallbacks_; }
 
  private:
@@ -1662,6 +1667,14 @@ class Simplifier {
       e.id = after[j];
       e.v = quads_[after[j]];
       for (int i = 0; i < 4; ++i) e.p[i] = pos_[e.v[i]];
+    }
+    if (opt_.on_step && split_target_ == 0 && alive_quads_ <= opt_.step_quads) {
+      DomainStep step;
+      for (int side = 0; side < 2; ++side)
+        for (const TrackQuad& e : side == 0 ? t.before : t.after)
+          (side == 0 ? step.before : step.after).push_back({e.id, e.v, e.p});
+      opt_.on_step(step);
+      ++steps_reported_;
     }
     if (tracker_.worker)
       tracker_.worker->submit(t);
@@ -2547,7 +2560,8 @@ class Simplifier {
   }
 
   SimplifyOptions opt_;
-  std::size_t level_quads_ = 0;  // report_level()'s last (0: none yet)
+  std::size_t level_quads_ = 0;     // report_level()'s last (0: none yet)
+  std::size_t steps_reported_ = 0;  // to SimplifyOptions::on_step
   const std::atomic<bool>* cancel_;
   std::shared_ptr<const InputSurface> input_;
   // Split phase (empty otherwise): frozen quads (by id; quads made later are
@@ -2886,7 +2900,10 @@ SimplifyResult simplify_to_base_domain(const PolyMesh& quads, const SimplifyOpti
   if (options.track_points) {
     // Base faces are the alive quads in id order (snapshot's order).
     r.point_map = s.tracked_on_snapshot();
-    if (options.on_level) options.on_level(r.base, r.point_map);
+    if (options.on_level)
+      options.on_level(DomainLevel{r.base, r.point_map,
+                                   Simplifier::ids_of(remap, r.base.num_vertices()),
+                                   s.alive_in_order(), s.steps_reported()});
     r.tracked_transfers = s.tracked_transfers();
     r.tracked_fallbacks = s.tracked_fallbacks();
     r.tracked_distance = s.tracked_distance();

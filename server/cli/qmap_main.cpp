@@ -55,9 +55,12 @@ const char* kUsage =
     "every\n"
     "          [--base-quads N | --max-extraordinary N]   vertex at its image on the base\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--base-tolerance T]   domain;\n"
-    "          [--guide-weights W[,W...]] [--allow-folds] [--progress | --no-progress]\n"
+    "          [--guide-weights W[,W...]] [--carry-down fallback|first|never]\n"
+    "          [--allow-folds] [--progress | --no-progress]\n"
     "          (JSON summary; --guide-weights: the layout's routing guide, each weight\n"
-    "          tried in turn until the paths get apart; default 50,5)\n"
+    "          tried in turn until the paths get apart; default 50,5; --carry-down: when\n"
+    "          to try the layout of a finer level carried down the simplification's\n"
+    "          steps: after the base's own fails (default), before it, or never)\n"
     "  remesh IN -o OUT                   the whole pipeline: quad remesh with UVs + metrics\n"
     "          [--base-quads N | --max-extraordinary N] [--target-vertices N | --level L]\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--metrics FILE] [--base FILE]\n"
@@ -371,6 +374,17 @@ int cmd_map(const Args& a) {
       at = comma + 1;
     }
   }
+  if (auto s = a.get("--carry-down")) {
+    using CarryDown = qmap::LayoutMapOptions::CarryDown;
+    if (*s == "fallback")
+      lo.carry_down = CarryDown::kFallback;
+    else if (*s == "first")
+      lo.carry_down = CarryDown::kFirst;
+    else if (*s == "never")
+      lo.carry_down = CarryDown::kNever;
+    else
+      throw UsageError("option --carry-down takes fallback, first or never, got '" + *s + "'");
+  }
   std::optional<ProgressBar> bar(a);
   const qmap::BaseMap m =
       qmap::map_to_base_domain(in.mesh, opt, bar->fn(), nullptr, /*layout=*/true, lo,
@@ -434,6 +448,8 @@ int cmd_map(const Args& a) {
                           {"degenerate", lay.degenerate},
                           {"refinements", lay.refinements},
                           {"nodes_added", lay.nodes_added},
+                          {"carried_down_from_quads", lay.replayed_from_quads},
+                          {"replayed_steps", lay.replayed_steps},
                           {"cg_iterations", lay.cg_iterations},
                           {"cg_unconverged", lay.cg_unconverged}}},
                         // Of the map kept: the layout's when it held, else the tracked one.
@@ -525,7 +541,7 @@ int main(int argc, char** argv) {
       return cmd_map(
           parse_args(argc, argv,
                      {"-o", "--base", "--base-quads", "--max-extraordinary", "--keyframe-distance",
-                      "--feature-angle", "--base-tolerance", "--guide-weights"},
+                      "--feature-angle", "--base-tolerance", "--guide-weights", "--carry-down"},
                      {"--allow-folds", "--progress", "--no-progress"}));
     if (cmd == "remesh")
       return cmd_remesh(parse_args(

@@ -236,14 +236,53 @@ TEST_CASE("layout map: feature vertices map onto the base's feature edges", "[la
   CHECK(off == 0);
 }
 
+TEST_CASE("layout map carried down the simplification's steps is bijective", "[layout_map][map]") {
+  // layout_by_replay on its own (carry_down first): a torus and spot at
+  // their coarsest domains, the layout of a finer level changed step by
+  // step as the simplifier changed the domain, each step's new edges drawn
+  // straight in an embedding of the step's region. The result is checked
+  // as any layout: every square covered once.
+  for (const PolyMesh& input : {test::quad_torus(2.0, 0.7, 40, 16), model("spot.obj")}) {
+    RemeshOptions o;
+    o.base_quads = 1;
+    LayoutMapOptions lo;
+    lo.carry_down = LayoutMapOptions::CarryDown::kFirst;
+    const BaseMap m = map_to_base_domain(input, o, {}, nullptr, true, lo);
+    INFO(m.simplified.base.num_faces() << " base quads; " << m.layout.failure);
+    REQUIRE(m.layout.bijective);
+    CHECK(m.layout.replayed_from_quads >= 3 * m.simplified.base.num_faces());
+    CHECK(m.layout.replayed_steps > 0);
+    const Cover c = cover(m);
+    CHECK(c.unplaced == 0);
+    CHECK(c.non_positive == 0);
+    CHECK(c.worst_total_error < 1e-9);
+    for (const BasePoint& p : m.node_base) {
+      REQUIRE(p.quad < m.simplified.base.num_faces());
+      REQUIRE((p.u >= 0 && p.u <= 1 && p.v >= 0 && p.v <= 1));
+    }
+  }
+  // With carry_down never, the base's own layout (the torus's tracked map
+  // guides it well enough): bijective, nothing replayed.
+  RemeshOptions o;
+  o.base_quads = 1;
+  LayoutMapOptions lo;
+  lo.carry_down = LayoutMapOptions::CarryDown::kNever;
+  const BaseMap m =
+      map_to_base_domain(test::quad_torus(2.0, 0.7, 40, 16), o, {}, nullptr, true, lo);
+  CHECK(m.layout.bijective);
+  CHECK(m.layout.replayed_steps == 0);
+  CHECK(m.layout.replayed_from_quads == 0);
+}
+
 TEST_CASE("layout map on every model at its coarsest domain and at 100 base quads",
           "[layout_map][map][slow]") {
   // Issue 4's checks. Every node of M gets one base point in the unit square
   // of a base quad; where the layout says bijective, the covering check
   // above confirms it independently; where it fails, the failure has a
-  // reason and the warnings say the map kept folds. 19 of these 20 hold
-  // (qmap_bench --map; fertility at its coarsest does not yet; the knight
-  // at 100 quads holds with the second guide weight only).
+  // reason and the warnings say the map kept folds. All 20 hold
+  // (qmap_bench --map; fertility at its coarsest with the layout carried
+  // down from a finer level, the knight at 100 quads with the second guide
+  // weight).
   const char* models[] = {"decimated-knight.off",
                           "suzanne.obj",
                           "horse_quad.obj",
@@ -284,5 +323,5 @@ TEST_CASE("layout map on every model at its coarsest domain and at 100 base quad
       }
     }
   CHECK(cases == 20);
-  CHECK(bijective >= 19);
+  CHECK(bijective == 20);
 }

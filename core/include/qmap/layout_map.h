@@ -56,6 +56,7 @@
 #include "qmap/base_grid.h"
 #include "qmap/mesh.h"
 #include "qmap/progress.h"
+#include "qmap/simplify.h"
 
 namespace qmap {
 
@@ -106,6 +107,12 @@ struct LayoutMapOptions {
   double min_nodes_per_quad = 128;
   int refine_rings = 2;
   unsigned threads = 0;  // 0 = all cores
+  // map_to_base_domain: when to try a layout carried down from a finer
+  // level of the simplification (layout_by_replay): after the base's own
+  // layout fails (the default), before it (its own is then tried only if
+  // that fails), or never.
+  enum class CarryDown { kFallback, kFirst, kNever };
+  CarryDown carry_down = CarryDown::kFallback;
 };
 
 struct LayoutMapStats {
@@ -126,9 +133,20 @@ struct LayoutMapStats {
   int uniform_splits = 0;       // of every sub-triangle, before the first try
   int refinements = 0;          // rounds of splitting before the layout held
   std::size_t nodes_added = 0;  // by the splits (edge midpoints)
+  // layout_by_replay: the domain's changes carried over, from a level of
+  // so many quads.
+  std::size_t replayed_steps = 0, replayed_from_quads = 0;
   // Wall-clock seconds, over all attempts: corners and paths; regions,
   // embedding and pull; splits for room.
   double route_seconds = 0, embed_seconds = 0, refine_seconds = 0;
+};
+
+// A layout's corners and paths: per base vertex its node, per base edge
+// (low, high vertex) the nodes of its path from low's corner to high's.
+struct LayoutPaths {
+  std::vector<Index> corner;
+  std::vector<std::array<Index, 2>> edges;
+  std::vector<std::vector<Index>> path;
 };
 
 // `tris`: M's sub-triangles (node triples, counter-clockwise, the base
@@ -143,6 +161,43 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
                           std::vector<std::array<Index, 3>>& tris,
                           const LayoutFeatures& features = {}, const LayoutMapOptions& options = {},
                           const std::atomic<bool>* cancel = nullptr,
-                          const ProgressFn& progress = {});
+                          const ProgressFn& progress = {}, LayoutPaths* paths = nullptr);
+
+// The layout of the base domain carried down from a finer level of the
+// simplification, for coarse domains whose tracked map is too distorted to
+// guide the routing (fertility's 22-quad domain: 37% of M's sub-triangles
+// folded on it, base quads whose preimage is not a disk). The finer
+// level's layout (made by layout_map, guided by its tracked map) is changed
+// step by step as the simplifier changed the domain (SimplifyOptions::
+// on_step): each step's region of M, the triangles inside its rim's paths,
+// loses the old quads' inside paths and corners and gets the new ones',
+// routed one edge at a time over free nodes, each leaving and entering its
+// corners between the paths that come before and after it there (so it
+// stays inside the face of the partial layout it must split, and the
+// layout stays the domain's). A vertex a path reaches first gets the free
+// node nearest its position with room around it. Where a corner has no
+// room, the triangles round it are split (up to max_refinements times a
+// step, the last time the whole region). The base's layout is then checked
+// and embedded as layout_map's is (3. and 4. there; no pull toward the
+// tracked map).
+struct LayoutReplay {
+  const PolyMesh* fine = nullptr;      // the finer level's domain
+  std::vector<Index> fine_vertex_ids;  // the simplifier's ids of its vertices
+  std::vector<Index> fine_quad_ids;    // and of its faces
+  LayoutPaths fine_layout;             // its layout on M (layout_map's `paths`)
+  std::vector<DomainStep> steps;       // the simplifier's steps after it, in order
+  std::vector<Index> base_vertex_ids, base_quad_ids;
+};
+
+// `node_position`, `tris`: M as the finer level's layout left it (its
+// splits for room included). When the layout holds, node_base is replaced
+// by it (its splits append nodes and replace triangles, as layout_map's);
+// else everything is left as it was and `failure` says why.
+LayoutMapStats layout_by_replay(const PolyMesh& base, const BaseCharts& charts,
+                                const LayoutReplay& replay, std::vector<Vec3>& node_position,
+                                std::vector<BasePoint>& node_base,
+                                std::vector<std::array<Index, 3>>& tris,
+                                const LayoutMapOptions& options = {},
+                                const std::atomic<bool>* cancel = nullptr);
 
 }  // namespace qmap

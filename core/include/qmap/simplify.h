@@ -53,9 +53,30 @@ struct TrackedLocation {
 };
 
 // A level of the simplification with the tracked map onto it (see
-// SimplifyOptions::on_level): the domain as it is, and where every tracked
-// point is on it (TrackedLocation::face indexes the domain's faces).
-using LevelFn = std::function<void(const PolyMesh& domain, const std::vector<TrackedLocation>&)>;
+// SimplifyOptions::on_level): the domain as it is, where every tracked
+// point is on it (TrackedLocation::face indexes the domain's faces), and
+// the simplifier's ids of the domain's vertices and faces (those of
+// DomainStep), with the number of steps reported before it.
+struct DomainLevel {
+  const PolyMesh& domain;
+  const std::vector<TrackedLocation>& tracked;
+  std::vector<Index> vertex_ids, quad_ids;
+  std::size_t steps = 0;
+};
+using LevelFn = std::function<void(const DomainLevel&)>;
+
+// A change of the domain (SimplifyOptions::on_step): these quads replaced
+// by those over the same rim, as simplifier quad ids with their corners
+// (simplifier vertex ids, counter-clockwise) and the corners' positions.
+struct DomainStepQuad {
+  Index id;
+  std::array<Index, 4> v;
+  std::array<Vec3, 4> p;
+};
+struct DomainStep {
+  std::vector<DomainStepQuad> before, after;
+};
+using StepFn = std::function<void(const DomainStep&)>;
 
 struct SimplifyOptions {
   // Stop when the domain has at most this many quads; 0 = no quad target.
@@ -133,6 +154,13 @@ struct SimplifyOptions {
   // Each call waits for the tracking to catch up and copies the domain:
   // for reports (`qmap map`), not for the remesh.
   LevelFn on_level;
+  // Called with every change of the domain's quads (operations and
+  // smoothing moves, in order) once the domain is simplified whole and has
+  // at most step_quads quads, and for the levels after that (on_level's
+  // `steps` counts them). For replaying the domain's coarsest changes
+  // (layout_map.h); the remesh does without.
+  StepFn on_step;
+  std::size_t step_quads = 0;
 };
 
 struct SimplifyStats {

@@ -197,6 +197,8 @@ std::vector<Index> BaseCharts::quads_holding(const BasePoint& p) const {
 
 std::optional<Vec2> BaseCharts::to_chart(Index a, const BasePoint& p) const {
   if (p.quad == a) return Vec2{p.u, p.v};
+  if (p.quad == kInvalidIndex || std::size_t(p.quad) >= corners_.size() / 4)
+    return std::nullopt;  // (no place on the base: a node made after the map)
   // A point on a corner or an edge of its quad is placed by the base
   // vertices it lies on when `a` has them: exact, and unambiguous where two
   // quads touch in more than one way (coarse domains).

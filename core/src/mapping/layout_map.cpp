@@ -4,9 +4,11 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <map>
 #include <optional>
 #include <queue>
 #include <unordered_map>
+#include <unordered_set>
 #include <utility>
 
 #include "../parallel.h"
@@ -164,7 +166,8 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
                               std::vector<BasePoint>& node_base, const LayoutFeatures& features,
                               const LayoutMapOptions& options, double guide_weight,
                               double corner_direction_weight, const std::atomic<bool>* cancel,
-                              std::vector<Index>& trouble) {
+                              std::vector<Index>& trouble, const LayoutPaths* given = nullptr,
+                              LayoutPaths* out = nullptr) {
   LayoutMapStats st;
   const auto t_start = std::chrono::steady_clock::now();
   auto t_embed = t_start;  // (set when the paths are done)
@@ -269,359 +272,400 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
       base_feature[std::size_t(at - bedges.begin())] = 1;
   }
 
-  // 1. Corners: for each base vertex, a node whose tracked image lies near
-  // it (on M's boundary exactly for a base vertex on the base's boundary)
-  // with more edges than the vertex has quads; no two corners within two
-  // edges of each other, so that their rings of neighbours are apart.
-  std::vector<Index> quads_at(nbv, 0);
-  for (std::size_t q = 0; q < nq; ++q)
-    for (int k = 0; k < 4; ++k) ++quads_at[corner(Index(q), k)];
-  constexpr std::size_t kCandidates = 24;
-  std::vector<std::vector<std::pair<double, Index>>> candidates(nbv);
-  // Node i as a candidate for base vertex bv, kept among its nearest in
-  // space: the base vertices lie on M where the simplifier left them, and
-  // there the tracked images are least reliable (a corner chosen by its
-  // image, in a fold, sits where the base's layout cannot be drawn without
-  // crossings).
-  auto offer = [&](Index bv, std::size_t i) {
-    if (bool(on_boundary[i]) != bool(base_vertex_on_boundary[bv])) return;
-    if (g.start[i + 1] - g.start[i] < quads_at[bv] + 1) return;  // no room
-    auto& list = candidates[bv];
-    const Vec3 dx = node_position[i] - base.positions[bv];
-    const std::pair<double, Index> c{dot(dx, dx), Index(i)};
-    if (list.size() == kCandidates && !(c < list.back())) return;
-    list.insert(std::upper_bound(list.begin(), list.end(), c), c);
-    if (list.size() > kCandidates) list.pop_back();
-  };
-  for (std::size_t i = 0; i < n; ++i) {
-    const BasePoint& p = node_base[i];
-    if (p.quad == kInvalidIndex || p.quad >= nq) continue;
-    for (int k = 0; k < 4; ++k) offer(corner(p.quad, k), i);
-  }
+  // The corners and paths: routed (1. and 2.), or given (a layout made by
+  // replaying the simplification, see layout_by_replay).
   std::vector<Index> corner_node(nbv, kInvalidIndex);
-  {
-    std::vector<Index> by_fit;
-    for (std::size_t bv = 0; bv < nbv; ++bv)
-      if (quads_at[bv] > 0) {
-        if (candidates[bv].empty()) {
-          // No node mapped into its quads (the tracked map lost them): the
-          // nearest in space of all.
-          for (std::size_t i = 0; i < n; ++i) offer(Index(bv), i);
-        }
-        if (candidates[bv].empty())
-          return fail("no node of M with room for its paths lies near base vertex " +
-                      std::to_string(bv));
-        by_fit.push_back(Index(bv));
-      }
-    std::stable_sort(by_fit.begin(), by_fit.end(), [&](Index x, Index y) {
-      return candidates[x][0].first < candidates[y][0].first;
-    });
-    std::vector<char> taken(n, 0);  // within two edges of a corner
-    std::size_t crowded = 0;
-    for (Index bv : by_fit) {
-      for (const auto& [d, node] : candidates[bv])
-        if (!taken[node]) {
-          corner_node[bv] = node;
-          break;
-        }
-      const Index c = corner_node[bv];
-      if (c == kInvalidIndex) {
-        trouble.push_back(candidates[bv][0].second);
-        ++crowded;
-        continue;
-      }
-      taken[c] = 1;
-      for (Index k = g.start[c]; k < g.start[c + 1]; ++k) {
-        const Index w = g.adjacent[k].first;
-        taken[w] = 1;
-        for (Index j = g.start[w]; j < g.start[w + 1]; ++j) taken[g.adjacent[j].first] = 1;
-      }
-    }
-    if (crowded > 0)
-      return fail(std::to_string(crowded) +
-                  " base vertices lie too close on M to others to get a node of their own");
-  }
   // mark: -1 free, -2 a corner, else the base edge whose path runs through.
   std::vector<long> mark(n, -1);
-  for (std::size_t bv = 0; bv < nbv; ++bv)
-    if (corner_node[bv] != kInvalidIndex) mark[corner_node[bv]] = -2;
-
-  // Cyclic orders, counter-clockwise: of the base edges around each base
-  // vertex, and of the neighbours around each corner node.
-  std::vector<std::vector<Index>> edges_around(nbv);
-  {
-    // In quad q at corner k, edge k leaves v and edge k-1 comes next.
-    std::vector<std::vector<std::pair<Index, Index>>> next_at(nbv);
-    for (std::size_t q = 0; q < nq; ++q)
-      for (int k = 0; k < 4; ++k)
-        next_at[corner(Index(q), k)].push_back(
-            {quad_edge[4 * q + k], quad_edge[4 * q + ((k + 3) & 3)]});
-    // (A boundary vertex's chain starts at the edge no quad leads to.)
-    for (std::size_t v = 0; v < nbv; ++v) edges_around[v] = chain_order(next_at[v]);
-  }
-  auto ring_of = [&](Index c) {
-    // Triangle (c, x, y), counter-clockwise: y follows x around c.
-    std::vector<std::pair<Index, Index>> links;
-    for (Index k = g.start[c]; k < g.start[c + 1]; ++k)
-      for (Index t : g.edge_tris[g.adjacent[k].second]) {
-        if (t == kInvalidIndex) continue;
-        for (int j = 0; j < 3; ++j)
-          if (tris[t][j] == c && tris[t][(j + 1) % 3] == g.adjacent[k].first)
-            links.push_back({tris[t][(j + 1) % 3], tris[t][(j + 2) % 3]});
-      }
-    return chain_order(links);
-  };
-
-  // 2. Paths, from e.a's node to e.b's. Boundary edges: along M's boundary,
-  // in the direction of the quad's edge.
   std::vector<std::vector<Index>> path(bedges.size());
-  for (std::size_t e = 0; e < bedges.size(); ++e) {
-    const BaseEdge& be = bedges[e];
-    if (!be.boundary()) continue;
-    const Index from = corner(be.quad[0], be.side[0]), to = corner(be.quad[0], be.side[0] + 1);
-    std::vector<Index> p{corner_node[from]};
-    for (Index x = next_boundary[p.back()];; x = next_boundary[x]) {
-      if (x == kInvalidIndex || p.size() > n)
-        return fail("M's boundary breaks off between base vertices " + std::to_string(from) +
-                    " and " + std::to_string(to));
-      p.push_back(x);
-      if (mark[x] == -2) break;
-      if (mark[x] != -1) return fail("two base boundary edges run over one part of M's boundary");
-      mark[x] = long(e);
-    }
-    if (p.back() != corner_node[to]) {
-      trouble.push_back(corner_node[from]);
-      trouble.push_back(corner_node[to]);
-    }
-    if (p.back() != corner_node[to])
-      return fail("M's boundary from base vertex " + std::to_string(from) +
-                  " meets another base vertex before " + std::to_string(to) +
-                  " (the base domain's boundary does not follow M's)");
-    if (from != be.a) std::reverse(p.begin(), p.end());
-    path[e] = std::move(p);
-    ++st.paths;
-  }
-  // Each path's first and last steps, chosen before any is traced: the
-  // corner's ring of neighbours dealt out to its edges in their cyclic
-  // order, spread evenly, turned to fit best the tracked images and (with
-  // corner_direction_weight > 0) the directions toward the edges' other
-  // corners. Paths that keep to their steps leave every corner in the
-  // base's order.
-  std::vector<std::array<Index, 2>> step(bedges.size(), {kInvalidIndex, kInvalidIndex});
-  std::vector<long> reserved(n, -1);  // ring node -> the edge stepping through it
-  for (std::size_t v = 0; v < nbv; ++v) {
-    const Index c = corner_node[v];
-    if (c == kInvalidIndex) continue;
-    const std::vector<Index> ring = ring_of(c);
-    const std::vector<Index>& around = edges_around[v];
-    const std::size_t k = around.size(), r = ring.size();
-    if (r < k + (base_vertex_on_boundary[v] ? 0 : 1) || k == 0)
-      return fail("the corner node of base vertex " + std::to_string(v) +
-                  " has too few neighbours");
-    std::vector<std::size_t> at(k);
-    if (base_vertex_on_boundary[v]) {
-      // The chain of quads: its two boundary edges at the ring's two ends.
-      if (k < 2 || !bedges[around.front()].boundary() || !bedges[around.back()].boundary())
-        return fail("the base edges around boundary vertex " + std::to_string(v) +
-                    " are out of order");
-      for (std::size_t i = 0; i < k; ++i) at[i] = (i * (r - 1) + (k - 1) / 2) / (k - 1);
-    } else {
-      double best = HUGE_VAL;
-      for (std::size_t o = 0; o < r; ++o) {
-        double cost = 0;
-        for (std::size_t i = 0; i < k; ++i) {
-          const Index x = ring[(o + i * r / k) % r];
-          cost += guide_of(around[i], x);
-          if (corner_direction_weight > 0) {
-            // (1 - the cosine of the angle at the corner between the ring
-            // node and the other corner.)
-            const BaseEdge& be = bedges[around[i]];
-            const Vec3 to = node_position[corner_node[be.a == v ? be.b : be.a]] - node_position[c];
-            const Vec3 at_x = node_position[x] - node_position[c];
-            const double lengths = norm(to) * norm(at_x);
-            if (lengths > 0) cost += corner_direction_weight * (1 - dot(to, at_x) / lengths);
-          }
-        }
-        if (cost < best) {
-          best = cost;
-          for (std::size_t i = 0; i < k; ++i) at[i] = (o + i * r / k) % r;
-        }
-      }
-    }
-    for (std::size_t i = 0; i < k; ++i) {
-      const Index e = around[i], x = ring[at[i]];
-      const int end = bedges[e].a == v ? 0 : 1;
-      if (bedges[e].boundary()) {
-        const std::vector<Index>& p = path[e];
-        if ((end == 0 ? p[1] : p[p.size() - 2]) != x)
-          return fail("M's boundary leaves base vertex " + std::to_string(v) +
-                      " where its base edges do not");
-        continue;
-      }
-      step[e][end] = x;
-      reserved[x] = long(e);
-    }
-  }
-
-  // Interior edges: routed by negotiation (McMurchie and Ebeling's
-  // PathFinder): every path takes its cheapest way from step to step,
-  // sharing nodes at a price that rises round after round on the nodes
-  // that stay shared, until no two paths share a node. Vertex-disjoint
-  // paths on a triangulated surface cannot cross.
-  std::vector<Index> order;
+  std::vector<Index> order;  // the interior edges
   for (std::size_t e = 0; e < bedges.size(); ++e)
     if (!bedges[e].boundary()) order.push_back(Index(e));
-  std::vector<double> dist(n), guide(n);
-  std::vector<Index> prev(n), stamp(n, 0), guide_stamp(n, 0), pos_stamp(n, 0), pos(n);
-  std::vector<Index> use(n, 0);
-  std::vector<float> history(n, 0.0f);
+  std::vector<std::vector<Index>> route(bedges.size());  // (the inside nodes)
+  std::vector<Index> pos_stamp(n, 0), pos(n);
   Index run = 0;
-  const std::size_t search_limit =
-      std::max<std::size_t>(20000, 30 * n / std::max<std::size_t>(nq, 1));
-  std::vector<std::vector<Index>> route(bedges.size());  // step .. step
-  std::vector<Index> todo = order;
-  double present = 0.5;
-  std::vector<Index> shared;
-  std::size_t fewest_shared = SIZE_MAX;
-  int best_round = 0;
-  // One path's way from step to step at the current prices; `strict`: only
-  // over nodes no other path uses. False when none is within reach (the
-  // way before is kept).
-  bool lost = false;
-  auto reroute = [&](Index e, bool strict) {
-    check_cancel(cancel);
-    for (Index x : route[e]) --use[x];
-    std::vector<Index> before = std::move(route[e]);
-    const Index source = step[e][0], target = step[e][1];
-    ++run;
-    using Item = std::pair<double, Index>;
-    std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
-    auto guide_at = [&](Index v) {
-      if (guide_stamp[v] != run) {
-        guide_stamp[v] = run;
-        guide[v] = guide_of(e, v);
+  if (given) {
+    if (given->corner.size() != nbv) return fail("the given layout has another base domain");
+    for (std::size_t bv = 0; bv < nbv; ++bv) {
+      corner_node[bv] = given->corner[bv];
+      if (corner_node[bv] >= n) return fail("the given layout has a corner off M");
+      mark[corner_node[bv]] = -2;
+    }
+    if (given->edges.size() != bedges.size())
+      return fail("the given layout has another base domain");
+    for (std::size_t i = 0; i < given->edges.size(); ++i) {
+      const auto at = std::lower_bound(bedges.begin(), bedges.end(), given->edges[i],
+                                       [](const BaseEdge& x, const std::array<Index, 2>& y) {
+                                         return x.a != y[0] ? x.a < y[0] : x.b < y[1];
+                                       });
+      if (at == bedges.end() || at->a != given->edges[i][0] || at->b != given->edges[i][1])
+        return fail("the given layout has another base domain");
+      const std::size_t e = std::size_t(at - bedges.begin());
+      const std::vector<Index>& p = given->path[i];
+      if (p.size() < 2 || p.front() != corner_node[at->a] || p.back() != corner_node[at->b])
+        return fail("a given path does not join its corners");
+      if (at->boundary()) {
+        path[e] = p;
+        ++st.paths;
+      } else {
+        route[e].assign(p.begin() + 1, p.end() - 1);
       }
-      return guide[v];
+      for (std::size_t j = 1; j + 1 < p.size(); ++j) {
+        if (p[j] >= n || mark[p[j]] != -1) return fail("the given paths share a node");
+        mark[p[j]] = long(e);
+      }
+    }
+    for (Index e : order)
+      for (Index x : route[e]) mark[x] = -1;  // (the cut below marks them again)
+  } else {
+    // 1. Corners: for each base vertex, a node whose tracked image lies near
+    // it (on M's boundary exactly for a base vertex on the base's boundary)
+    // with more edges than the vertex has quads; no two corners within two
+    // edges of each other, so that their rings of neighbours are apart.
+    std::vector<Index> quads_at(nbv, 0);
+    for (std::size_t q = 0; q < nq; ++q)
+      for (int k = 0; k < 4; ++k) ++quads_at[corner(Index(q), k)];
+    constexpr std::size_t kCandidates = 24;
+    std::vector<std::vector<std::pair<double, Index>>> candidates(nbv);
+    // Node i as a candidate for base vertex bv, kept among its nearest in
+    // space: the base vertices lie on M where the simplifier left them, and
+    // there the tracked images are least reliable (a corner chosen by its
+    // image, in a fold, sits where the base's layout cannot be drawn without
+    // crossings).
+    auto offer = [&](Index bv, std::size_t i) {
+      if (bool(on_boundary[i]) != bool(base_vertex_on_boundary[bv])) return;
+      if (g.start[i + 1] - g.start[i] < quads_at[bv] + 1) return;  // no room
+      auto& list = candidates[bv];
+      const Vec3 dx = node_position[i] - base.positions[bv];
+      const std::pair<double, Index> c{dot(dx, dx), Index(i)};
+      if (list.size() == kCandidates && !(c < list.back())) return;
+      list.insert(std::upper_bound(list.begin(), list.end(), c), c);
+      if (list.size() > kCandidates) list.pop_back();
     };
-    // A*: every edge costs at least its length (times the feature weight
-    // on a feature edge's path), so the straight distance never
-    // overestimates what is left.
-    const Vec3 goal = node_position[target];
-    const double least = base_feature[e] ? std::min(1.0, options.feature_weight) : 1.0;
-    auto ahead = [&](Index v) { return least * norm(node_position[v] - goal); };
-    stamp[source] = run;
-    dist[source] = 0;
-    prev[source] = kInvalidIndex;
-    heap.push({ahead(source), source});
-    bool found = false;
-    std::size_t settled = 0;
-    while (!heap.empty() && settled < search_limit) {
-      const auto [key, u] = heap.top();
-      heap.pop();
-      const double d = dist[u];
-      if (key > d + ahead(u) * (1 + 1e-12) + 1e-300) continue;  // (stale)
-      ++settled;
-      if (u == target) {
-        found = true;
-        break;
-      }
-      const double gu = guide_at(u);
-      for (Index k = g.start[u]; k < g.start[u + 1]; ++k) {
-        const Index w = g.adjacent[k].first;
-        if (mark[w] != -1 || on_boundary[w] || (reserved[w] != -1 && reserved[w] != long(e)))
+    for (std::size_t i = 0; i < n; ++i) {
+      const BasePoint& p = node_base[i];
+      if (p.quad == kInvalidIndex || p.quad >= nq) continue;
+      for (int k = 0; k < 4; ++k) offer(corner(p.quad, k), i);
+    }
+    {
+      std::vector<Index> by_fit;
+      for (std::size_t bv = 0; bv < nbv; ++bv)
+        if (quads_at[bv] > 0) {
+          if (candidates[bv].empty()) {
+            // No node mapped into its quads (the tracked map lost them): the
+            // nearest in space of all.
+            for (std::size_t i = 0; i < n; ++i) offer(Index(bv), i);
+          }
+          if (candidates[bv].empty())
+            return fail("no node of M with room for its paths lies near base vertex " +
+                        std::to_string(bv));
+          by_fit.push_back(Index(bv));
+        }
+      std::stable_sort(by_fit.begin(), by_fit.end(), [&](Index x, Index y) {
+        return candidates[x][0].first < candidates[y][0].first;
+      });
+      std::vector<char> taken(n, 0);  // within two edges of a corner
+      std::size_t crowded = 0;
+      for (Index bv : by_fit) {
+        for (const auto& [d, node] : candidates[bv])
+          if (!taken[node]) {
+            corner_node[bv] = node;
+            break;
+          }
+        const Index c = corner_node[bv];
+        if (c == kInvalidIndex) {
+          trouble.push_back(candidates[bv][0].second);
+          ++crowded;
           continue;
-        if (strict && use[w] > 0) continue;
-        const double len = std::max(norm(node_position[w] - node_position[u]), min_length);
-        // (Along M's feature edges a feature base edge's path costs little.)
-        const double way = base_feature[e] && feature_edge[g.adjacent[k].second]
-                               ? options.feature_weight
-                               : 1 + guide_weight * 0.5 * (gu + guide_at(w));
-        const double nd = d + len * way * (1 + double(history[w])) * (1 + present * double(use[w]));
-        if (stamp[w] != run || nd < dist[w]) {
-          stamp[w] = run;
-          dist[w] = nd;
-          prev[w] = u;
-          heap.push({nd + ahead(w), w});
+        }
+        taken[c] = 1;
+        for (Index k = g.start[c]; k < g.start[c + 1]; ++k) {
+          const Index w = g.adjacent[k].first;
+          taken[w] = 1;
+          for (Index j = g.start[w]; j < g.start[w + 1]; ++j) taken[g.adjacent[j].first] = 1;
         }
       }
+      if (crowded > 0)
+        return fail(std::to_string(crowded) +
+                    " base vertices lie too close on M to others to get a node of their own");
     }
-    if (found) {
-      for (Index x = target; x != kInvalidIndex; x = prev[x]) route[e].push_back(x);
-      std::reverse(route[e].begin(), route[e].end());
-    } else {
-      route[e] = std::move(before);
-      lost = lost || route[e].empty();
+    // mark: -1 free, -2 a corner, else the base edge whose path runs through.
+    for (std::size_t bv = 0; bv < nbv; ++bv)
+      if (corner_node[bv] != kInvalidIndex) mark[corner_node[bv]] = -2;
+
+    // Cyclic orders, counter-clockwise: of the base edges around each base
+    // vertex, and of the neighbours around each corner node.
+    std::vector<std::vector<Index>> edges_around(nbv);
+    {
+      // In quad q at corner k, edge k leaves v and edge k-1 comes next.
+      std::vector<std::vector<std::pair<Index, Index>>> next_at(nbv);
+      for (std::size_t q = 0; q < nq; ++q)
+        for (int k = 0; k < 4; ++k)
+          next_at[corner(Index(q), k)].push_back(
+              {quad_edge[4 * q + k], quad_edge[4 * q + ((k + 3) & 3)]});
+      // (A boundary vertex's chain starts at the edge no quad leads to.)
+      for (std::size_t v = 0; v < nbv; ++v) edges_around[v] = chain_order(next_at[v]);
     }
-    for (Index x : route[e])
-      if (++use[x] == 2) shared.push_back(x);
-    return found;
-  };
-  for (int round = 0;; ++round) {
-    for (Index e : todo) {
-      reroute(e, false);
-      if (lost) {
-        trouble.push_back(corner_node[bedges[e].a]);
-        trouble.push_back(corner_node[bedges[e].b]);
-        return fail("no way for the path of base edge " + std::to_string(bedges[e].a) + "-" +
-                    std::to_string(bedges[e].b) + " between the corners and M's boundary");
+    auto ring_of = [&](Index c) {
+      // Triangle (c, x, y), counter-clockwise: y follows x around c.
+      std::vector<std::pair<Index, Index>> links;
+      for (Index k = g.start[c]; k < g.start[c + 1]; ++k)
+        for (Index t : g.edge_tris[g.adjacent[k].second]) {
+          if (t == kInvalidIndex) continue;
+          for (int j = 0; j < 3; ++j)
+            if (tris[t][j] == c && tris[t][(j + 1) % 3] == g.adjacent[k].first)
+              links.push_back({tris[t][(j + 1) % 3], tris[t][(j + 2) % 3]});
+        }
+      return chain_order(links);
+    };
+
+    // 2. Paths, from e.a's node to e.b's. Boundary edges: along M's boundary,
+    // in the direction of the quad's edge.
+    for (std::size_t e = 0; e < bedges.size(); ++e) {
+      const BaseEdge& be = bedges[e];
+      if (!be.boundary()) continue;
+      const Index from = corner(be.quad[0], be.side[0]), to = corner(be.quad[0], be.side[0] + 1);
+      std::vector<Index> p{corner_node[from]};
+      for (Index x = next_boundary[p.back()];; x = next_boundary[x]) {
+        if (x == kInvalidIndex || p.size() > n)
+          return fail("M's boundary breaks off between base vertices " + std::to_string(from) +
+                      " and " + std::to_string(to));
+        p.push_back(x);
+        if (mark[x] == -2) break;
+        if (mark[x] != -1) return fail("two base boundary edges run over one part of M's boundary");
+        mark[x] = long(e);
       }
+      if (p.back() != corner_node[to]) {
+        trouble.push_back(corner_node[from]);
+        trouble.push_back(corner_node[to]);
+      }
+      if (p.back() != corner_node[to])
+        return fail("M's boundary from base vertex " + std::to_string(from) +
+                    " meets another base vertex before " + std::to_string(to) +
+                    " (the base domain's boundary does not follow M's)");
+      if (from != be.a) std::reverse(p.begin(), p.end());
+      path[e] = std::move(p);
+      ++st.paths;
     }
-    st.rounds = round + 1;
-    std::erase_if(shared, [&](Index x) { return use[x] < 2; });
-    if (shared.empty()) break;
-    if (shared.size() < fewest_shared) {
-      fewest_shared = shared.size();
-      best_round = round;
-    }
-    // (Rounds that no longer lower the sharing are not worth their time.)
-    if (round + 1 >= options.max_rounds || round - best_round >= 8) {
-      // Last, the paths through shared nodes one after the other, each
-      // over nodes no other path uses (in both orders).
-      ++run;
-      for (Index x : shared) stamp[x] = run;
-      std::vector<Index> conflicted;
-      for (Index e : order)
-        for (Index x : route[e])
-          if (stamp[x] == run) {
-            conflicted.push_back(e);
-            break;
+    // Each path's first and last steps, chosen before any is traced: the
+    // corner's ring of neighbours dealt out to its edges in their cyclic
+    // order, spread evenly, turned to fit best the tracked images and (with
+    // corner_direction_weight > 0) the directions toward the edges' other
+    // corners. Paths that keep to their steps leave every corner in the
+    // base's order.
+    std::vector<std::array<Index, 2>> step(bedges.size(), {kInvalidIndex, kInvalidIndex});
+    std::vector<long> reserved(n, -1);  // ring node -> the edge stepping through it
+    for (std::size_t v = 0; v < nbv; ++v) {
+      const Index c = corner_node[v];
+      if (c == kInvalidIndex) continue;
+      const std::vector<Index> ring = ring_of(c);
+      const std::vector<Index>& around = edges_around[v];
+      const std::size_t k = around.size(), r = ring.size();
+      if (r < k + (base_vertex_on_boundary[v] ? 0 : 1) || k == 0)
+        return fail("the corner node of base vertex " + std::to_string(v) +
+                    " has too few neighbours");
+      std::vector<std::size_t> at(k);
+      if (base_vertex_on_boundary[v]) {
+        // The chain of quads: its two boundary edges at the ring's two ends.
+        if (k < 2 || !bedges[around.front()].boundary() || !bedges[around.back()].boundary())
+          return fail("the base edges around boundary vertex " + std::to_string(v) +
+                      " are out of order");
+        for (std::size_t i = 0; i < k; ++i) at[i] = (i * (r - 1) + (k - 1) / 2) / (k - 1);
+      } else {
+        double best = HUGE_VAL;
+        for (std::size_t o = 0; o < r; ++o) {
+          double cost = 0;
+          for (std::size_t i = 0; i < k; ++i) {
+            const Index x = ring[(o + i * r / k) % r];
+            cost += guide_of(around[i], x);
+            if (corner_direction_weight > 0) {
+              // (1 - the cosine of the angle at the corner between the ring
+              // node and the other corner.)
+              const BaseEdge& be = bedges[around[i]];
+              const Vec3 to =
+                  node_position[corner_node[be.a == v ? be.b : be.a]] - node_position[c];
+              const Vec3 at_x = node_position[x] - node_position[c];
+              const double lengths = norm(to) * norm(at_x);
+              if (lengths > 0) cost += corner_direction_weight * (1 - dot(to, at_x) / lengths);
+            }
           }
-      for (int pass = 0; pass < 2 && !shared.empty(); ++pass) {
-        for (Index e : conflicted) reroute(e, true);
-        std::erase_if(shared, [&](Index x) { return use[x] < 2; });
-        std::reverse(conflicted.begin(), conflicted.end());
-      }
-      if (shared.empty()) break;
-      // More room at the shared nodes and at the corners of the paths
-      // through them (a corner a few edges off its place can force two
-      // paths across each other).
-      ++run;
-      for (Index x : shared) {
-        trouble.push_back(x);
-        stamp[x] = run;
-      }
-      for (Index e : order)
-        for (Index x : route[e])
-          if (stamp[x] == run) {
-            trouble.push_back(corner_node[bedges[e].a]);
-            trouble.push_back(corner_node[bedges[e].b]);
-            break;
+          if (cost < best) {
+            best = cost;
+            for (std::size_t i = 0; i < k; ++i) at[i] = (o + i * r / k) % r;
           }
-      return fail("the paths of the base edges still share " + std::to_string(shared.size()) +
-                  " nodes after " + std::to_string(round + 1) + " rounds of routing");
+        }
+      }
+      for (std::size_t i = 0; i < k; ++i) {
+        const Index e = around[i], x = ring[at[i]];
+        const int end = bedges[e].a == v ? 0 : 1;
+        if (bedges[e].boundary()) {
+          const std::vector<Index>& p = path[e];
+          if ((end == 0 ? p[1] : p[p.size() - 2]) != x)
+            return fail("M's boundary leaves base vertex " + std::to_string(v) +
+                        " where its base edges do not");
+          continue;
+        }
+        step[e][end] = x;
+        reserved[x] = long(e);
+      }
     }
-    // Reroute the paths through shared nodes, at a higher price.
-    for (Index x : shared) history[x] += 1.0f;
-    present = std::min(present * 1.5, 1e4);
-    ++run;
-    for (Index x : shared) stamp[x] = run;
-    todo.clear();
-    for (Index e : order)
-      for (Index x : route[e])
-        if (stamp[x] == run) {
-          todo.push_back(e);
+
+    // Interior edges: routed by negotiation (McMurchie and Ebeling's
+    // PathFinder): every path takes its cheapest way from step to step,
+    // sharing nodes at a price that rises round after round on the nodes
+    // that stay shared, until no two paths share a node. Vertex-disjoint
+    // paths on a triangulated surface cannot cross.
+    std::vector<double> dist(n), guide(n);
+    std::vector<Index> prev(n), stamp(n, 0), guide_stamp(n, 0);
+    std::vector<Index> use(n, 0);
+    std::vector<float> history(n, 0.0f);
+    const std::size_t search_limit =
+        std::max<std::size_t>(20000, 30 * n / std::max<std::size_t>(nq, 1));
+    std::vector<Index> todo = order;
+    double present = 0.5;
+    std::vector<Index> shared;
+    std::size_t fewest_shared = SIZE_MAX;
+    int best_round = 0;
+    // One path's way from step to step at the current prices; `strict`: only
+    // over nodes no other path uses. False when none is within reach (the
+    // way before is kept).
+    bool lost = false;
+    auto reroute = [&](Index e, bool strict) {
+      check_cancel(cancel);
+      for (Index x : route[e]) --use[x];
+      std::vector<Index> before = std::move(route[e]);
+      const Index source = step[e][0], target = step[e][1];
+      ++run;
+      using Item = std::pair<double, Index>;
+      std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
+      auto guide_at = [&](Index v) {
+        if (guide_stamp[v] != run) {
+          guide_stamp[v] = run;
+          guide[v] = guide_of(e, v);
+        }
+        return guide[v];
+      };
+      // A*: every edge costs at least its length (times the feature weight
+      // on a feature edge's path), so the straight distance never
+      // overestimates what is left.
+      const Vec3 goal = node_position[target];
+      const double least = base_feature[e] ? std::min(1.0, options.feature_weight) : 1.0;
+      auto ahead = [&](Index v) { return least * norm(node_position[v] - goal); };
+      stamp[source] = run;
+      dist[source] = 0;
+      prev[source] = kInvalidIndex;
+      heap.push({ahead(source), source});
+      bool found = false;
+      std::size_t settled = 0;
+      while (!heap.empty() && settled < search_limit) {
+        const auto [key, u] = heap.top();
+        heap.pop();
+        const double d = dist[u];
+        if (key > d + ahead(u) * (1 + 1e-12) + 1e-300) continue;  // (stale)
+        ++settled;
+        if (u == target) {
+          found = true;
           break;
         }
+        const double gu = guide_at(u);
+        for (Index k = g.start[u]; k < g.start[u + 1]; ++k) {
+          const Index w = g.adjacent[k].first;
+          if (mark[w] != -1 || on_boundary[w] || (reserved[w] != -1 && reserved[w] != long(e)))
+            continue;
+          if (strict && use[w] > 0) continue;
+          const double len = std::max(norm(node_position[w] - node_position[u]), min_length);
+          // (Along M's feature edges a feature base edge's path costs little.)
+          const double way = base_feature[e] && feature_edge[g.adjacent[k].second]
+                                 ? options.feature_weight
+                                 : 1 + guide_weight * 0.5 * (gu + guide_at(w));
+          const double nd =
+              d + len * way * (1 + double(history[w])) * (1 + present * double(use[w]));
+          if (stamp[w] != run || nd < dist[w]) {
+            stamp[w] = run;
+            dist[w] = nd;
+            prev[w] = u;
+            heap.push({nd + ahead(w), w});
+          }
+        }
+      }
+      if (found) {
+        for (Index x = target; x != kInvalidIndex; x = prev[x]) route[e].push_back(x);
+        std::reverse(route[e].begin(), route[e].end());
+      } else {
+        route[e] = std::move(before);
+        lost = lost || route[e].empty();
+      }
+      for (Index x : route[e])
+        if (++use[x] == 2) shared.push_back(x);
+      return found;
+    };
+    for (int round = 0;; ++round) {
+      for (Index e : todo) {
+        reroute(e, false);
+        if (lost) {
+          trouble.push_back(corner_node[bedges[e].a]);
+          trouble.push_back(corner_node[bedges[e].b]);
+          return fail("no way for the path of base edge " + std::to_string(bedges[e].a) + "-" +
+                      std::to_string(bedges[e].b) + " between the corners and M's boundary");
+        }
+      }
+      st.rounds = round + 1;
+      std::erase_if(shared, [&](Index x) { return use[x] < 2; });
+      if (shared.empty()) break;
+      if (shared.size() < fewest_shared) {
+        fewest_shared = shared.size();
+        best_round = round;
+      }
+      // (Rounds that no longer lower the sharing are not worth their time.)
+      if (round + 1 >= options.max_rounds || round - best_round >= 8) {
+        // Last, the paths through shared nodes one after the other, each
+        // over nodes no other path uses (in both orders).
+        ++run;
+        for (Index x : shared) stamp[x] = run;
+        std::vector<Index> conflicted;
+        for (Index e : order)
+          for (Index x : route[e])
+            if (stamp[x] == run) {
+              conflicted.push_back(e);
+              break;
+            }
+        for (int pass = 0; pass < 2 && !shared.empty(); ++pass) {
+          for (Index e : conflicted) reroute(e, true);
+          std::erase_if(shared, [&](Index x) { return use[x] < 2; });
+          std::reverse(conflicted.begin(), conflicted.end());
+        }
+        if (shared.empty()) break;
+        // More room at the shared nodes and at the corners of the paths
+        // through them (a corner a few edges off its place can force two
+        // paths across each other).
+        ++run;
+        for (Index x : shared) {
+          trouble.push_back(x);
+          stamp[x] = run;
+        }
+        for (Index e : order)
+          for (Index x : route[e])
+            if (stamp[x] == run) {
+              trouble.push_back(corner_node[bedges[e].a]);
+              trouble.push_back(corner_node[bedges[e].b]);
+              break;
+            }
+        return fail("the paths of the base edges still share " + std::to_string(shared.size()) +
+                    " nodes after " + std::to_string(round + 1) + " rounds of routing");
+      }
+      // Reroute the paths through shared nodes, at a higher price.
+      for (Index x : shared) history[x] += 1.0f;
+      present = std::min(present * 1.5, 1e4);
+      ++run;
+      for (Index x : shared) stamp[x] = run;
+      todo.clear();
+      for (Index e : order)
+        for (Index x : route[e])
+          if (stamp[x] == run) {
+            todo.push_back(e);
+            break;
+          }
+    }
   }
   for (Index e : order) {
     std::vector<Index> p{corner_node[bedges[e].a]};
@@ -933,6 +977,15 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
     st.cg_unconverged += !converged[r];
   }
   st.bijective = st.flipped == 0 && st.degenerate == 0;
+  if (out && st.bijective) {
+    out->corner = corner_node;
+    out->edges.clear();
+    out->path.clear();
+    for (std::size_t e = 0; e < bedges.size(); ++e) {
+      out->edges.push_back({bedges[e].a, bedges[e].b});
+      out->path.push_back(path[e]);
+    }
+  }
   node_base = std::move(result);
   st.embed_seconds = seconds_since(t_embed);
   return st;
@@ -946,12 +999,18 @@ LayoutMapStats layout_attempt(const PolyMesh& base, const BaseCharts& charts,
 void refine_triangles(const BaseCharts& charts, const std::vector<char>& marked,
                       std::vector<Vec3>& node_position, std::vector<BasePoint>& node_base,
                       std::vector<std::array<Index, 3>>& tris,
-                      std::vector<std::array<Index, 2>>& feature_nodes) {
+                      std::vector<std::array<Index, 2>>& feature_nodes,
+                      std::unordered_map<std::uint64_t, Index>* midpoints = nullptr,
+                      const std::vector<char>* split_edges = nullptr) {
   const TriangleGraph g = build_graph(node_base.size(), tris);
   std::vector<char> split(g.edge_nodes.size(), 0);
   for (std::size_t t = 0; t < tris.size(); ++t)
     if (marked[t])
       for (Index e : g.tri_edges[t]) split[e] = 1;
+  // (Edges to split besides, by build_graph's numbering.)
+  if (split_edges)
+    for (std::size_t e = 0; e < split.size() && e < split_edges->size(); ++e)
+      split[e] = split[e] || (*split_edges)[e];
   for (bool changed = true; changed;) {
     changed = false;
     for (std::size_t t = 0; t < tris.size(); ++t) {
@@ -968,6 +1027,7 @@ void refine_triangles(const BaseCharts& charts, const std::vector<char>& marked,
     if (!split[e]) continue;
     const auto [a, b] = g.edge_nodes[e];
     mid[e] = Index(node_position.size());
+    if (midpoints) (*midpoints)[(std::uint64_t(a) << 32) | b] = mid[e];
     node_position.push_back((node_position[a] + node_position[b]) * 0.5);
     BasePoint p = node_base[a];
     if (p.quad != kInvalidIndex) {
@@ -1015,13 +1075,738 @@ void refine_triangles(const BaseCharts& charts, const std::vector<char>& marked,
   tris = std::move(out);
 }
 
+std::uint64_t pair_key(Index a, Index b) {
+  return (std::uint64_t(a) << 32) | b;
+}
+
+// The layout of a finer domain carried down to a coarser one step by step
+// (see layout_by_replay): the current domain's corners and paths on M, by
+// the simplifier's vertex ids.
+class Replayer {
+ public:
+  Replayer(const BaseCharts& charts, std::vector<Vec3>& x, std::vector<BasePoint>& base_points,
+           std::vector<std::array<Index, 3>>& tris)
+      : charts_(charts), x_(x), base_points_(base_points), tris_(tris) {
+    BoundingBox box;
+    for (const Vec3& p : x_) box.extend(p);
+    min_length_ = 1e-12 * std::max(box.diagonal(), 1e-300);
+  }
+
+  std::string failure;
+  std::size_t steps = 0, refinements = 0, nodes_added = 0;
+
+  // The steps that change the domain's quads (not smoothing moves).
+  static std::size_t total_steps(const std::vector<DomainStep>& list) {
+    std::size_t count = 0;
+    for (const DomainStep& step : list) count += !moves_only(step);
+    return count;
+  }
+  static bool moves_only(const DomainStep& step) {
+    if (step.before.size() != step.after.size()) return false;
+    for (std::size_t j = 0; j < step.before.size(); ++j)
+      if (step.before[j].id != step.after[j].id || step.before[j].v != step.after[j].v)
+        return false;
+    return true;
+  }
+
+  bool start(const PolyMesh& fine, const std::vector<Index>& vertex_ids,
+             const std::vector<Index>& quad_ids, const LayoutPaths& layout) {
+    if (vertex_ids.size() != fine.num_vertices() || quad_ids.size() != fine.num_faces() ||
+        layout.corner.size() != fine.num_vertices() || layout.edges.size() != layout.path.size())
+      return fail("the finer level's layout does not fit its domain");
+    for (std::size_t v = 0; v < vertex_ids.size(); ++v) corner_[vertex_ids[v]] = layout.corner[v];
+    for (std::size_t i = 0; i < layout.edges.size(); ++i) {
+      const Index a = vertex_ids[layout.edges[i][0]], b = vertex_ids[layout.edges[i][1]];
+      std::vector<Index> p = layout.path[i];
+      if (a > b) std::reverse(p.begin(), p.end());
+      path_[{std::min(a, b), std::max(a, b)}] = std::move(p);
+    }
+    for (std::size_t f = 0; f < fine.num_faces(); ++f) {
+      if (fine.face_size(f) != 4) return fail("the finer level is not quad-only");
+      std::array<Index, 4> q;
+      for (int k = 0; k < 4; ++k) q[k] = vertex_ids[fine.face_vertices(f)[k]];
+      quad_[quad_ids[f]] = q;
+    }
+    rebuild();
+    return true;
+  }
+
+  // One step of the simplification: B's quads replaced by A's over the same
+  // rim. B's region of M (the triangles inside its rim's paths) loses B's
+  // inside paths and corners, and gets A's, drawn into it as straight
+  // lines (cut_inside). The paths of a straight-line drawing do not cross,
+  // so the layout after the step is the new domain's, a region for each
+  // quad, as it was before it.
+  bool apply(const DomainStep& step) {
+    if (moves_only(step)) return true;  // (a smoothing move)
+    ++steps;
+    for (const DomainStepQuad& q : step.before) {
+      const auto it = quad_.find(q.id);
+      if (it == quad_.end() || it->second != q.v)
+        return fail("a replayed step removes a quad the domain does not have");
+    }
+    const Sides b = sides(step.before), a = sides(step.after);
+    if (b.rim != a.rim) return fail("a replayed step changes its region's rim");
+    if (a.rim.empty()) return fail("a replayed step has no rim");
+    for (const auto& e : b.inside_edges)
+      if (!path_.count(e)) return fail("a replayed step removes an edge without a path");
+    for (Index v : b.inside_vertices)
+      if (!corner_.count(v)) return fail("a replayed step removes a vertex without a corner");
+    for (const auto& e : b.inside_edges) path_.erase(e);
+    for (Index v : b.inside_vertices) corner_.erase(v);
+    if (!cut_inside(step.after, a)) return false;
+    for (const DomainStepQuad& q : step.before) quad_.erase(q.id);
+    for (const DomainStepQuad& q : step.after) quad_[q.id] = q.v;
+    return true;
+  }
+  // The layout of `base` (vertex ids per base vertex), if the replay ended on it.
+  bool finish(const PolyMesh& base, const std::vector<Index>& vertex_ids,
+              const std::vector<Index>& quad_ids, LayoutPaths& out) {
+    if (quad_ids.size() != base.num_faces() || quad_.size() != base.num_faces())
+      return fail("the replay did not end on the base domain");
+    for (std::size_t f = 0; f < base.num_faces(); ++f) {
+      const auto it = quad_.find(quad_ids[f]);
+      bool same = it != quad_.end();
+      for (int k = 0; k < 4 && same; ++k)
+        same = it->second[k] == vertex_ids[base.face_vertices(f)[k]];
+      if (!same) return fail("the replay did not end on the base domain");
+    }
+    out.corner.assign(base.num_vertices(), kInvalidIndex);
+    for (std::size_t v = 0; v < base.num_vertices(); ++v) {
+      const auto it = corner_.find(vertex_ids[v]);
+      if (it == corner_.end()) return fail("a base vertex has no corner after the replay");
+      out.corner[v] = it->second;
+    }
+    out.edges.clear();
+    out.path.clear();
+    for (std::size_t f = 0; f < base.num_faces(); ++f)
+      for (int k = 0; k < 4; ++k) {
+        const Index u = base.face_vertices(f)[k], w = base.face_vertices(f)[(k + 1) % 4];
+        if (u > w) continue;  // (each edge once, from its lower vertex)
+        std::vector<Index> p = oriented(vertex_ids[u], vertex_ids[w]);
+        if (p.empty()) return fail("a base edge has no path after the replay");
+        out.edges.push_back({u, w});
+        out.path.push_back(std::move(p));
+      }
+    // (Boundary edges are found once only above; the other half of the
+    // quads' edges comes from the neighbour's side.)
+    for (std::size_t f = 0; f < base.num_faces(); ++f)
+      for (int k = 0; k < 4; ++k) {
+        const Index u = base.face_vertices(f)[k], w = base.face_vertices(f)[(k + 1) % 4];
+        if (u < w) continue;
+        const std::array<Index, 2> e{w, u};
+        if (std::find(out.edges.begin(), out.edges.end(), e) != out.edges.end()) continue;
+        std::vector<Index> p = oriented(vertex_ids[w], vertex_ids[u]);
+        if (p.empty()) return fail("a base edge has no path after the replay");
+        out.edges.push_back(e);
+        out.path.push_back(std::move(p));
+      }
+    return true;
+  }
+
+ private:
+  using Edge = std::array<Index, 2>;  // (low, high) vertex ids
+  struct Sides {
+    std::vector<Edge> rim;           // directed, sorted
+    std::vector<Edge> inside_edges;  // undirected (low, high), sorted
+    std::vector<Index> inside_vertices;
+    std::vector<Index> rim_vertices;
+  };
+  static Sides sides(const std::vector<DomainStepQuad>& quads) {
+    std::vector<Edge> directed;
+    for (const DomainStepQuad& q : quads)
+      for (int k = 0; k < 4; ++k) directed.push_back({q.v[k], q.v[(k + 1) % 4]});
+    std::sort(directed.begin(), directed.end());
+    Sides s;
+    std::vector<Index> all;
+    for (const Edge& e : directed) {
+      all.push_back(e[0]);
+      if (std::binary_search(directed.begin(), directed.end(), Edge{e[1], e[0]})) {
+        if (e[0] < e[1]) s.inside_edges.push_back(e);
+      } else {
+        s.rim.push_back(e);
+        s.rim_vertices.push_back(e[0]);
+        s.rim_vertices.push_back(e[1]);
+      }
+    }
+    auto unique_sorted = [](std::vector<Index>& v) {
+      std::sort(v.begin(), v.end());
+      v.erase(std::unique(v.begin(), v.end()), v.end());
+    };
+    unique_sorted(all);
+    unique_sorted(s.rim_vertices);
+    for (Index v : all)
+      if (!std::binary_search(s.rim_vertices.begin(), s.rim_vertices.end(), v))
+        s.inside_vertices.push_back(v);
+    return s;
+  }
+
+  bool fail(std::string why) {
+    if (failure.empty()) failure = std::move(why);
+    return false;
+  }
+
+  // The path of edge (u, w) from u's corner to w's (empty if none).
+  std::vector<Index> oriented(Index u, Index w) const {
+    const auto it = path_.find({std::min(u, w), std::max(u, w)});
+    if (it == path_.end()) return {};
+    std::vector<Index> p = it->second;
+    if (u > w) std::reverse(p.begin(), p.end());
+    return p;
+  }
+  // The graph anew (after splits).
+  void rebuild() { g_ = build_graph(x_.size(), tris_); }
+  // The triangles inside the rim's paths (the region on their left).
+  std::vector<Index> region(const std::vector<Edge>& rim) {
+    std::vector<char> cut(g_.edge_nodes.size(), 0);
+    Index seed = kInvalidIndex;
+    for (const Edge& e : rim) {
+      const std::vector<Index> p = oriented(e[0], e[1]);
+      for (std::size_t i = 0; i + 1 < p.size(); ++i) {
+        const Index ge = g_.edge_between(p[i], p[i + 1]);
+        if (ge == kInvalidIndex) return {};
+        cut[ge] = 1;
+        if (seed == kInvalidIndex)
+          for (Index t : g_.edge_tris[ge])
+            if (t != kInvalidIndex)
+              for (int k = 0; k < 3; ++k)
+                if (tris_[t][k] == p[i] && tris_[t][(k + 1) % 3] == p[i + 1]) seed = t;
+      }
+    }
+    if (seed == kInvalidIndex) return {};
+    std::vector<char> in(tris_.size(), 0);
+    std::vector<Index> list{seed};
+    in[seed] = 1;
+    for (std::size_t i = 0; i < list.size(); ++i)
+      for (Index ge : g_.tri_edges[list[i]]) {
+        if (cut[ge]) continue;
+        for (Index t : g_.edge_tris[ge])
+          if (t != kInvalidIndex && !in[t]) {
+            in[t] = 1;
+            list.push_back(t);
+          }
+      }
+    return list;
+  }
+
+  void refine(const std::vector<char>& marked, const std::vector<char>& split) {
+    const std::size_t before = x_.size();
+    std::unordered_map<std::uint64_t, Index> mid;
+    std::vector<std::array<Index, 2>> no_features;
+    refine_triangles(charts_, marked, x_, base_points_, tris_, no_features, &mid, &split);
+    for (auto& [e, p] : path_) {
+      std::vector<Index> q{p[0]};
+      for (std::size_t i = 0; i + 1 < p.size(); ++i) {
+        const auto it = mid.find(pair_key(std::min(p[i], p[i + 1]), std::max(p[i], p[i + 1])));
+        if (it != mid.end()) q.push_back(it->second);
+        q.push_back(p[i + 1]);
+      }
+      p = std::move(q);
+    }
+    ++refinements;
+    nodes_added += x_.size() - before;
+    rebuild();
+  }
+
+  // A's inside drawn into B's region as straight lines: the region's
+  // triangles embedded in the plane with the rim's corners on a circle
+  // (Tutte's embedding with mean-value weights, one-to-one for a disk on a
+  // convex polygon without chords, Floater 2003), A's quads drawn inside
+  // the same polygon (Tutte's embedding of the quads, each split along a
+  // diagonal), and each inside edge of A cut into the region's triangles
+  // along its segment: the triangles it crosses are split where it crosses
+  // their edges. The segments of a straight-line drawing do not cross, so
+  // the paths do not either, and each leaves and enters its corners in the
+  // drawing's order round them; no search, no room to find. A rim that
+  // passes a vertex twice (pinched) has a polygon corner for each passage,
+  // the region cut open there. False (nothing changed but chord splits)
+  // where the rim is not one loop or the embedding folds in rounding.
+  bool cut_inside(const std::vector<DomainStepQuad>& quads, const Sides& a) {
+    const std::size_t k = a.rim.size();
+    // A's quads by their directed edges: (quad, corner of the edge's start).
+    std::unordered_map<std::uint64_t, std::pair<std::size_t, int>> quad_edge;
+    for (std::size_t qi = 0; qi < quads.size(); ++qi)
+      for (int c = 0; c < 4; ++c)
+        quad_edge[pair_key(quads[qi].v[c], quads[qi].v[(c + 1) % 4])] = {qi, c};
+    auto is_rim = [&](Index p, Index q) { return !quad_edge.count(pair_key(q, p)); };
+    // The rim in order: from an edge into u, round u through A's quads to
+    // the rim edge out of it; each passage of a vertex is a polygon corner,
+    // the quads' corners passed on the way its wedge.
+    std::vector<Index> loop;                                    // the passages' vertices, in order
+    std::unordered_map<std::uint64_t, std::size_t> passage_of;  // (u, next corner) -> passage
+    {
+      Index p = a.rim[0][0], u = a.rim[0][1];
+      for (std::size_t j = 0; j <= k; ++j) {
+        if (j == k) {
+          if (p != a.rim[0][0] || u != a.rim[0][1]) return fail("the rim is not one loop");
+          break;
+        }
+        // (Passage j + 1 mod k is u's, arriving from p.)
+        auto it = quad_edge.find(pair_key(p, u));
+        if (it == quad_edge.end()) return fail("a rim edge has no quad");
+        Index x = kInvalidIndex;
+        for (int guard = 0; guard < 64; ++guard) {
+          const auto& q = quads[it->second.first];
+          const int c = (it->second.second + 1) % 4;  // u's corner
+          x = q.v[(c + 1) % 4];
+          passage_of[pair_key(u, x)] = (j + 1) % k;
+          if (is_rim(u, x)) break;
+          it = quad_edge.find(pair_key(x, u));
+          x = kInvalidIndex;
+        }
+        if (x == kInvalidIndex) return fail("no way round a rim vertex");
+        loop.push_back(u);
+        p = u;
+        u = x;
+      }
+      // (loop[j] is passage (j + 1) mod k's vertex: rotate so loop[j] is j's.)
+      std::rotate(loop.begin(), loop.end() - 1, loop.end());
+    }
+    // The rim's nodes in order (local ids 0 .. ring.size() - 1, a node twice
+    // on a pinched rim), each with the side it is on (a corner: the side it
+    // starts); chords (edges of the region between two nodes of one side,
+    // not along it) split until there are none.
+    std::vector<Index> ring;
+    std::vector<std::size_t> side, corner_at(k);
+    std::vector<Index> tri_list;
+    std::unordered_map<Index, std::vector<std::size_t>> at_ring;
+    for (int round = 0;; ++round) {
+      ring.clear();
+      side.clear();
+      at_ring.clear();
+      for (std::size_t j = 0; j < k; ++j) {
+        const std::vector<Index> p = oriented(loop[j], loop[(j + 1) % k]);
+        if (p.size() < 2) return fail("a rim edge has no path");
+        corner_at[j] = ring.size();
+        for (std::size_t i = 0; i + 1 < p.size(); ++i) {
+          auto& list = at_ring[p[i]];
+          if (!list.empty() && i > 0) return fail("the rim's paths pass a node twice");
+          list.push_back(ring.size());
+          ring.push_back(p[i]);
+          side.push_back(j);
+        }
+      }
+      tri_list = region(a.rim);
+      if (tri_list.empty()) return fail("the rim's region is empty");
+      const std::size_t n_ring = ring.size();
+      auto on_side = [&](std::size_t i, std::size_t j) {
+        return side[i] == j || i == (corner_at[(j + 1) % k]);
+      };
+      std::vector<char> split(g_.edge_nodes.size(), 0);
+      std::size_t chords = 0;
+      for (Index t : tri_list)
+        for (int c = 0; c < 3; ++c) {
+          const auto i0 = at_ring.find(tris_[t][c]), i1 = at_ring.find(tris_[t][(c + 1) % 3]);
+          if (i0 == at_ring.end() || i1 == at_ring.end()) continue;
+          bool along = false, common = false;
+          for (std::size_t x : i0->second)
+            for (std::size_t y : i1->second) {
+              along = along || (x + 1) % n_ring == y || (y + 1) % n_ring == x;
+              for (std::size_t j : {side[x], side[y]})
+                common = common || (on_side(x, j) && on_side(y, j));
+            }
+          if (along || !common) continue;
+          const Index ge = g_.tri_edges[t][c];
+          chords += !split[ge];
+          split[ge] = 1;
+        }
+      if (chords == 0) break;
+      if (round >= 6) return fail("chords left after six rounds of splits");
+      refine(std::vector<char>(tris_.size(), 0), split);
+    }
+    const std::size_t n_ring = ring.size();
+    // Local nodes: the ring's passages first, then the inside's nodes;
+    // each triangle's corners on the ring by the fan of the passage they
+    // are in (from the rim's edge out of the node, counter-clockwise to its
+    // edge in).
+    std::vector<Index> gid(ring.begin(), ring.end());
+    std::unordered_map<std::uint64_t, Index> fan;  // (triangle, node) -> local id
+    auto third_index = [&](Index t, Index v) {
+      return tris_[t][0] == v ? 0 : tris_[t][1] == v ? 1 : 2;
+    };
+    for (std::size_t i = 0; i < n_ring; ++i) {
+      const Index c = ring[i], out = ring[(i + 1) % n_ring], in = ring[(i + n_ring - 1) % n_ring];
+      const Index ge = g_.edge_between(c, out);
+      if (ge == kInvalidIndex) return fail("a rim path steps without an edge");
+      Index t = kInvalidIndex;
+      for (Index tt : g_.edge_tris[ge])
+        if (tt != kInvalidIndex && tris_[tt][(third_index(tt, c) + 1) % 3] == out) t = tt;
+      for (std::size_t guard = 0;; ++guard) {
+        if (t == kInvalidIndex || guard > 4096) return fail("a rim node's fan does not close");
+        fan[pair_key(t, c)] = Index(i);
+        const Index y = tris_[t][(third_index(t, c) + 2) % 3];
+        if (y == in) break;
+        const Index e = g_.edge_between(c, y);
+        t = g_.edge_tris[e][0] == t ? g_.edge_tris[e][1] : g_.edge_tris[e][0];
+      }
+    }
+    std::unordered_map<Index, Index> inner_local;
+    std::vector<std::array<Index, 3>> lt;
+    lt.reserve(tri_list.size() * 2);
+    for (Index t : tri_list) {
+      std::array<Index, 3> l;
+      for (int c = 0; c < 3; ++c) {
+        const Index v = tris_[t][c];
+        if (at_ring.count(v)) {
+          const auto it = fan.find(pair_key(t, v));
+          if (it == fan.end()) return fail("the region is not a disk at a rim node");
+          l[c] = it->second;
+        } else {
+          const auto [it, added] = inner_local.emplace(v, Index(gid.size()));
+          if (added) gid.push_back(v);
+          l[c] = it->second;
+        }
+      }
+      lt.push_back(l);
+    }
+    const std::size_t n_local = gid.size();
+    std::vector<Vec3> x3(n_local);
+    for (std::size_t i = 0; i < n_local; ++i) x3[i] = x_[gid[i]];
+    // The polygon: corners on the unit circle, spaced half evenly, half by
+    // their paths' lengths; the rim's other nodes on the chords by length.
+    std::vector<double> cum(n_ring + 1, 0.0);
+    for (std::size_t i = 0; i < n_ring; ++i)
+      cum[i + 1] = cum[i] + std::max(norm(x3[(i + 1) % n_ring] - x3[i]), min_length_);
+    const double two_pi = 2 * std::acos(-1.0);
+    std::vector<Vec2> corner_uv(k);
+    for (std::size_t j = 0; j < k; ++j) {
+      const double th =
+          two_pi * (0.5 * double(j) / double(k) + 0.5 * cum[corner_at[j]] / cum[n_ring]);
+      corner_uv[j] = {std::cos(th), std::sin(th)};
+    }
+    std::vector<Vec2> uv(n_local);
+    for (std::size_t j = 0; j < k; ++j) {
+      const std::size_t i0 = corner_at[j], i1 = j + 1 < k ? corner_at[j + 1] : n_ring;
+      for (std::size_t i = i0; i < i1; ++i) {
+        const double s = (cum[i] - cum[i0]) / std::max(cum[i1] - cum[i0], 1e-300);
+        uv[i] = lerp(corner_uv[j], corner_uv[(j + 1) % k], s);
+      }
+    }
+    // The inside: Tutte's embedding, symmetrised mean-value weights.
+    {
+      std::unordered_map<std::uint64_t, double> w;
+      auto tan_half = [&](Index at, Index to, Index other) {
+        const Vec3 p = x3[to] - x3[at], q = x3[other] - x3[at];
+        const double s = norm(cross(p, q)), c = norm(p) * norm(q) + dot(p, q);
+        if (!(c > 1e-300)) return 1e6;
+        return std::clamp(s / c, 1e-6, 1e6);
+      };
+      for (const auto& t : lt)
+        for (int c = 0; c < 3; ++c) {
+          const Index i = t[c], j = t[(c + 1) % 3], o = t[(c + 2) % 3];
+          const double len = std::max(norm(x3[j] - x3[i]), min_length_);
+          w[pair_key(std::min(i, j), std::max(i, j))] +=
+              (tan_half(i, j, o) + tan_half(j, i, o)) / (2 * len);
+        }
+      const std::size_t m = n_local - n_ring;
+      std::vector<std::vector<std::pair<Index, double>>> rows(m);
+      for (const auto& [key, wt] : w) {
+        const Index i = Index(key >> 32), j = Index(key & 0xffffffffu);
+        if (i >= n_ring) rows[i - n_ring].push_back({j, wt});
+        if (j >= n_ring) rows[j - n_ring].push_back({i, wt});
+      }
+      detail::LaplacianMatrix lm;
+      lm.row.assign(m + 1, 0);
+      lm.diag.assign(m, 0.0);
+      std::vector<double> bu(m, 0.0), bv(m, 0.0), xu(m, 0.0), xv(m, 0.0);
+      for (std::size_t r = 0; r < m; ++r) {
+        std::sort(rows[r].begin(), rows[r].end());
+        for (const auto& [j, wt] : rows[r]) {
+          lm.diag[r] += wt;
+          if (j < n_ring) {
+            bu[r] += wt * uv[j].u;
+            bv[r] += wt * uv[j].v;
+          } else {
+            lm.col.push_back(j - Index(n_ring));
+            lm.val.push_back(wt);
+          }
+        }
+        lm.row[r + 1] = Index(lm.col.size());
+      }
+      if (m > 0) {
+        const detail::LaplacianSolver solver(std::move(lm));
+        if (solver.solve(xu, bu, 1e-13, 20000) < 0 || solver.solve(xv, bv, 1e-13, 20000) < 0)
+          return fail("the region's embedding did not converge");
+      }
+      for (std::size_t r = 0; r < m; ++r) uv[n_ring + r] = {xu[r], xv[r]};
+    }
+    for (const auto& t : lt)
+      if (!(signed_area(uv[t[0]], uv[t[1]], uv[t[2]]) > 0))
+        return fail("the region's embedding folds in rounding");
+    // A's drawing: drawing nodes are the rim's passages (0 .. k-1, fixed at
+    // the polygon's corners) and A's inside vertices (k + their index),
+    // each inside one where it is the mean of its neighbours over the
+    // quads' edges and one diagonal of each quad (the one with fewer inside
+    // vertices).
+    auto inside_index = [&](Index v) -> long {
+      const auto it = std::lower_bound(a.inside_vertices.begin(), a.inside_vertices.end(), v);
+      return it != a.inside_vertices.end() && *it == v ? long(it - a.inside_vertices.begin()) : -1;
+    };
+    const std::size_t n_draw = k + a.inside_vertices.size();
+    std::vector<std::array<std::size_t, 4>> qdn(quads.size());
+    for (std::size_t qi = 0; qi < quads.size(); ++qi)
+      for (int c = 0; c < 4; ++c) {
+        const Index v = quads[qi].v[c];
+        const long ii = inside_index(v);
+        if (ii >= 0) {
+          qdn[qi][c] = k + std::size_t(ii);
+        } else {
+          const auto it = passage_of.find(pair_key(v, quads[qi].v[(c + 1) % 4]));
+          if (it == passage_of.end()) return fail("a rim vertex's corner is in no wedge");
+          qdn[qi][c] = it->second;
+        }
+      }
+    std::vector<Vec2> dpos(n_draw, Vec2{0, 0});
+    for (std::size_t j = 0; j < k; ++j) dpos[j] = corner_uv[j];
+    std::vector<std::vector<std::size_t>> dn_nbrs(n_draw);
+    std::vector<int> diagonal(quads.size());
+    for (std::size_t qi = 0; qi < quads.size(); ++qi) {
+      const auto& d = qdn[qi];
+      const int d0 = (d[0] >= k) + (d[2] >= k), d1 = (d[1] >= k) + (d[3] >= k);
+      diagonal[qi] = d0 <= d1 ? 0 : 1;
+      for (int c = 0; c < 4; ++c) {
+        dn_nbrs[d[c]].push_back(d[(c + 1) % 4]);
+        dn_nbrs[d[(c + 1) % 4]].push_back(d[c]);
+      }
+      dn_nbrs[d[diagonal[qi]]].push_back(d[diagonal[qi] + 2]);
+      dn_nbrs[d[diagonal[qi] + 2]].push_back(d[diagonal[qi]]);
+    }
+    for (int sweep = 0; sweep < 10000; ++sweep) {
+      double change = 0;
+      for (std::size_t v = k; v < n_draw; ++v) {
+        Vec2 sum{0, 0};
+        for (std::size_t w : dn_nbrs[v]) {
+          sum.u += dpos[w].u;
+          sum.v += dpos[w].v;
+        }
+        const double cnt = double(dn_nbrs[v].size());
+        const Vec2 p{sum.u / cnt, sum.v / cnt};
+        change = std::max(change, std::abs(p.u - dpos[v].u) + std::abs(p.v - dpos[v].v));
+        dpos[v] = p;
+      }
+      if (change < 1e-15) break;
+    }
+    auto drawing_ok = [&] {
+      for (std::size_t qi = 0; qi < quads.size(); ++qi) {
+        const auto& d = qdn[qi];
+        const int s = diagonal[qi];
+        const Vec2 p0 = dpos[d[s]], p1 = dpos[d[s + 1]], p2 = dpos[d[(s + 2) % 4]],
+                   p3 = dpos[d[(s + 3) % 4]];
+        if (!(signed_area(p0, p1, p2) > 1e-9 && signed_area(p0, p2, p3) > 1e-9)) return false;
+      }
+      return true;
+    };
+    if (!drawing_ok()) return fail("the new quads' drawing folds");
+
+    // The cuts, on the local triangles (written back at the end).
+    std::unordered_map<std::uint64_t, Index> half;  // directed edge -> its triangle in lt
+    std::vector<Index> some_tri(n_local, kInvalidIndex);
+    auto set_tri = [&](Index i, std::array<Index, 3> t) {
+      if (i == lt.size()) lt.push_back(t);
+      lt[i] = t;
+      for (int c = 0; c < 3; ++c) {
+        half[pair_key(t[c], t[(c + 1) % 3])] = i;
+        some_tri[t[c]] = i;
+      }
+    };
+    for (Index i = 0; i < lt.size(); ++i) set_tri(i, lt[i]);
+    auto tri_of = [&](Index p, Index q) {
+      const auto it = half.find(pair_key(p, q));
+      return it == half.end() ? kInvalidIndex : it->second;
+    };
+    auto new_node = [&](const Vec3& p, const Vec2& q) {
+      const Index id = Index(x3.size());
+      x3.push_back(p);
+      uv.push_back(q);
+      gid.push_back(kInvalidIndex);
+      some_tri.push_back(kInvalidIndex);
+      return id;
+    };
+    // A's inside vertices: a node each, splitting the triangle under it
+    // (moved toward that triangle's centre when near its edges).
+    std::vector<Index> dn_node(n_draw, kInvalidIndex);
+    for (std::size_t j = 0; j < k; ++j) dn_node[j] = Index(corner_at[j]);
+    for (std::size_t v = k; v < n_draw; ++v) {
+      const Vec2 p = dpos[v];
+      Index best = kInvalidIndex;
+      double best_min = -HUGE_VAL;
+      std::array<double, 3> l{};
+      for (Index i = 0; i < lt.size(); ++i) {
+        const Vec2 q0 = uv[lt[i][0]], q1 = uv[lt[i][1]], q2 = uv[lt[i][2]];
+        const double area = signed_area(q0, q1, q2);
+        const std::array<double, 3> b{signed_area(p, q1, q2) / area, signed_area(q0, p, q2) / area,
+                                      signed_area(q0, q1, p) / area};
+        const double mn = std::min({b[0], b[1], b[2]});
+        if (mn > best_min) {
+          best_min = mn;
+          best = i;
+          l = b;
+        }
+      }
+      if (best == kInvalidIndex || best_min < -1e-9)
+        return fail("a new vertex falls outside the region");
+      if (best_min < 0.1)
+        for (double& x : l) x = 0.7 * std::max(x, 0.0) + 0.1;
+      const double sum = l[0] + l[1] + l[2];
+      for (double& x : l) x /= sum;
+      const auto t = lt[best];
+      const Vec2 q{l[0] * uv[t[0]].u + l[1] * uv[t[1]].u + l[2] * uv[t[2]].u,
+                   l[0] * uv[t[0]].v + l[1] * uv[t[1]].v + l[2] * uv[t[2]].v};
+      const Index id = new_node(x3[t[0]] * l[0] + x3[t[1]] * l[1] + x3[t[2]] * l[2], q);
+      dpos[v] = q;
+      dn_node[v] = id;
+      set_tri(best, {t[0], t[1], id});
+      set_tri(Index(lt.size()), {t[1], t[2], id});
+      set_tri(Index(lt.size()), {t[2], t[0], id});
+    }
+    if (!drawing_ok()) return fail("the new quads' drawing folds once its vertices are placed");
+    // The drawing node at either end of each inside edge of A (a rim
+    // vertex's passage: the wedge the edge is in).
+    std::unordered_map<std::uint64_t, std::size_t> end_dn;  // (vertex, other end) -> node
+    for (std::size_t qi = 0; qi < quads.size(); ++qi)
+      for (int c = 0; c < 4; ++c) {
+        const Index v = quads[qi].v[c];
+        end_dn[pair_key(v, quads[qi].v[(c + 1) % 4])] = qdn[qi][c];
+        end_dn[pair_key(v, quads[qi].v[(c + 3) % 4])] = qdn[qi][c];
+      }
+    // Each inside edge of A: from one end's node, through the triangle its
+    // segment leaves by, splitting the edges it crosses, to the other's.
+    std::unordered_set<std::uint64_t> path_edges;  // undirected, of this step's paths
+    auto undirected = [](Index p, Index q) { return pair_key(std::min(p, q), std::max(p, q)); };
+    std::vector<std::pair<Edge, std::vector<Index>>> made;
+    std::vector<char> on_line(x3.size(), 0);
+    for (const Edge& e : a.inside_edges) {
+      const auto i0 = end_dn.find(pair_key(e[0], e[1])), i1 = end_dn.find(pair_key(e[1], e[0]));
+      if (i0 == end_dn.end() || i1 == end_dn.end()) return fail("an inside edge has no quad");
+      const Index from = dn_node[i0->second], to = dn_node[i1->second];
+      const Vec2 P = uv[from], Q = uv[to];
+      const double dx = Q.u - P.u, dy = Q.v - P.v;
+      on_line.assign(x3.size(), 0);
+      on_line[from] = on_line[to] = 1;
+      auto s = [&](Index v) { return dx * (uv[v].v - P.v) - dy * (uv[v].u - P.u); };
+      auto sgn = [&](Index v) { return on_line[v] ? 0 : s(v) >= 0 ? 1 : -1; };
+      auto corner_of = [&](Index t, Index v) { return lt[t][0] == v ? 0 : lt[t][1] == v ? 1 : 2; };
+      std::vector<Index> p{from};
+      bool done = false;
+      for (std::size_t guard = 0; guard < 4 * lt.size() + 16 && !done; ++guard) {
+        const Index cur = p.back();
+        // The triangles round cur (counter-clockwise from some_tri, then
+        // clockwise if cur is on the rim).
+        std::vector<Index> star;
+        const Index t0 = some_tri[cur];
+        if (t0 == kInvalidIndex) return fail("a node has no triangle");
+        bool closed = false;
+        for (Index t = t0; star.size() < 4096;) {
+          star.push_back(t);
+          const Index nt = tri_of(cur, lt[t][(corner_of(t, cur) + 2) % 3]);
+          if (nt == kInvalidIndex) break;
+          if (nt == t0) {
+            closed = true;
+            break;
+          }
+          t = nt;
+        }
+        if (!closed)
+          for (Index t = t0; star.size() < 4096;) {
+            const Index pt = tri_of(lt[t][(corner_of(t, cur) + 1) % 3], cur);
+            if (pt == kInvalidIndex) break;
+            star.push_back(pt);
+            t = pt;
+          }
+        Index cross_tri = kInvalidIndex, na = kInvalidIndex, nb = kInvalidIndex;
+        for (Index t : star) {
+          const int c = corner_of(t, cur);
+          const Index x = lt[t][(c + 1) % 3], y = lt[t][(c + 2) % 3];
+          if (x == to || y == to) {
+            // (Along an edge to the end: not one of the rim's.)
+            if (tri_of(cur, to) == kInvalidIndex || tri_of(to, cur) == kInvalidIndex)
+              return fail("a segment runs along the rim");
+            p.push_back(to);
+            done = true;
+            break;
+          }
+          if (sgn(x) < 0 && sgn(y) > 0) {
+            cross_tri = t;
+            na = x;
+            nb = y;
+          }
+        }
+        if (done) break;
+        if (cross_tri == kInvalidIndex) return fail("a segment finds no way on from a node");
+        if (path_edges.count(undirected(na, nb))) return fail("a segment crosses another");
+        const Index other = tri_of(nb, na);
+        if (other == kInvalidIndex) return fail("a segment leaves the region");
+        // Split (na, nb) where the segment crosses it.
+        const double sa = s(na), sb = s(nb);
+        const double t = std::clamp(sa / (sa - sb), 1e-3, 1 - 1e-3);
+        const Index xnode = new_node(x3[na] * (1 - t) + x3[nb] * t, lerp(uv[na], uv[nb], t));
+        on_line.push_back(1);
+        const auto t1 = lt[cross_tri], t2 = lt[other];
+        auto third = [](const std::array<Index, 3>& tt, Index u, Index w) {
+          for (Index z : tt)
+            if (z != u && z != w) return z;
+          return kInvalidIndex;
+        };
+        const Index c1 = third(t1, na, nb), c2 = third(t2, na, nb);
+        half.erase(pair_key(na, nb));
+        half.erase(pair_key(nb, na));
+        set_tri(cross_tri, {na, xnode, c1});
+        set_tri(Index(lt.size()), {xnode, nb, c1});
+        set_tri(other, {nb, xnode, c2});
+        set_tri(Index(lt.size()), {xnode, na, c2});
+        some_tri[na] = cross_tri;
+        some_tri[nb] = other;
+        p.push_back(xnode);
+      }
+      if (!done) return fail("a segment does not arrive");
+      for (std::size_t i = 0; i + 1 < p.size(); ++i) path_edges.insert(undirected(p[i], p[i + 1]));
+      made.push_back({e, std::move(p)});
+    }
+    // Written back: new nodes, the region's triangles, corners and paths.
+    const std::size_t nodes_before = x_.size();
+    for (std::size_t i = 0; i < gid.size(); ++i)
+      if (gid[i] == kInvalidIndex) {
+        gid[i] = Index(x_.size());
+        x_.push_back(x3[i]);
+        base_points_.push_back(BasePoint{});
+      }
+    for (std::size_t i = 0; i < lt.size(); ++i) {
+      const std::array<Index, 3> t{gid[lt[i][0]], gid[lt[i][1]], gid[lt[i][2]]};
+      if (i < tri_list.size())
+        tris_[tri_list[i]] = t;
+      else
+        tris_.push_back(t);
+    }
+    for (std::size_t v = k; v < n_draw; ++v) corner_[a.inside_vertices[v - k]] = gid[dn_node[v]];
+    for (auto& [e, p] : made) {
+      for (Index& x : p) x = gid[x];
+      if (e[0] > e[1]) std::reverse(p.begin(), p.end());  // (stored from the lower id's corner)
+      path_[{std::min(e[0], e[1]), std::max(e[0], e[1])}] = std::move(p);
+    }
+    nodes_added += x_.size() - nodes_before;
+    rebuild();
+    return true;
+  }
+
+  const BaseCharts& charts_;
+  std::vector<Vec3>& x_;
+  std::vector<BasePoint>& base_points_;
+  std::vector<std::array<Index, 3>>& tris_;
+  double min_length_ = 0;
+  TriangleGraph g_;
+  std::unordered_map<Index, Index> corner_;  // vertex id -> node
+  std::map<Edge, std::vector<Index>> path_;  // (low, high) ids -> low's corner .. high's
+  std::unordered_map<Index, std::array<Index, 4>> quad_;
+};
+
 }  // namespace
 
 LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
                           std::vector<Vec3>& node_position, std::vector<BasePoint>& node_base,
                           std::vector<std::array<Index, 3>>& tris,
                           const LayoutFeatures& features_in, const LayoutMapOptions& options,
-                          const std::atomic<bool>* cancel, const ProgressFn& progress) {
+                          const std::atomic<bool>* cancel, const ProgressFn& progress,
+                          LayoutPaths* paths) {
   LayoutMapStats st;
   LayoutFeatures features = features_in;
   int uniform_splits = 0;
@@ -1074,7 +1859,7 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
         attempt = node_base;
         trouble.clear();
         st = layout_attempt(base, charts, node_position, tris, attempt, features, options, guide,
-                            deal, cancel, trouble);
+                            deal, cancel, trouble, nullptr, paths);
         st.guide_weight = guide;
         st.corner_direction_weight = deal;
         route_seconds += st.route_seconds;
@@ -1163,6 +1948,63 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
   st.refine_seconds = refine_seconds;
   st.nodes_added = node_base.size() - original_nodes;
   if (!st.failure.empty()) st.refinements = st.uniform_splits = 0;
+  return st;
+}
+
+LayoutMapStats layout_by_replay(const PolyMesh& base, const BaseCharts& charts,
+                                const LayoutReplay& replay, std::vector<Vec3>& node_position,
+                                std::vector<BasePoint>& node_base,
+                                std::vector<std::array<Index, 3>>& tris,
+                                const LayoutMapOptions& options, const std::atomic<bool>* cancel) {
+  LayoutMapStats st;
+  const auto t_start = std::chrono::steady_clock::now();
+  if (!replay.fine) {
+    st.failure = "no finer level to replay from";
+    return st;
+  }
+  const std::size_t original_nodes = node_base.size();
+  const std::vector<std::array<Index, 3>> original_tris = tris;
+  auto restore = [&] {
+    tris = original_tris;
+    node_position.resize(original_nodes);
+  };
+  // (The splits' midpoints need no base point: the map is made anew.)
+  std::vector<BasePoint> scratch(node_base.size(), BasePoint{});
+  Replayer r(charts, node_position, scratch, tris);
+  bool ok = r.start(*replay.fine, replay.fine_vertex_ids, replay.fine_quad_ids, replay.fine_layout);
+  for (std::size_t i = 0; ok && i < replay.steps.size(); ++i) {
+    if (i % 64 == 0) check_cancel(cancel);
+    ok = r.apply(replay.steps[i]);
+  }
+  LayoutPaths paths;
+  ok = ok && r.finish(base, replay.base_vertex_ids, replay.base_quad_ids, paths);
+  st.route_seconds = seconds_since(t_start);
+  if (!ok) {
+    st.failure = r.failure + " (at step " + std::to_string(r.steps) + " of " +
+                 std::to_string(r.total_steps(replay.steps)) + " replayed)";
+    st.replayed_steps = r.steps;
+    restore();
+    return st;
+  }
+  // The regions and the embedding, as for a routed layout (the tracked
+  // map onto the base, which the replay is for, guides nothing).
+  LayoutMapOptions o = options;
+  o.pull_sweeps = 0;
+  std::vector<BasePoint> embedded(scratch.size(), BasePoint{});
+  std::vector<Index> trouble;
+  const double routing = st.route_seconds;
+  st = layout_attempt(base, charts, node_position, tris, embedded, {}, o, 0, 0, cancel, trouble,
+                      &paths);
+  st.route_seconds += routing;
+  st.refinements = int(r.refinements);
+  st.nodes_added = embedded.size() - original_nodes;
+  st.replayed_steps = r.steps;
+  if (!st.failure.empty() || !st.bijective) {
+    if (st.failure.empty()) st.failure = "the replayed layout's embedding folds";
+    restore();
+    return st;
+  }
+  node_base = std::move(embedded);
   return st;
 }
 
