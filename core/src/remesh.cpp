@@ -518,6 +518,7 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
         LayoutMapStats carried =
             layout_by_replay(s.base, charts, replay, position, mapped, tris, lo, cancel);
         carried.replayed_from_quads = level.domain.num_faces();
+        carried.nodes_added = mapped.size() - b.node_base.size();  // (the finer level's too)
         carried.route_seconds += fine.route_seconds;
         carried.embed_seconds += fine.embed_seconds;
         carried.refine_seconds += fine.refine_seconds;
@@ -534,21 +535,19 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
       }
       return false;
     };
+    // The base's own layout, guided by the tracked map as it is, then by
+    // the relaxed one; the layout carried down last (or first).
     using CarryDown = LayoutMapOptions::CarryDown;
-    if (lo.carry_down == CarryDown::kFirst && carry_down()) {
-      report("map", 0.5);
-    } else {
+    const bool carried_first = lo.carry_down == CarryDown::kFirst && carry_down();
+    if (!carried_first) {
       b.layout = layout_map(s.base, charts, b.node_position, b.node_base, b.triangles, features, lo,
                             cancel, share(0));
-      if (!b.layout.bijective && lo.carry_down == CarryDown::kFallback) {
-        carry_down();
-        report("map", 0.5);
+      if (!b.layout.bijective) {
+        relax();
+        b.layout = layout_map(s.base, charts, b.node_position, b.node_base, b.triangles, features,
+                              lo, cancel, share(0.5));
       }
-    }
-    if (!b.layout.bijective) {
-      relax();
-      b.layout = layout_map(s.base, charts, b.node_position, b.node_base, b.triangles, features, lo,
-                            cancel, share(0.5));
+      if (!b.layout.bijective && lo.carry_down == CarryDown::kFallback) carry_down();
     }
     // (The layout's count is exact, each sub-triangle in its own region's
     // square; count_map_flips unfolds charts the short way round a base

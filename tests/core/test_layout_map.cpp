@@ -261,17 +261,19 @@ TEST_CASE("layout map carried down the simplification's steps is bijective", "[l
       REQUIRE((p.u >= 0 && p.u <= 1 && p.v >= 0 && p.v <= 1));
     }
   }
-  // With carry_down never, the base's own layout (the torus's tracked map
-  // guides it well enough): bijective, nothing replayed.
+  // At default options it is the last resort: on this torus's coarsest
+  // domain the base's own layouts do not get their paths apart (both
+  // guides), and the map is the one carried down.
   RemeshOptions o;
   o.base_quads = 1;
-  LayoutMapOptions lo;
-  lo.carry_down = LayoutMapOptions::CarryDown::kNever;
-  const BaseMap m =
-      map_to_base_domain(test::quad_torus(2.0, 0.7, 40, 16), o, {}, nullptr, true, lo);
-  CHECK(m.layout.bijective);
-  CHECK(m.layout.replayed_steps == 0);
-  CHECK(m.layout.replayed_from_quads == 0);
+  const BaseMap m = map_to_base_domain(test::quad_torus(2.0, 0.7, 32, 12), o);
+  INFO(m.layout.failure);
+  REQUIRE(m.layout.bijective);
+  CHECK(m.layout.replayed_steps > 0);
+  const Cover c = cover(m);
+  CHECK(c.unplaced == 0);
+  CHECK(c.non_positive == 0);
+  CHECK(c.worst_total_error < 1e-9);
 }
 
 TEST_CASE("layout map on every model at its coarsest domain and at 100 base quads",

@@ -108,9 +108,10 @@ struct LayoutMapOptions {
   int refine_rings = 2;
   unsigned threads = 0;  // 0 = all cores
   // map_to_base_domain: when to try a layout carried down from a finer
-  // level of the simplification (layout_by_replay): after the base's own
-  // layout fails (the default), before it (its own is then tried only if
-  // that fails), or never.
+  // level of the simplification (layout_by_replay): last, when the base's
+  // own layouts (guided by the tracked map, then by the relaxed one) fail
+  // (the default: where they hold, the map is theirs); first (the base's
+  // own then only if it fails); or never.
   enum class CarryDown { kFallback, kFirst, kNever };
   CarryDown carry_down = CarryDown::kFallback;
 };
