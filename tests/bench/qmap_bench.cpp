@@ -244,7 +244,9 @@ void bench_map(const std::string& data, const std::vector<const char*>& models) 
       "(before -> after its relaxation, which runs only when the first layout fails; sweeps = "
       "its sweeps); levels = domains the tracked map was checked on as the quads halved, down "
       "to the base, worst = the most folded sub-triangles on one of them; layout = "
-      "bijective or why not; cg = most CG iterations of a region; seconds: route (corners and "
+      "bijective or why not (carried down: the layout of a finer level changed step by step "
+      "as the simplifier changed the domain); cg = most CG iterations of a region; seconds: route "
+      "(corners and "
       "paths), embed (Tutte + pull), refine (splits for room), map = the whole map stage, simpl "
       "= the simplification with the tracking (and the levels' counts)\n");
   std::printf("%-22s %5s %5s %17s %6s %6s %6s %-9s %6s %5s %4s %7s %7s %7s %7s %8s\n", "model",
@@ -274,6 +276,9 @@ void bench_map(const std::string& data, const std::vector<const char*>& models) 
                       b.seconds.map, b.seconds.simplify);
         std::string out = buf;
         if (!l.bijective) out += "  (" + l.failure + ")";
+        if (l.replayed_steps > 0)
+          out += "  (carried down from " + std::to_string(l.replayed_from_quads) + " quads, " +
+                 std::to_string(l.replayed_steps) + " steps replayed)";
         return out;
       });
       (void)peak;
