@@ -171,16 +171,20 @@ LayoutMapStats layout_map(const PolyMesh& base, const BaseCharts& charts,
 // level's layout (made by layout_map, guided by its tracked map) is changed
 // step by step as the simplifier changed the domain (SimplifyOptions::
 // on_step): each step's region of M, the triangles inside its rim's paths,
-// loses the old quads' inside paths and corners and gets the new ones',
-// routed one edge at a time over free nodes, each leaving and entering its
-// corners between the paths that come before and after it there (so it
-// stays inside the face of the partial layout it must split, and the
-// layout stays the domain's). A vertex a path reaches first gets the free
-// node nearest its position with room around it. Where a corner has no
-// room, the triangles round it are split (up to max_refinements times a
-// step, the last time the whole region). The base's layout is then checked
-// and embedded as layout_map's is (3. and 4. there; no pull toward the
-// tracked map).
+// loses the old quads' inside paths and corners and gets the new ones,
+// drawn straight: the region embedded in the plane with its rim's corners
+// on a circle (Tutte's embedding, mean-value weights; edges joining two
+// nodes of one side split first, so that it is one-to-one, Floater 2003),
+// the new quads drawn in the same polygon, a node for each new vertex where
+// its drawing falls, and each new edge cut into the region's triangles
+// along its segment (the triangle edges it crosses split there, on M).
+// Straight segments of one planar drawing do not cross and leave each
+// corner in the drawing's order, so every step leaves a layout of the new
+// domain. A rim that passes a vertex twice gets a polygon corner for each
+// passage. The base's layout is then checked and embedded as layout_map's
+// is (3. and 4. there; no pull toward the tracked map). Fails (with the
+// step and the reason) on a rim that is not one loop or an embedding that
+// folds in rounding.
 struct LayoutReplay {
   const PolyMesh* fine = nullptr;      // the finer level's domain
   std::vector<Index> fine_vertex_ids;  // the simplifier's ids of its vertices
@@ -192,8 +196,8 @@ struct LayoutReplay {
 
 // `node_position`, `tris`: M as the finer level's layout left it (its
 // splits for room included). When the layout holds, node_base is replaced
-// by it (its splits append nodes and replace triangles, as layout_map's);
-// else everything is left as it was and `failure` says why.
+// by it (its cuts and splits append nodes and replace triangles, as
+// layout_map's); else everything is left as it was and `failure` says why.
 LayoutMapStats layout_by_replay(const PolyMesh& base, const BaseCharts& charts,
                                 const LayoutReplay& replay, std::vector<Vec3>& node_position,
                                 std::vector<BasePoint>& node_base,

@@ -1289,6 +1289,8 @@ class Replayer {
     return list;
   }
 
+  // Splits the marked triangles 1-to-4 and the flagged edges at their
+  // midpoints (refine_triangles), the paths carried over the midpoints.
   void refine(const std::vector<char>& marked, const std::vector<char>& split) {
     const std::size_t before = x_.size();
     std::unordered_map<std::uint64_t, Index> mid;
