@@ -57,6 +57,12 @@ class CliTest(unittest.TestCase):
             self.assertEqual(r.returncode, 2, (args, r.stderr))
             self.assertIn("qmap", r.stderr)
 
+    def test_map_carry_down_option(self):
+        model = os.path.join(DATA, "decimated-knight.off")
+        r = run("map", model, "-o", self.path("m.obj"), "--carry-down", "sometimes")
+        self.assertEqual(r.returncode, 2, r.stderr)
+        self.assertIn("--carry-down takes fallback, first or never, got 'sometimes'", r.stderr)
+
     def test_invalid_input_exit_3_with_one_clear_line(self):
         empty = self.path("empty.obj")
         open(empty, "w").close()
@@ -332,8 +338,10 @@ class CliTest(unittest.TestCase):
         # creased model (its paths still share nodes), so the tracked map is
         # kept with its folded sub-triangles: exit code 4 with the outputs
         # written, 0 with --allow-folds. (At the default weights, 50 then 5,
-        # the layout holds: below.)
-        strong = ("--guide-weights", "50")
+        # the layout holds: below. The layout carried down from a finer
+        # level, tried last by default, is turned off here: it would hold,
+        # after replaying 975 of the simplifier's steps.)
+        strong = ("--guide-weights", "50", "--carry-down", "never")
         r = run("map", model, "-o", out, "--base", base, "--base-quads", "100", *strong)
         self.assertEqual(r.returncode, 4, r.stderr)
         self.assertIn("mapping_failed: no fold-free layout (", r.stderr)
