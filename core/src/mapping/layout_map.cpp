@@ -1324,6 +1324,69 @@ class Replayer {
   // the region cut open there. False (nothing changed but chord splits)
   // where the rim is not one loop or the embedding folds in rounding.
   bool cut_inside(const std::vector<DomainStepQuad>& quads, const Sides& a) {
+    Passages rim;
+    Plane plane;
+    Drawing drawing;
+    if (!rim_passages(quads, a, rim) || !lay_out_region(a, rim, plane) ||
+        !draw_quads(quads, a, rim, plane, drawing))
+      return false;
+    CutMesh mesh(plane);
+    // A's inside vertices: a node each, in the triangle under its drawing.
+    const std::size_t k = rim.vertex.size(), n_draw = drawing.pos.size();
+    std::vector<Index> node_of(n_draw, kInvalidIndex);  // drawing node -> local node
+    for (std::size_t j = 0; j < k; ++j) node_of[j] = Index(plane.corner_at[j]);
+    for (std::size_t v = k; v < n_draw; ++v)
+      if ((node_of[v] = mesh.insert(drawing.pos[v])) == kInvalidIndex)
+        return fail("a new vertex falls outside the region");
+    if (!drawing.holds()) return fail("the new quads' drawing folds once its vertices are placed");
+    // Each inside edge of A, from one end's node to the other's.
+    std::vector<std::pair<Edge, std::vector<Index>>> made;
+    for (const Edge& e : a.inside_edges) {
+      const auto i0 = drawing.end.find(pair_key(e[0], e[1]));
+      const auto i1 = drawing.end.find(pair_key(e[1], e[0]));
+      if (i0 == drawing.end.end() || i1 == drawing.end.end())
+        return fail("an inside edge has no quad");
+      std::vector<Index> p;
+      std::string why = mesh.cut(node_of[i0->second], node_of[i1->second], p);
+      if (!why.empty()) return fail(std::move(why));
+      made.push_back({e, std::move(p)});
+    }
+    // Written back: new nodes, the region's triangles, corners and paths.
+    const std::size_t nodes_before = x_.size();
+    std::vector<Index>& gid = plane.gid;
+    for (std::size_t i = 0; i < gid.size(); ++i)
+      if (gid[i] == kInvalidIndex) {
+        gid[i] = Index(x_.size());
+        x_.push_back(plane.x[i]);
+        base_points_.push_back(BasePoint{});
+      }
+    for (std::size_t i = 0; i < plane.tris.size(); ++i) {
+      const auto& l = plane.tris[i];
+      const std::array<Index, 3> t{gid[l[0]], gid[l[1]], gid[l[2]]};
+      if (i < plane.region.size())
+        tris_[plane.region[i]] = t;
+      else
+        tris_.push_back(t);
+    }
+    for (std::size_t v = k; v < n_draw; ++v) corner_[a.inside_vertices[v - k]] = gid[node_of[v]];
+    for (auto& [e, p] : made) {
+      for (Index& x : p) x = gid[x];
+      if (e[0] > e[1]) std::reverse(p.begin(), p.end());  // (stored from the lower id's corner)
+      path_[{std::min(e[0], e[1]), std::max(e[0], e[1])}] = std::move(p);
+    }
+    nodes_added += x_.size() - nodes_before;
+    rebuild();
+    return true;
+  }
+
+  // The rim of a step in order, as passages: from an edge into u, round u
+  // through A's quads to the rim edge out of it. A vertex the rim passes
+  // twice has two passages, each with its wedge of A's quads' corners.
+  struct Passages {
+    std::vector<Index> vertex;                          // per passage, in the rim's order
+    std::unordered_map<std::uint64_t, std::size_t> of;  // (u, next corner in a quad) -> passage
+  };
+  bool rim_passages(const std::vector<DomainStepQuad>& quads, const Sides& a, Passages& out) {
     const std::size_t k = a.rim.size();
     // A's quads by their directed edges: (quad, corner of the edge's start).
     std::unordered_map<std::uint64_t, std::pair<std::size_t, int>> quad_edge;
@@ -1331,43 +1394,52 @@ class Replayer {
       for (int c = 0; c < 4; ++c)
         quad_edge[pair_key(quads[qi].v[c], quads[qi].v[(c + 1) % 4])] = {qi, c};
     auto is_rim = [&](Index p, Index q) { return !quad_edge.count(pair_key(q, p)); };
-    // The rim in order: from an edge into u, round u through A's quads to
-    // the rim edge out of it; each passage of a vertex is a polygon corner,
-    // the quads' corners passed on the way its wedge.
-    std::vector<Index> loop;                                    // the passages' vertices, in order
-    std::unordered_map<std::uint64_t, std::size_t> passage_of;  // (u, next corner) -> passage
-    {
-      Index p = a.rim[0][0], u = a.rim[0][1];
-      for (std::size_t j = 0; j <= k; ++j) {
-        if (j == k) {
-          if (p != a.rim[0][0] || u != a.rim[0][1]) return fail("the rim is not one loop");
-          break;
-        }
-        // (Passage j + 1 mod k is u's, arriving from p.)
-        auto it = quad_edge.find(pair_key(p, u));
-        if (it == quad_edge.end()) return fail("a rim edge has no quad");
-        Index x = kInvalidIndex;
-        for (int guard = 0; guard < 64; ++guard) {
-          const auto& q = quads[it->second.first];
-          const int c = (it->second.second + 1) % 4;  // u's corner
-          x = q.v[(c + 1) % 4];
-          passage_of[pair_key(u, x)] = (j + 1) % k;
-          if (is_rim(u, x)) break;
-          it = quad_edge.find(pair_key(x, u));
-          x = kInvalidIndex;
-        }
-        if (x == kInvalidIndex) return fail("no way round a rim vertex");
-        loop.push_back(u);
-        p = u;
-        u = x;
+    Index p = a.rim[0][0], u = a.rim[0][1];
+    for (std::size_t j = 0; j < k; ++j) {
+      // (Passage j + 1 mod k is u's, arriving from p.)
+      auto it = quad_edge.find(pair_key(p, u));
+      if (it == quad_edge.end()) return fail("a rim edge has no quad");
+      Index x = kInvalidIndex;
+      for (int guard = 0; guard < 64; ++guard) {
+        const auto& q = quads[it->second.first];
+        const int c = (it->second.second + 1) % 4;  // u's corner
+        x = q.v[(c + 1) % 4];
+        out.of[pair_key(u, x)] = (j + 1) % k;
+        if (is_rim(u, x)) break;
+        it = quad_edge.find(pair_key(x, u));
+        x = kInvalidIndex;
       }
-      // (loop[j] is passage (j + 1) mod k's vertex: rotate so loop[j] is j's.)
-      std::rotate(loop.begin(), loop.end() - 1, loop.end());
+      if (x == kInvalidIndex) return fail("no way round a rim vertex");
+      out.vertex.push_back(u);
+      p = u;
+      u = x;
     }
-    // The rim's nodes in order (local ids 0 .. ring.size() - 1, a node twice
-    // on a pinched rim), each with the side it is on (a corner: the side it
-    // starts); chords (edges of the region between two nodes of one side,
-    // not along it) split until there are none.
+    if (p != a.rim[0][0] || u != a.rim[0][1]) return fail("the rim is not one loop");
+    // (vertex[j] is passage j + 1's: rotated so that it is j's.)
+    std::rotate(out.vertex.begin(), out.vertex.end() - 1, out.vertex.end());
+    return true;
+  }
+
+  // A step's region of M in the plane: local nodes (the rim's nodes first,
+  // one per passage, then the inside's), their ids in M (kInvalidIndex for
+  // nodes the cuts make), positions on M and in the plane, the triangles
+  // over local nodes (the first `region.size()` replace M's triangles
+  // `region`, the rest are added), and the rim's corners.
+  struct Plane {
+    std::vector<Index> gid, region;
+    std::vector<Vec3> x;
+    std::vector<Vec2> uv;
+    std::vector<std::array<Index, 3>> tris;
+    std::size_t ring = 0;                // local nodes below this are the rim's
+    std::vector<std::size_t> corner_at;  // per passage, its local node
+    std::vector<Vec2> corner_uv;         // per passage, on the unit circle
+  };
+  bool lay_out_region(const Sides& a, const Passages& rim, Plane& out) {
+    const std::size_t k = rim.vertex.size();
+    // The rim's nodes in order (a node twice on a pinched rim), each with
+    // the side it is on (a corner: the side it starts); chords (edges of
+    // the region between two nodes of one side, not along it) split until
+    // there are none.
     std::vector<Index> ring;
     std::vector<std::size_t> side, corner_at(k);
     std::vector<Index> tri_list;
@@ -1377,7 +1449,7 @@ class Replayer {
       side.clear();
       at_ring.clear();
       for (std::size_t j = 0; j < k; ++j) {
-        const std::vector<Index> p = oriented(loop[j], loop[(j + 1) % k]);
+        const std::vector<Index> p = oriented(rim.vertex[j], rim.vertex[(j + 1) % k]);
         if (p.size() < 2) return fail("a rim edge has no path");
         corner_at[j] = ring.size();
         for (std::size_t i = 0; i + 1 < p.size(); ++i) {
@@ -1417,27 +1489,27 @@ class Replayer {
       refine(std::vector<char>(tris_.size(), 0), split);
     }
     const std::size_t n_ring = ring.size();
-    // Local nodes: the ring's passages first, then the inside's nodes;
-    // each triangle's corners on the ring by the fan of the passage they
+    // Each triangle's corners on the rim by the fan of the passage they
     // are in (from the rim's edge out of the node, counter-clockwise to its
     // edge in).
     std::vector<Index> gid(ring.begin(), ring.end());
     std::unordered_map<std::uint64_t, Index> fan;  // (triangle, node) -> local id
-    auto third_index = [&](Index t, Index v) {
+    auto corner_of = [&](Index t, Index v) {
       return tris_[t][0] == v ? 0 : tris_[t][1] == v ? 1 : 2;
     };
     for (std::size_t i = 0; i < n_ring; ++i) {
-      const Index c = ring[i], out = ring[(i + 1) % n_ring], in = ring[(i + n_ring - 1) % n_ring];
-      const Index ge = g_.edge_between(c, out);
+      const Index c = ring[i], next = ring[(i + 1) % n_ring];
+      const Index before = ring[(i + n_ring - 1) % n_ring];
+      const Index ge = g_.edge_between(c, next);
       if (ge == kInvalidIndex) return fail("a rim path steps without an edge");
       Index t = kInvalidIndex;
       for (Index tt : g_.edge_tris[ge])
-        if (tt != kInvalidIndex && tris_[tt][(third_index(tt, c) + 1) % 3] == out) t = tt;
+        if (tt != kInvalidIndex && tris_[tt][(corner_of(tt, c) + 1) % 3] == next) t = tt;
       for (std::size_t guard = 0;; ++guard) {
         if (t == kInvalidIndex || guard > 4096) return fail("a rim node's fan does not close");
         fan[pair_key(t, c)] = Index(i);
-        const Index y = tris_[t][(third_index(t, c) + 2) % 3];
-        if (y == in) break;
+        const Index y = tris_[t][(corner_of(t, c) + 2) % 3];
+        if (y == before) break;
         const Index e = g_.edge_between(c, y);
         t = g_.edge_tris[e][0] == t ? g_.edge_tris[e][1] : g_.edge_tris[e][0];
       }
@@ -1461,180 +1533,188 @@ class Replayer {
       }
       lt.push_back(l);
     }
-    const std::size_t n_local = gid.size();
-    std::vector<Vec3> x3(n_local);
-    for (std::size_t i = 0; i < n_local; ++i) x3[i] = x_[gid[i]];
-    // The polygon: corners on the unit circle, spaced half evenly, half by
-    // their paths' lengths; the rim's other nodes on the chords by length.
+    out.gid = std::move(gid);
+    out.region = std::move(tri_list);
+    out.tris = std::move(lt);
+    out.ring = n_ring;
+    out.corner_at = std::move(corner_at);
+    out.x.resize(out.gid.size());
+    for (std::size_t i = 0; i < out.gid.size(); ++i) out.x[i] = x_[out.gid[i]];
+    return embed_region(out);
+  }
+
+  // The plane's positions: the corners on the unit circle, spaced half
+  // evenly, half by their paths' lengths, the rim's other nodes on the
+  // chords by length, the inside by Tutte's embedding with symmetrised
+  // mean-value weights; false if it folds in rounding.
+  bool embed_region(Plane& pl) {
+    const std::size_t k = pl.corner_at.size(), n_ring = pl.ring, n_local = pl.gid.size();
+    const std::vector<Vec3>& x3 = pl.x;
     std::vector<double> cum(n_ring + 1, 0.0);
     for (std::size_t i = 0; i < n_ring; ++i)
       cum[i + 1] = cum[i] + std::max(norm(x3[(i + 1) % n_ring] - x3[i]), min_length_);
     const double two_pi = 2 * std::acos(-1.0);
-    std::vector<Vec2> corner_uv(k);
+    pl.corner_uv.resize(k);
     for (std::size_t j = 0; j < k; ++j) {
       const double th =
-          two_pi * (0.5 * double(j) / double(k) + 0.5 * cum[corner_at[j]] / cum[n_ring]);
-      corner_uv[j] = {std::cos(th), std::sin(th)};
+          two_pi * (0.5 * double(j) / double(k) + 0.5 * cum[pl.corner_at[j]] / cum[n_ring]);
+      pl.corner_uv[j] = {std::cos(th), std::sin(th)};
     }
-    std::vector<Vec2> uv(n_local);
+    std::vector<Vec2>& uv = pl.uv;
+    uv.assign(n_local, Vec2{});
     for (std::size_t j = 0; j < k; ++j) {
-      const std::size_t i0 = corner_at[j], i1 = j + 1 < k ? corner_at[j + 1] : n_ring;
+      const std::size_t i0 = pl.corner_at[j], i1 = j + 1 < k ? pl.corner_at[j + 1] : n_ring;
       for (std::size_t i = i0; i < i1; ++i) {
         const double s = (cum[i] - cum[i0]) / std::max(cum[i1] - cum[i0], 1e-300);
-        uv[i] = lerp(corner_uv[j], corner_uv[(j + 1) % k], s);
+        uv[i] = lerp(pl.corner_uv[j], pl.corner_uv[(j + 1) % k], s);
       }
     }
-    // The inside: Tutte's embedding, symmetrised mean-value weights.
-    {
-      std::unordered_map<std::uint64_t, double> w;
-      auto tan_half = [&](Index at, Index to, Index other) {
-        const Vec3 p = x3[to] - x3[at], q = x3[other] - x3[at];
-        const double s = norm(cross(p, q)), c = norm(p) * norm(q) + dot(p, q);
-        if (!(c > 1e-300)) return 1e6;
-        return std::clamp(s / c, 1e-6, 1e6);
-      };
-      for (const auto& t : lt)
-        for (int c = 0; c < 3; ++c) {
-          const Index i = t[c], j = t[(c + 1) % 3], o = t[(c + 2) % 3];
-          const double len = std::max(norm(x3[j] - x3[i]), min_length_);
-          w[pair_key(std::min(i, j), std::max(i, j))] +=
-              (tan_half(i, j, o) + tan_half(j, i, o)) / (2 * len);
-        }
-      const std::size_t m = n_local - n_ring;
-      std::vector<std::vector<std::pair<Index, double>>> rows(m);
-      for (const auto& [key, wt] : w) {
-        const Index i = Index(key >> 32), j = Index(key & 0xffffffffu);
-        if (i >= n_ring) rows[i - n_ring].push_back({j, wt});
-        if (j >= n_ring) rows[j - n_ring].push_back({i, wt});
+    std::unordered_map<std::uint64_t, double> w;
+    auto tan_half = [&](Index at, Index to, Index other) {
+      const Vec3 p = x3[to] - x3[at], q = x3[other] - x3[at];
+      const double s = norm(cross(p, q)), c = norm(p) * norm(q) + dot(p, q);
+      if (!(c > 1e-300)) return 1e6;
+      return std::clamp(s / c, 1e-6, 1e6);
+    };
+    for (const auto& t : pl.tris)
+      for (int c = 0; c < 3; ++c) {
+        const Index i = t[c], j = t[(c + 1) % 3], o = t[(c + 2) % 3];
+        const double len = std::max(norm(x3[j] - x3[i]), min_length_);
+        w[pair_key(std::min(i, j), std::max(i, j))] +=
+            (tan_half(i, j, o) + tan_half(j, i, o)) / (2 * len);
       }
-      detail::LaplacianMatrix lm;
-      lm.row.assign(m + 1, 0);
-      lm.diag.assign(m, 0.0);
-      std::vector<double> bu(m, 0.0), bv(m, 0.0), xu(m, 0.0), xv(m, 0.0);
-      for (std::size_t r = 0; r < m; ++r) {
-        std::sort(rows[r].begin(), rows[r].end());
-        for (const auto& [j, wt] : rows[r]) {
-          lm.diag[r] += wt;
-          if (j < n_ring) {
-            bu[r] += wt * uv[j].u;
-            bv[r] += wt * uv[j].v;
-          } else {
-            lm.col.push_back(j - Index(n_ring));
-            lm.val.push_back(wt);
-          }
-        }
-        lm.row[r + 1] = Index(lm.col.size());
-      }
-      if (m > 0) {
-        const detail::LaplacianSolver solver(std::move(lm));
-        if (solver.solve(xu, bu, 1e-13, 20000) < 0 || solver.solve(xv, bv, 1e-13, 20000) < 0)
-          return fail("the region's embedding did not converge");
-      }
-      for (std::size_t r = 0; r < m; ++r) uv[n_ring + r] = {xu[r], xv[r]};
+    const std::size_t m = n_local - n_ring;
+    std::vector<std::vector<std::pair<Index, double>>> rows(m);
+    for (const auto& [key, wt] : w) {
+      const Index i = Index(key >> 32), j = Index(key & 0xffffffffu);
+      if (i >= n_ring) rows[i - n_ring].push_back({j, wt});
+      if (j >= n_ring) rows[j - n_ring].push_back({i, wt});
     }
-    for (const auto& t : lt)
+    detail::LaplacianMatrix lm;
+    lm.row.assign(m + 1, 0);
+    lm.diag.assign(m, 0.0);
+    std::vector<double> bu(m, 0.0), bv(m, 0.0), xu(m, 0.0), xv(m, 0.0);
+    for (std::size_t r = 0; r < m; ++r) {
+      std::sort(rows[r].begin(), rows[r].end());  // (a fixed order: the same sums every run)
+      for (const auto& [j, wt] : rows[r]) {
+        lm.diag[r] += wt;
+        if (j < n_ring) {
+          bu[r] += wt * uv[j].u;
+          bv[r] += wt * uv[j].v;
+        } else {
+          lm.col.push_back(j - Index(n_ring));
+          lm.val.push_back(wt);
+        }
+      }
+      lm.row[r + 1] = Index(lm.col.size());
+    }
+    if (m > 0) {
+      const detail::LaplacianSolver solver(std::move(lm));
+      if (solver.solve(xu, bu, 1e-13, 20000) < 0 || solver.solve(xv, bv, 1e-13, 20000) < 0)
+        return fail("the region's embedding did not converge");
+    }
+    for (std::size_t r = 0; r < m; ++r) uv[n_ring + r] = {xu[r], xv[r]};
+    for (const auto& t : pl.tris)
       if (!(signed_area(uv[t[0]], uv[t[1]], uv[t[2]]) > 0))
         return fail("the region's embedding folds in rounding");
-    // A's drawing: drawing nodes are the rim's passages (0 .. k-1, fixed at
-    // the polygon's corners) and A's inside vertices (k + their index),
-    // each inside one where it is the mean of its neighbours over the
-    // quads' edges and one diagonal of each quad (the one with fewer inside
-    // vertices).
-    auto inside_index = [&](Index v) -> long {
-      const auto it = std::lower_bound(a.inside_vertices.begin(), a.inside_vertices.end(), v);
-      return it != a.inside_vertices.end() && *it == v ? long(it - a.inside_vertices.begin()) : -1;
-    };
-    const std::size_t n_draw = k + a.inside_vertices.size();
-    std::vector<std::array<std::size_t, 4>> qdn(quads.size());
-    for (std::size_t qi = 0; qi < quads.size(); ++qi)
-      for (int c = 0; c < 4; ++c) {
-        const Index v = quads[qi].v[c];
-        const long ii = inside_index(v);
-        if (ii >= 0) {
-          qdn[qi][c] = k + std::size_t(ii);
-        } else {
-          const auto it = passage_of.find(pair_key(v, quads[qi].v[(c + 1) % 4]));
-          if (it == passage_of.end()) return fail("a rim vertex's corner is in no wedge");
-          qdn[qi][c] = it->second;
-        }
-      }
-    std::vector<Vec2> dpos(n_draw, Vec2{0, 0});
-    for (std::size_t j = 0; j < k; ++j) dpos[j] = corner_uv[j];
-    std::vector<std::vector<std::size_t>> dn_nbrs(n_draw);
-    std::vector<int> diagonal(quads.size());
-    for (std::size_t qi = 0; qi < quads.size(); ++qi) {
-      const auto& d = qdn[qi];
-      const int d0 = (d[0] >= k) + (d[2] >= k), d1 = (d[1] >= k) + (d[3] >= k);
-      diagonal[qi] = d0 <= d1 ? 0 : 1;
-      for (int c = 0; c < 4; ++c) {
-        dn_nbrs[d[c]].push_back(d[(c + 1) % 4]);
-        dn_nbrs[d[(c + 1) % 4]].push_back(d[c]);
-      }
-      dn_nbrs[d[diagonal[qi]]].push_back(d[diagonal[qi] + 2]);
-      dn_nbrs[d[diagonal[qi] + 2]].push_back(d[diagonal[qi]]);
-    }
-    for (int sweep = 0; sweep < 10000; ++sweep) {
-      double change = 0;
-      for (std::size_t v = k; v < n_draw; ++v) {
-        Vec2 sum{0, 0};
-        for (std::size_t w : dn_nbrs[v]) {
-          sum.u += dpos[w].u;
-          sum.v += dpos[w].v;
-        }
-        const double cnt = double(dn_nbrs[v].size());
-        const Vec2 p{sum.u / cnt, sum.v / cnt};
-        change = std::max(change, std::abs(p.u - dpos[v].u) + std::abs(p.v - dpos[v].v));
-        dpos[v] = p;
-      }
-      if (change < 1e-15) break;
-    }
-    auto drawing_ok = [&] {
-      for (std::size_t qi = 0; qi < quads.size(); ++qi) {
-        const auto& d = qdn[qi];
+    return true;
+  }
+
+  // A's quads drawn in the region's polygon. Drawing nodes are the rim's
+  // passages (0 .. k-1, at the polygon's corners) and A's inside vertices
+  // (k + their index in Sides::inside_vertices), each at the mean of its
+  // neighbours over the quads' edges and one diagonal of each quad (the
+  // one with fewer inside vertices): a triangulation of a strictly convex
+  // polygon, so a straight-line drawing.
+  struct Drawing {
+    std::vector<std::array<std::size_t, 4>> quad;        // per quad, its corners' drawing nodes
+    std::vector<int> diagonal;                           // 0: corners 0-2, 1: corners 1-3
+    std::vector<Vec2> pos;                               // per drawing node
+    std::unordered_map<std::uint64_t, std::size_t> end;  // (vertex, other end) -> drawing node
+    // Every quad's two triangles (across its diagonal) the right way up.
+    bool holds() const {
+      for (std::size_t qi = 0; qi < quad.size(); ++qi) {
+        const auto& d = quad[qi];
         const int s = diagonal[qi];
-        const Vec2 p0 = dpos[d[s]], p1 = dpos[d[s + 1]], p2 = dpos[d[(s + 2) % 4]],
-                   p3 = dpos[d[(s + 3) % 4]];
+        const Vec2 p0 = pos[d[s]], p1 = pos[d[s + 1]], p2 = pos[d[(s + 2) % 4]],
+                   p3 = pos[d[(s + 3) % 4]];
         if (!(signed_area(p0, p1, p2) > 1e-9 && signed_area(p0, p2, p3) > 1e-9)) return false;
       }
       return true;
-    };
-    if (!drawing_ok()) return fail("the new quads' drawing folds");
-
-    // The cuts, on the local triangles (written back at the end).
-    std::unordered_map<std::uint64_t, Index> half;  // directed edge -> its triangle in lt
-    std::vector<Index> some_tri(n_local, kInvalidIndex);
-    auto set_tri = [&](Index i, std::array<Index, 3> t) {
-      if (i == lt.size()) lt.push_back(t);
-      lt[i] = t;
-      for (int c = 0; c < 3; ++c) {
-        half[pair_key(t[c], t[(c + 1) % 3])] = i;
-        some_tri[t[c]] = i;
+    }
+  };
+  bool draw_quads(const std::vector<DomainStepQuad>& quads, const Sides& a, const Passages& rim,
+                  const Plane& plane, Drawing& out) {
+    const std::size_t k = rim.vertex.size(), n_draw = k + a.inside_vertices.size();
+    out.quad.resize(quads.size());
+    for (std::size_t qi = 0; qi < quads.size(); ++qi)
+      for (int c = 0; c < 4; ++c) {
+        const Index v = quads[qi].v[c];
+        const auto in = std::lower_bound(a.inside_vertices.begin(), a.inside_vertices.end(), v);
+        if (in != a.inside_vertices.end() && *in == v) {
+          out.quad[qi][c] = k + std::size_t(in - a.inside_vertices.begin());
+        } else {
+          const auto it = rim.of.find(pair_key(v, quads[qi].v[(c + 1) % 4]));
+          if (it == rim.of.end()) return fail("a rim vertex's corner is in no wedge");
+          out.quad[qi][c] = it->second;
+        }
+        out.end[pair_key(v, quads[qi].v[(c + 1) % 4])] = out.quad[qi][c];
+        out.end[pair_key(v, quads[qi].v[(c + 3) % 4])] = out.quad[qi][c];
       }
-    };
-    for (Index i = 0; i < lt.size(); ++i) set_tri(i, lt[i]);
-    auto tri_of = [&](Index p, Index q) {
-      const auto it = half.find(pair_key(p, q));
-      return it == half.end() ? kInvalidIndex : it->second;
-    };
-    auto new_node = [&](const Vec3& p, const Vec2& q) {
-      const Index id = Index(x3.size());
-      x3.push_back(p);
-      uv.push_back(q);
-      gid.push_back(kInvalidIndex);
-      some_tri.push_back(kInvalidIndex);
-      return id;
-    };
-    // A's inside vertices: a node each, splitting the triangle under it
-    // (moved toward that triangle's centre when near its edges).
-    std::vector<Index> dn_node(n_draw, kInvalidIndex);
-    for (std::size_t j = 0; j < k; ++j) dn_node[j] = Index(corner_at[j]);
-    for (std::size_t v = k; v < n_draw; ++v) {
-      const Vec2 p = dpos[v];
+    out.pos.assign(n_draw, Vec2{0, 0});
+    for (std::size_t j = 0; j < k; ++j) out.pos[j] = plane.corner_uv[j];
+    std::vector<std::vector<std::size_t>> nbrs(n_draw);
+    out.diagonal.resize(quads.size());
+    for (std::size_t qi = 0; qi < quads.size(); ++qi) {
+      const auto& d = out.quad[qi];
+      const int d0 = (d[0] >= k) + (d[2] >= k), d1 = (d[1] >= k) + (d[3] >= k);
+      const int s = out.diagonal[qi] = d0 <= d1 ? 0 : 1;
+      for (int c = 0; c < 4; ++c) {
+        nbrs[d[c]].push_back(d[(c + 1) % 4]);
+        nbrs[d[(c + 1) % 4]].push_back(d[c]);
+      }
+      nbrs[d[s]].push_back(d[s + 2]);
+      nbrs[d[s + 2]].push_back(d[s]);
+    }
+    for (int sweep = 0; sweep < 10000; ++sweep) {  // (Gauss-Seidel: a few nodes)
+      double change = 0;
+      for (std::size_t v = k; v < n_draw; ++v) {
+        Vec2 sum{0, 0};
+        for (std::size_t w : nbrs[v]) {
+          sum.u += out.pos[w].u;
+          sum.v += out.pos[w].v;
+        }
+        const double cnt = double(nbrs[v].size());
+        const Vec2 p{sum.u / cnt, sum.v / cnt};
+        change = std::max(change, std::abs(p.u - out.pos[v].u) + std::abs(p.v - out.pos[v].v));
+        out.pos[v] = p;
+      }
+      if (change < 1e-15) break;
+    }
+    if (!out.holds()) return fail("the new quads' drawing folds");
+    return true;
+  }
+
+  // The region's triangles as the cuts change them: nodes inserted in
+  // triangles, segments cut along, over local node ids (new nodes appended
+  // to the plane, with kInvalidIndex ids).
+  class CutMesh {
+   public:
+    explicit CutMesh(Plane& pl) : pl_(pl), some_tri_(pl.gid.size(), kInvalidIndex) {
+      for (Index i = 0; i < pl_.tris.size(); ++i) set(i, pl_.tris[i]);
+    }
+
+    // A node at plane point p, splitting the triangle under it in three
+    // (moved toward that triangle's centre when near its edges, and the
+    // point with it); kInvalidIndex when p is in none.
+    Index insert(Vec2& p) {
+      auto& tris = pl_.tris;
+      const auto& uv = pl_.uv;
       Index best = kInvalidIndex;
       double best_min = -HUGE_VAL;
       std::array<double, 3> l{};
-      for (Index i = 0; i < lt.size(); ++i) {
-        const Vec2 q0 = uv[lt[i][0]], q1 = uv[lt[i][1]], q2 = uv[lt[i][2]];
+      for (Index i = 0; i < tris.size(); ++i) {
+        const Vec2 q0 = uv[tris[i][0]], q1 = uv[tris[i][1]], q2 = uv[tris[i][2]];
         const double area = signed_area(q0, q1, q2);
         const std::array<double, 3> b{signed_area(p, q1, q2) / area, signed_area(q0, p, q2) / area,
                                       signed_area(q0, q1, p) / area};
@@ -1645,150 +1725,140 @@ class Replayer {
           l = b;
         }
       }
-      if (best == kInvalidIndex || best_min < -1e-9)
-        return fail("a new vertex falls outside the region");
+      if (best == kInvalidIndex || best_min < -1e-9) return kInvalidIndex;
       if (best_min < 0.1)
         for (double& x : l) x = 0.7 * std::max(x, 0.0) + 0.1;
       const double sum = l[0] + l[1] + l[2];
       for (double& x : l) x /= sum;
-      const auto t = lt[best];
-      const Vec2 q{l[0] * uv[t[0]].u + l[1] * uv[t[1]].u + l[2] * uv[t[2]].u,
-                   l[0] * uv[t[0]].v + l[1] * uv[t[1]].v + l[2] * uv[t[2]].v};
-      const Index id = new_node(x3[t[0]] * l[0] + x3[t[1]] * l[1] + x3[t[2]] * l[2], q);
-      dpos[v] = q;
-      dn_node[v] = id;
-      set_tri(best, {t[0], t[1], id});
-      set_tri(Index(lt.size()), {t[1], t[2], id});
-      set_tri(Index(lt.size()), {t[2], t[0], id});
+      const auto t = tris[best];
+      p = {l[0] * uv[t[0]].u + l[1] * uv[t[1]].u + l[2] * uv[t[2]].u,
+           l[0] * uv[t[0]].v + l[1] * uv[t[1]].v + l[2] * uv[t[2]].v};
+      const Index id = add_node(pl_.x[t[0]] * l[0] + pl_.x[t[1]] * l[1] + pl_.x[t[2]] * l[2], p);
+      set(best, {t[0], t[1], id});
+      set(Index(tris.size()), {t[1], t[2], id});
+      set(Index(tris.size()), {t[2], t[0], id});
+      return id;
     }
-    if (!drawing_ok()) return fail("the new quads' drawing folds once its vertices are placed");
-    // The drawing node at either end of each inside edge of A (a rim
-    // vertex's passage: the wedge the edge is in).
-    std::unordered_map<std::uint64_t, std::size_t> end_dn;  // (vertex, other end) -> node
-    for (std::size_t qi = 0; qi < quads.size(); ++qi)
-      for (int c = 0; c < 4; ++c) {
-        const Index v = quads[qi].v[c];
-        end_dn[pair_key(v, quads[qi].v[(c + 1) % 4])] = qdn[qi][c];
-        end_dn[pair_key(v, quads[qi].v[(c + 3) % 4])] = qdn[qi][c];
-      }
-    // Each inside edge of A: from one end's node, through the triangle its
-    // segment leaves by, splitting the edges it crosses, to the other's.
-    std::unordered_set<std::uint64_t> path_edges;  // undirected, of this step's paths
-    auto undirected = [](Index p, Index q) { return pair_key(std::min(p, q), std::max(p, q)); };
-    std::vector<std::pair<Edge, std::vector<Index>>> made;
-    std::vector<char> on_line(x3.size(), 0);
-    for (const Edge& e : a.inside_edges) {
-      const auto i0 = end_dn.find(pair_key(e[0], e[1])), i1 = end_dn.find(pair_key(e[1], e[0]));
-      if (i0 == end_dn.end() || i1 == end_dn.end()) return fail("an inside edge has no quad");
-      const Index from = dn_node[i0->second], to = dn_node[i1->second];
-      const Vec2 P = uv[from], Q = uv[to];
+
+    // The segment from node `from` to node `to`, cut in: from each node on
+    // it, the triangle round it whose far edge the segment crosses (its
+    // ends on either side of the line) is split there, until `to` is a
+    // neighbour. `path` gets the nodes; a reason when it cannot be done.
+    std::string cut(Index from, Index to, std::vector<Index>& path) {
+      const Vec2 P = pl_.uv[from], Q = pl_.uv[to];
       const double dx = Q.u - P.u, dy = Q.v - P.v;
-      on_line.assign(x3.size(), 0);
+      std::vector<char> on_line(pl_.gid.size(), 0);
       on_line[from] = on_line[to] = 1;
-      auto s = [&](Index v) { return dx * (uv[v].v - P.v) - dy * (uv[v].u - P.u); };
+      auto s = [&](Index v) { return dx * (pl_.uv[v].v - P.v) - dy * (pl_.uv[v].u - P.u); };
       auto sgn = [&](Index v) { return on_line[v] ? 0 : s(v) >= 0 ? 1 : -1; };
-      auto corner_of = [&](Index t, Index v) { return lt[t][0] == v ? 0 : lt[t][1] == v ? 1 : 2; };
-      std::vector<Index> p{from};
-      bool done = false;
-      for (std::size_t guard = 0; guard < 4 * lt.size() + 16 && !done; ++guard) {
-        const Index cur = p.back();
-        // The triangles round cur (counter-clockwise from some_tri, then
-        // clockwise if cur is on the rim).
-        std::vector<Index> star;
-        const Index t0 = some_tri[cur];
-        if (t0 == kInvalidIndex) return fail("a node has no triangle");
-        bool closed = false;
-        for (Index t = t0; star.size() < 4096;) {
-          star.push_back(t);
-          const Index nt = tri_of(cur, lt[t][(corner_of(t, cur) + 2) % 3]);
-          if (nt == kInvalidIndex) break;
-          if (nt == t0) {
-            closed = true;
-            break;
-          }
-          t = nt;
-        }
-        if (!closed)
-          for (Index t = t0; star.size() < 4096;) {
-            const Index pt = tri_of(lt[t][(corner_of(t, cur) + 1) % 3], cur);
-            if (pt == kInvalidIndex) break;
-            star.push_back(pt);
-            t = pt;
-          }
-        Index cross_tri = kInvalidIndex, na = kInvalidIndex, nb = kInvalidIndex;
-        for (Index t : star) {
+      path.assign(1, from);
+      for (std::size_t guard = 0; guard < 4 * pl_.tris.size() + 16; ++guard) {
+        const Index cur = path.back();
+        Index cross = kInvalidIndex, na = kInvalidIndex, nb = kInvalidIndex;
+        for (Index t : star(cur)) {
           const int c = corner_of(t, cur);
-          const Index x = lt[t][(c + 1) % 3], y = lt[t][(c + 2) % 3];
+          const Index x = pl_.tris[t][(c + 1) % 3], y = pl_.tris[t][(c + 2) % 3];
           if (x == to || y == to) {
             // (Along an edge to the end: not one of the rim's.)
             if (tri_of(cur, to) == kInvalidIndex || tri_of(to, cur) == kInvalidIndex)
-              return fail("a segment runs along the rim");
-            p.push_back(to);
-            done = true;
-            break;
+              return "a segment runs along the rim";
+            path.push_back(to);
+            for (std::size_t i = 0; i + 1 < path.size(); ++i)
+              path_edges_.insert(undirected(path[i], path[i + 1]));
+            return {};
           }
           if (sgn(x) < 0 && sgn(y) > 0) {
-            cross_tri = t;
+            cross = t;
             na = x;
             nb = y;
           }
         }
-        if (done) break;
-        if (cross_tri == kInvalidIndex) return fail("a segment finds no way on from a node");
-        if (path_edges.count(undirected(na, nb))) return fail("a segment crosses another");
+        if (cross == kInvalidIndex) return "a segment finds no way on from a node";
+        if (path_edges_.count(undirected(na, nb))) return "a segment crosses another";
         const Index other = tri_of(nb, na);
-        if (other == kInvalidIndex) return fail("a segment leaves the region");
-        // Split (na, nb) where the segment crosses it.
+        if (other == kInvalidIndex) return "a segment leaves the region";
         const double sa = s(na), sb = s(nb);
         const double t = std::clamp(sa / (sa - sb), 1e-3, 1 - 1e-3);
-        const Index xnode = new_node(x3[na] * (1 - t) + x3[nb] * t, lerp(uv[na], uv[nb], t));
+        path.push_back(split(cross, other, na, nb, t));
         on_line.push_back(1);
-        const auto t1 = lt[cross_tri], t2 = lt[other];
-        auto third = [](const std::array<Index, 3>& tt, Index u, Index w) {
-          for (Index z : tt)
-            if (z != u && z != w) return z;
-          return kInvalidIndex;
-        };
-        const Index c1 = third(t1, na, nb), c2 = third(t2, na, nb);
-        half.erase(pair_key(na, nb));
-        half.erase(pair_key(nb, na));
-        set_tri(cross_tri, {na, xnode, c1});
-        set_tri(Index(lt.size()), {xnode, nb, c1});
-        set_tri(other, {nb, xnode, c2});
-        set_tri(Index(lt.size()), {xnode, na, c2});
-        some_tri[na] = cross_tri;
-        some_tri[nb] = other;
-        p.push_back(xnode);
       }
-      if (!done) return fail("a segment does not arrive");
-      for (std::size_t i = 0; i + 1 < p.size(); ++i) path_edges.insert(undirected(p[i], p[i + 1]));
-      made.push_back({e, std::move(p)});
+      return "a segment does not arrive";
     }
-    // Written back: new nodes, the region's triangles, corners and paths.
-    const std::size_t nodes_before = x_.size();
-    for (std::size_t i = 0; i < gid.size(); ++i)
-      if (gid[i] == kInvalidIndex) {
-        gid[i] = Index(x_.size());
-        x_.push_back(x3[i]);
-        base_points_.push_back(BasePoint{});
+
+   private:
+    static std::uint64_t undirected(Index p, Index q) {
+      return pair_key(std::min(p, q), std::max(p, q));
+    }
+    int corner_of(Index t, Index v) const {
+      return pl_.tris[t][0] == v ? 0 : pl_.tris[t][1] == v ? 1 : 2;
+    }
+    Index tri_of(Index p, Index q) const {
+      const auto it = half_.find(pair_key(p, q));
+      return it == half_.end() ? kInvalidIndex : it->second;
+    }
+    void set(Index i, std::array<Index, 3> t) {
+      if (i == pl_.tris.size()) pl_.tris.push_back(t);
+      pl_.tris[i] = t;
+      for (int c = 0; c < 3; ++c) {
+        half_[pair_key(t[c], t[(c + 1) % 3])] = i;
+        some_tri_[t[c]] = i;
       }
-    for (std::size_t i = 0; i < lt.size(); ++i) {
-      const std::array<Index, 3> t{gid[lt[i][0]], gid[lt[i][1]], gid[lt[i][2]]};
-      if (i < tri_list.size())
-        tris_[tri_list[i]] = t;
-      else
-        tris_.push_back(t);
     }
-    for (std::size_t v = k; v < n_draw; ++v) corner_[a.inside_vertices[v - k]] = gid[dn_node[v]];
-    for (auto& [e, p] : made) {
-      for (Index& x : p) x = gid[x];
-      if (e[0] > e[1]) std::reverse(p.begin(), p.end());  // (stored from the lower id's corner)
-      path_[{std::min(e[0], e[1]), std::max(e[0], e[1])}] = std::move(p);
+    Index add_node(const Vec3& p, const Vec2& q) {
+      pl_.x.push_back(p);
+      pl_.uv.push_back(q);
+      pl_.gid.push_back(kInvalidIndex);
+      some_tri_.push_back(kInvalidIndex);
+      return Index(pl_.gid.size() - 1);
     }
-    nodes_added += x_.size() - nodes_before;
-    rebuild();
-    return true;
-  }
+    // The triangles round v: counter-clockwise from one of them, then
+    // clockwise from it too when v is on the rim.
+    std::vector<Index> star(Index v) const {
+      std::vector<Index> out;
+      const Index t0 = some_tri_[v];
+      if (t0 == kInvalidIndex) return out;
+      for (Index t = t0; out.size() < 4096;) {
+        out.push_back(t);
+        const Index next = tri_of(v, pl_.tris[t][(corner_of(t, v) + 2) % 3]);
+        if (next == t0) return out;
+        if (next == kInvalidIndex) break;
+        t = next;
+      }
+      for (Index t = t0; out.size() < 4096;) {
+        const Index prev = tri_of(pl_.tris[t][(corner_of(t, v) + 1) % 3], v);
+        if (prev == kInvalidIndex) break;
+        out.push_back(prev);
+        t = prev;
+      }
+      return out;
+    }
+    // Edge (na, nb) of triangles `t1` (na -> nb) and `t2` (nb -> na) split
+    // at t from na: the new node, each triangle in two.
+    Index split(Index t1, Index t2, Index na, Index nb, double t) {
+      const Index x =
+          add_node(pl_.x[na] * (1 - t) + pl_.x[nb] * t, lerp(pl_.uv[na], pl_.uv[nb], t));
+      auto third = [&](Index tri) {
+        for (Index z : pl_.tris[tri])
+          if (z != na && z != nb) return z;
+        return kInvalidIndex;
+      };
+      const Index c1 = third(t1), c2 = third(t2);
+      half_.erase(pair_key(na, nb));
+      half_.erase(pair_key(nb, na));
+      set(t1, {na, x, c1});
+      set(Index(pl_.tris.size()), {x, nb, c1});
+      set(t2, {nb, x, c2});
+      set(Index(pl_.tris.size()), {x, na, c2});
+      some_tri_[na] = t1;
+      some_tri_[nb] = t2;
+      return x;
+    }
+
+    Plane& pl_;
+    std::unordered_map<std::uint64_t, Index> half_;  // directed edge -> its triangle
+    std::vector<Index> some_tri_;                    // per node, a triangle round it
+    std::unordered_set<std::uint64_t> path_edges_;   // undirected, of the segments cut
+  };
 
   const BaseCharts& charts_;
   std::vector<Vec3>& x_;
