@@ -87,6 +87,18 @@ TEST_CASE("remesh: a cube with its edges as features becomes a grid on its faces
   CHECK(r.remesh.num_vertices() < 1200);
 }
 
+TEST_CASE("remesh: the cow at default options comes out without an inverted quad", "[remesh]") {
+  // Its quads at the head and tail bent over thin flaps were left folded
+  // (two in every remesh of qmap_bench --sweep's eleven sizes) until
+  // mend_folds moved two corners of a folded quad at once.
+  const PolyMesh cow = model("cow.obj");
+  const RemeshResult r = remesh(cow, RemeshOptions{});
+  check_guarantees(cow, r);
+  CHECK(r.metrics.quality.inverted == 0);
+  CHECK(!r.approximate);
+  CHECK(r.metrics.quality.scaled_jacobian.median >= 0.95);
+}
+
 TEST_CASE("map_to_base_domain: every node of M mapped once, the relaxation's figures its own",
           "[remesh][map]") {
   // The first half of remesh(), which `qmap map` shows: at about 100 base

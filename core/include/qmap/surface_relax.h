@@ -233,8 +233,10 @@ class SurfaceRelaxer {
   // Last resort on the folded quads left (quality <= 0): each corner that may
   // move (a vertex cover() pinned included) goes to the candidate position,
   // from a denser set than raise_worst's, that leaves fewer folded quads in
-  // its ring, or as many with a better worst one; never more. Meant for the
-  // finished mesh only (it trades the cover of a tip for an unfolded quad).
+  // its ring, or as many with a better worst one; never more. Then, while
+  // at most 16 quads are folded, two corners of each at once (mend_pair).
+  // Meant for the finished mesh only (it trades the cover of a tip for an
+  // unfolded quad).
   // Up to `sweeps` sweeps, ending after three that leave no fewer folded
   // quads than the fewest yet. Returns the folded quads left.
   std::size_t mend_folds(int sweeps, const std::atomic<bool>* cancel = nullptr);
@@ -262,6 +264,13 @@ class SurfaceRelaxer {
   // tangential smoothing sweeps on the surface (the outline held).
   void apply_patch_move(PatchMove& m, const SurfaceProjector::Hit& target, int sweeps);
   void revert_patch_move(const PatchMove& m);
+  // mend_folds' move of two corners at once: corners a and b of folded
+  // quad f to the pair of candidate places (each corner's as in
+  // move_targets, with 8 tangent directions, at steps 1, 1/2, 1/4) that
+  // leaves the fewest folded quads round them, or as many with the best
+  // worst one, if better than they stand; false when none is.
+  bool mend_pair(Index f, int a, int b);
+
   // The worst quality among `faces` and how many of them are folded.
   std::pair<double, std::size_t> worst_and_folded(const std::vector<Index>& faces) const;
   // The largest distance to the surface over the points (i, j, k) / steps

@@ -989,6 +989,19 @@ std::size_t SurfaceRelaxer::mend_folds(int sweeps, const std::atomic<bool>* canc
       segment_[v] = best_segment;
       ++moved;
     }
+    // Two corners at once, each pair of a quad still folded (a quad bent
+    // over the rim of a thin flap: one corner's move alone leaves it or a
+    // neighbour folded, both ends of the edge across the rim moved onto it
+    // may not). Only where few folds are left: a pair's candidates are
+    // thousands of placements.
+    constexpr std::size_t kPairMovesUpTo = 16;
+    const std::vector<Index> left = folded_faces();
+    if (left.size() <= kPairMovesUpTo)
+      for (Index f : left) {
+        if (mesh_.face_size(f) != 4) continue;
+        for (int k = 0; k < 4; ++k) moved += mend_pair(f, k, (k + 1) % 4);
+        for (int k = 0; k < 2; ++k) moved += mend_pair(f, k, k + 2);
+      }
     if (moved == 0) break;
     folded = folded_faces();
     // (Three sweeps without fewer folded quads than the fewest yet end it:
@@ -1002,6 +1015,89 @@ std::size_t SurfaceRelaxer::mend_folds(int sweeps, const std::atomic<bool>* canc
     }
   }
   return folded.size();
+}
+
+bool SurfaceRelaxer::mend_pair(Index f, int a, int b) {
+  const Index* q = mesh_.face_vertices(f);
+  if (face_quality(f) > 0) return false;  // (mended already)
+  const Index u = q[a], w = q[b];
+  for (Index v : {u, w})
+    if (role_[v] == kFixed && !covered_[v]) return false;
+  // The quads round either corner, and their folded count and worst graded
+  // quality as the corners stand (both moved: positions set for the count).
+  std::vector<Index> faces;
+  for (Index v : {u, w})
+    for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) faces.push_back(vf_[c]);
+  std::sort(faces.begin(), faces.end());
+  faces.erase(std::unique(faces.begin(), faces.end()), faces.end());
+  auto score = [&](int& folded, double& worst) {
+    folded = 0;
+    worst = 1;
+    for (Index g : faces) {
+      const Index c0 = mesh_.face_vertices(g)[0];
+      const double gq = graded_quality(g, c0, mesh_.positions[c0], normal_[c0]);
+      folded += gq <= 0;
+      worst = std::min(worst, gq);
+    }
+  };
+  int best_folded;
+  double best_worst;
+  score(best_folded, best_worst);
+  // Candidates for each corner: toward the corner across the quad from it,
+  // the neighbours and the quads' far corners (move_targets, no compass), at
+  // steps 1, 0.5 and 0.25.
+  struct Place {
+    SurfaceProjector::Hit hit;
+    Index segment;
+  };
+  auto places = [&](Index v, Index across) {
+    std::vector<Vec3> targets = move_targets(v, 8, {1.0, 0.5});
+    targets.push_back(mesh_.positions[across]);
+    std::vector<Place> out;
+    for (const Vec3& t : targets)
+      for (double step : {1.0, 0.5, 0.25}) {
+        Place pl{{}, segment_[v]};
+        if (place_toward(v, t, step, pl.hit, pl.segment)) out.push_back(pl);
+      }
+    return out;
+  };
+  // (Across the quad: the corner before a for a, the one after b for b.)
+  const std::vector<Place> pu = places(u, q[(a + 3) % 4]), pw = places(w, q[(b + 1) % 4]);
+  const Vec3 u0 = mesh_.positions[u], w0 = mesh_.positions[w];
+  const Vec3 un = normal_[u], wn = normal_[w];
+  std::size_t bi = pu.size(), bj = pw.size();
+  for (std::size_t i = 0; i < pu.size(); ++i)
+    for (std::size_t j = 0; j < pw.size(); ++j) {
+      mesh_.positions[u] = pu[i].hit.point;
+      normal_[u] = pu[i].hit.normal;
+      mesh_.positions[w] = pw[j].hit.point;
+      normal_[w] = pw[j].hit.normal;
+      int folded;
+      double worst;
+      score(folded, worst);
+      if (folded < best_folded || (folded == best_folded && worst > best_worst + 1e-9)) {
+        best_folded = folded;
+        best_worst = worst;
+        bi = i;
+        bj = j;
+      }
+    }
+  mesh_.positions[u] = u0;
+  normal_[u] = un;
+  mesh_.positions[w] = w0;
+  normal_[w] = wn;
+  // (Taken as mend_folds' single moves are: fewer folded quads round the
+  // pair, or as many with a better worst.)
+  if (bi == pu.size()) return false;
+  mesh_.positions[u] = pu[bi].hit.point;
+  normal_[u] = pu[bi].hit.normal;
+  host_[u] = pu[bi].hit.triangle;
+  segment_[u] = pu[bi].segment;
+  mesh_.positions[w] = pw[bj].hit.point;
+  normal_[w] = pw[bj].hit.normal;
+  host_[w] = pw[bj].hit.triangle;
+  segment_[w] = pw[bj].segment;
+  return true;
 }
 
 std::size_t SurfaceRelaxer::untangle(int rings, int iterations, const std::atomic<bool>* cancel) {
