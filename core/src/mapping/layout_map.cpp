@@ -2040,7 +2040,8 @@ LayoutMapStats layout_by_replay(const PolyMesh& base, const BaseCharts& charts,
     tris = original_tris;
     node_position.resize(original_nodes);
   };
-  // (The splits' midpoints need no base point: the map is made anew.)
+  // (The cuts' and splits' new nodes need no base point: the map is made
+  // anew.)
   std::vector<BasePoint> scratch(node_base.size(), BasePoint{});
   Replayer r(charts, node_position, scratch, tris);
   bool ok = r.start(*replay.fine, replay.fine_vertex_ids, replay.fine_quad_ids, replay.fine_layout);
