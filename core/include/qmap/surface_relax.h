@@ -266,7 +266,9 @@ class SurfaceRelaxer {
   void revert_patch_move(const PatchMove& m);
   // mend_folds' move of two corners at once: corners a and b of folded
   // quad f to the pair of candidate places (each corner's as in
-  // move_targets, with 8 tangent directions, at steps 1, 1/2, 1/4) that
+  // move_targets, with 8 tangent directions at 4, 1 and 1/2 times its mean
+  // edge length, and toward the corner across the quad, at steps 1, 1/2,
+  // 1/4) that
   // leaves the fewest folded quads round them, or as many with the best
   // worst one, if better than they stand; false when none is.
   bool mend_pair(Index f, int a, int b);

@@ -1051,7 +1051,7 @@ bool SurfaceRelaxer::mend_pair(Index f, int a, int b) {
     Index segment;
   };
   auto places = [&](Index v, Index across) {
-    std::vector<Vec3> targets = move_targets(v, 8, {1.0, 0.5});
+    std::vector<Vec3> targets = move_targets(v, 8, {4.0, 1.0, 0.5});
     targets.push_back(mesh_.positions[across]);
     std::vector<Place> out;
     for (const Vec3& t : targets)
