@@ -89,8 +89,8 @@ TEST_CASE("remesh: a cube with its edges as features becomes a grid on its faces
 
 TEST_CASE("remesh: the cow at default options comes out without an inverted quad", "[remesh]") {
   // Its quads at the head and tail bent over thin flaps were left folded
-  // (two in every remesh of qmap_bench --sweep's eleven sizes) until
-  // mend_folds moved two corners of a folded quad at once.
+  // (27 over qmap_bench --sweep's eleven sizes, at least one at each; two
+  // here) until mend_folds moved two corners of a folded quad at once.
   const PolyMesh cow = model("cow.obj");
   const RemeshResult r = remesh(cow, RemeshOptions{});
   check_guarantees(cow, r);
