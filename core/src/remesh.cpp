@@ -392,13 +392,7 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
   if (layout) {
     so.step_quads = kReplayQuads;
     so.on_step = [&replay_steps](const DomainStep& step) {
-      if (step.before.size() == step.after.size()) {
-        bool same = true;
-        for (std::size_t j = 0; j < step.before.size() && same; ++j)
-          same = step.before[j].id == step.after[j].id && step.before[j].v == step.after[j].v;
-        if (same) return;  // (a smoothing move: no change of the layout)
-      }
-      replay_steps.push_back(step);
+      if (!step.moves_only()) replay_steps.push_back(step);
     };
     const LevelFn report_level = so.on_level;
     const std::size_t nodes = b.node_base.size();

@@ -75,6 +75,14 @@ struct DomainStepQuad {
 };
 struct DomainStep {
   std::vector<DomainStepQuad> before, after;
+  // The same quads with the same corners: a smoothing move, which changes
+  // positions only (no layout of the domain changes with it).
+  bool moves_only() const {
+    if (before.size() != after.size()) return false;
+    for (std::size_t j = 0; j < before.size(); ++j)
+      if (before[j].id != after[j].id || before[j].v != after[j].v) return false;
+    return true;
+  }
 };
 using StepFn = std::function<void(const DomainStep&)>;
 

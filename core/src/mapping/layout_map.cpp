@@ -1098,15 +1098,8 @@ class Replayer {
   // The steps that change the domain's quads (not smoothing moves).
   static std::size_t total_steps(const std::vector<DomainStep>& list) {
     std::size_t count = 0;
-    for (const DomainStep& step : list) count += !moves_only(step);
+    for (const DomainStep& step : list) count += !step.moves_only();
     return count;
-  }
-  static bool moves_only(const DomainStep& step) {
-    if (step.before.size() != step.after.size()) return false;
-    for (std::size_t j = 0; j < step.before.size(); ++j)
-      if (step.before[j].id != step.after[j].id || step.before[j].v != step.after[j].v)
-        return false;
-    return true;
   }
 
   bool start(const PolyMesh& fine, const std::vector<Index>& vertex_ids,
@@ -1138,7 +1131,7 @@ class Replayer {
   // so the layout after the step is the new domain's, a region for each
   // quad, as it was before it.
   bool apply(const DomainStep& step) {
-    if (moves_only(step)) return true;  // (a smoothing move)
+    if (step.moves_only()) return true;
     ++steps;
     for (const DomainStepQuad& q : step.before) {
       const auto it = quad_.find(q.id);
