@@ -807,9 +807,21 @@ RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
     // A last cover on the finished grid: the relaxation, untangling and
     // hill climbs since the cover above can pull vertices off tips again
     // (its moves fold nothing, so the quads keep what the climbs gave them).
-    if (li + 1 == sizes.size())
+    // Its targets are the input's vertices and every fourth of the Lloyd
+    // samples (~50,000 points inside the input's faces): a big face of a
+    // low-poly model (suzanne's ears) can pass far from the grid between
+    // its corners. Over `qmap_bench --sweep` (110 remeshes) Hausdorff/d_B
+    // mean 0.0132 -> 0.0125, suzanne's 0.0244 -> 0.0176, the inverted
+    // quads the same (targets along the input's edges and inside its
+    // faces every half cell, for every cover, put a quad across a hole of
+    // 3holes: see the README's "Resampling").
+    if (li + 1 == sizes.size()) {
+      std::vector<Vec3> targets = surface_mesh.positions;
+      for (std::size_t i = 0; i < lloyd_samples.points.size(); i += 4)
+        targets.push_back(lloyd_samples.points[i]);
       for (int round = 0; round < 3; ++round)
-        if (relaxer.cover(surface_mesh.positions, cover_tol, cancel) == 0) break;
+        if (relaxer.cover(targets, cover_tol, cancel) == 0) break;
+    }
     // And the other side: quads whose middles leave the input although
     // their corners lie on it (a quad spanning a crease or a groove) pull a
     // corner toward it where that brings the quad nearer and uncovers

@@ -14,6 +14,7 @@
 #include "qmap/mesh_repair.h"
 #include "qmap/raycast/embree_scene.h"
 #include "qmap/remesh.h"
+#include "qmap/surface_distance.h"
 #include "qmap/topology.h"
 
 using namespace qmap;
@@ -85,6 +86,18 @@ TEST_CASE("remesh: a cube with its edges as features becomes a grid on its faces
   CHECK(r.metrics.hausdorff_over_diag < 1e-6);
   CHECK(r.remesh.num_vertices() > 300);
   CHECK(r.remesh.num_vertices() < 1200);
+}
+
+TEST_CASE("remesh: suzanne's big faces are covered inside, not only at their corners", "[remesh]") {
+  // The last cover's targets include points inside the input's faces. With
+  // the input's vertices alone, a point inside a face of an ear stayed 2.4%
+  // of d_B from the remesh (the input-to-remesh side of the Hausdorff
+  // distance; 0.94% with them).
+  const PolyMesh suzanne = model("suzanne.obj");
+  const RemeshResult r = remesh(suzanne, RemeshOptions{});
+  check_guarantees(suzanne, r);
+  const SurfaceDistance d = surface_distance(suzanne, r.remesh);
+  CHECK(d.a_to_b_max / bounding_box(suzanne).diagonal() < 0.015);
 }
 
 TEST_CASE("remesh: the cow at default options comes out without an inverted quad", "[remesh]") {
