@@ -412,3 +412,44 @@ TEST_CASE("tighten pulls a corner of the quad spanning a bump up onto it", "[rel
   CHECK(flat_relaxer.tighten(plane(50, 10.0).positions, 0.01) == 0);
   CHECK(flat.positions == flat_before.positions);
 }
+
+TEST_CASE("tighten moves a corner the cover pinned", "[relax]") {
+  // The bump of the test above, its cell's four corners pinned by cover()
+  // (each a target of its own; a tolerance below 0 makes every point one,
+  // and the nearest corner goes onto itself).
+  PolyMesh surface = plane(100, 10.0);
+  for (Vec3& p : surface.positions)
+    p.z = std::exp(-((p.x - 5.5) * (p.x - 5.5) + (p.y - 5.5) * (p.y - 5.5)) / 0.18);
+  const SurfaceProjector projector(surface, 0.0);
+  PolyMesh m = plane(10, 10.0);
+  for (Vec3& p : m.positions) p = projector.on_surface(p + Vec3{0, 0, 0.1}).point;
+  const auto cell_to_surface = [&] {  // the bump cell (5, 5)'s largest distance
+    const Index* q = m.face_vertices(5 * 10 + 5);
+    double worst = 0;
+    for (int i = 0; i <= 8; ++i)
+      for (int j = 0; j <= 8; ++j) {
+        const double u = i / 8.0, v = j / 8.0;
+        const Vec3 p = m.positions[q[0]] * ((1 - u) * (1 - v)) + m.positions[q[1]] * (u * (1 - v)) +
+                       m.positions[q[2]] * (u * v) + m.positions[q[3]] * ((1 - u) * v);
+        worst = std::max(worst, norm(projector.on_surface(p).point - p));
+      }
+    return worst;
+  };
+  SurfaceRelaxer relaxer(m, projector, {}, pinned_outline(m, 10));
+  const Index* q = m.face_vertices(5 * 10 + 5);
+  const std::vector<Index> corners(q, q + 4);
+  for (Index c : corners) {
+    const Vec3 at = m.positions[c];
+    REQUIRE(relaxer.cover({at}, -1.0) == 1);
+    REQUIRE(norm(m.positions[c] - at) < 1e-9);
+  }
+  const std::vector<Vec3> start = m.positions;
+  const double before = cell_to_surface();
+  REQUIRE(before > 0.25);
+  CHECK(relaxer.tighten(surface.positions, 0.25) > 0);
+  bool corner_moved = false;
+  for (Index c : corners) corner_moved |= !(m.positions[c] == start[c]);
+  CHECK(corner_moved);
+  CHECK(cell_to_surface() < 0.8 * before);
+  CHECK(mesh_quality(m).inverted == 0);
+}

@@ -207,9 +207,12 @@ class SurfaceRelaxer {
   // quad's deviation before, and none of `points` (on the surface) that
   // the patch had nearest ends farther from the mesh than it was unless
   // within the tolerance: neither side's largest distance grows. The corner
-  // is pinned there. No move is tried among folded quads (the untangling
-  // and the climbs have had their go there). Up to TightenOptions::rounds
-  // rounds (a corner moves once a round). Returns the moves kept.
+  // is pinned there. A corner cover() pinned may move too: the guard keeps
+  // each of `points` it covered within the tolerance (other targets cover()
+  // had are not guarded). No move is tried among folded quads (the
+  // untangling and the climbs have had their go there). Up to
+  // TightenOptions::rounds rounds (a corner moves once a round). Returns
+  // the moves kept.
   std::size_t tighten(const std::vector<Vec3>& points, double tolerance,
                       const std::atomic<bool>* cancel = nullptr,
                       const TightenOptions& options = {});

@@ -1372,7 +1372,14 @@ std::size_t SurfaceRelaxer::tighten(const std::vector<Vec3>& points, double tole
       bool moved = false;
       for (std::size_t k = 0; k < corners.size() && !moved; ++k) {
         const Index v = corners[k].second;
-        if (role_[v] != kFree || touched[v]) continue;
+        // A corner the cover (or an earlier round) pinned may move too: the
+        // guard below keeps each of `points` it covered within the
+        // tolerance. Over `qmap_bench --sweep` (110 remeshes) Hausdorff/d_B
+        // within 1% on 63 against 50 (the knight on 10 of 11 sizes against
+        // none, camelhead 11 against 9), mean 0.0125 -> 0.0122, the
+        // inverted quads the same; with the last cover's targets inside the
+        // input's faces guarded too, 56.
+        if ((role_[v] != kFree && !covered_[v]) || touched[v]) continue;
         // All the way, then part of the way; alone, then with 2 and 4 rings.
         for (double frac : {1.0, 0.5, 0.25}) {
           if (moved) break;
