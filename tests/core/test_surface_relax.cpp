@@ -41,6 +41,20 @@ std::vector<char> pinned_outline(const PolyMesh& m, double size) {
   return pinned;
 }
 
+// A bump 1 high in the middle of the cell (5, 5) of a 10 x 10 grid of unit
+// cells on a plane, and that grid on it.
+PolyMesh bump_surface() {
+  PolyMesh surface = plane(100, 10.0);
+  for (Vec3& p : surface.positions)
+    p.z = std::exp(-((p.x - 5.5) * (p.x - 5.5) + (p.y - 5.5) * (p.y - 5.5)) / 0.18);
+  return surface;
+}
+PolyMesh grid_on(const SurfaceProjector& projector) {
+  PolyMesh m = plane(10, 10.0);
+  for (Vec3& p : m.positions) p = projector.on_surface(p + Vec3{0, 0, 0.1}).point;
+  return m;
+}
+
 }  // namespace
 
 TEST_CASE("relaxation on a plane regularises a distorted grid without folding it", "[relax]") {
@@ -358,12 +372,9 @@ TEST_CASE("tighten pulls a corner of the quad spanning a bump up onto it", "[rel
   // A bump 1 high in the middle of a unit cell of a grid on a plane: the
   // cell's corners lie on the surface at the bump's foot, its middle far
   // under the top.
-  PolyMesh surface = plane(100, 10.0);
-  for (Vec3& p : surface.positions)
-    p.z = std::exp(-((p.x - 5.5) * (p.x - 5.5) + (p.y - 5.5) * (p.y - 5.5)) / 0.18);
+  const PolyMesh surface = bump_surface();
   const SurfaceProjector projector(surface, 0.0);
-  PolyMesh m = plane(10, 10.0);
-  for (Vec3& p : m.positions) p = projector.on_surface(p + Vec3{0, 0, 0.1}).point;
+  PolyMesh m = grid_on(projector);
   // The largest distance from the grid's triangles to the surface and from
   // the surface's vertices to the grid.
   auto grid_to_surface = [&](const PolyMesh& g) {
@@ -417,12 +428,9 @@ TEST_CASE("tighten moves a corner the cover pinned", "[relax]") {
   // The bump of the test above, its cell's four corners pinned by cover()
   // (each a target of its own; a tolerance below 0 makes every point one,
   // and the nearest corner goes onto itself).
-  PolyMesh surface = plane(100, 10.0);
-  for (Vec3& p : surface.positions)
-    p.z = std::exp(-((p.x - 5.5) * (p.x - 5.5) + (p.y - 5.5) * (p.y - 5.5)) / 0.18);
+  const PolyMesh surface = bump_surface();
   const SurfaceProjector projector(surface, 0.0);
-  PolyMesh m = plane(10, 10.0);
-  for (Vec3& p : m.positions) p = projector.on_surface(p + Vec3{0, 0, 0.1}).point;
+  PolyMesh m = grid_on(projector);
   const auto cell_to_surface = [&] {  // the bump cell (5, 5)'s largest distance
     const Index* q = m.face_vertices(5 * 10 + 5);
     double worst = 0;
