@@ -771,6 +771,8 @@ RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
     relaxer.lloyd(lloyd_samples.points, lloyd_samples.normals, lloyd_samples.weights, 10, ro,
                   cancel);
     ro.area_weighted = true;
+    CoverOptions co;
+    co.threads = unsigned(options.threads);
     double cover_tol = 0;
     {
       // Cover: points of the input farther from this grid than a quarter of
@@ -786,7 +788,7 @@ RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
       cover_tol = std::max(0.005 * diagonal,
                            0.25 * edge_sum / double(std::max<std::size_t>(1, edge_count)));
       for (int round = 0; round < 6; ++round) {
-        const std::size_t moved = relaxer.cover(surface_mesh.positions, cover_tol, cancel);
+        const std::size_t moved = relaxer.cover(surface_mesh.positions, cover_tol, cancel, co);
         if (moved == 0) break;
         ro.iterations = 8;
         relaxer.relax(ro, cancel);
@@ -820,7 +822,7 @@ RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
       for (std::size_t i = 0; i < lloyd_samples.points.size(); i += 4)
         targets.push_back(lloyd_samples.points[i]);
       for (int round = 0; round < 3; ++round)
-        if (relaxer.cover(targets, cover_tol, cancel) == 0) break;
+        if (relaxer.cover(targets, cover_tol, cancel, co) == 0) break;
     }
     // And the other side: quads whose middles leave the input although
     // their corners lie on it (a quad spanning a crease or a groove) pull a
@@ -829,7 +831,11 @@ RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
     // eleven grid sizes (`qmap_bench --sweep`, 110 remeshes): Hausdorff/d_B
     // within 1% on 51 against 45, mean 0.0143 -> 0.0132, inverted quads the
     // same.
-    if (li + 1 == sizes.size()) relaxer.tighten(surface_mesh.positions, cover_tol, cancel);
+    if (li + 1 == sizes.size()) {
+      TightenOptions to;
+      to.threads = unsigned(options.threads);
+      relaxer.tighten(surface_mesh.positions, cover_tol, cancel, to);
+    }
     hosts = relaxer.host_triangles();
     report("resample", 0.3 + 0.6 * double(li + 1) / double(sizes.size()));
     grid = std::move(g);

@@ -138,6 +138,7 @@ struct SurfaceRelaxOptions {
 struct CoverOptions {
   int patch_rings = 4;  // 0: single moves only
   double patch_min_quality = 0.3;
+  unsigned threads = 0;  // for the points' distances; 0 = all cores
 };
 
 // tighten()'s moves (see there). The quality bound is that of cover()'s
@@ -152,6 +153,7 @@ struct TightenOptions {
   // 250 on a 10,000-quad grid, more than any test model has at default
   // options; a grid far off everywhere would have thousands.
   double targets_per_face = 0.025;
+  unsigned threads = 0;  // for the quads' deviations and the points' distances; 0 = all cores
 };
 
 struct SurfaceRelaxStats {

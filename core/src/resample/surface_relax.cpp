@@ -1208,12 +1208,18 @@ std::size_t SurfaceRelaxer::cover(const std::vector<Vec3>& points, double tolera
                                   const std::atomic<bool>* cancel, const CoverOptions& options) {
   check_cancel(cancel);
   const TriangleBvh bvh(mesh_);
+  // Every point's distance (in parallel), then the far ones in point order.
+  std::vector<double> distance(points.size(), -1.0);
+  detail::parallel_chunks(points.size(), 4096, options.threads, [&](std::size_t b, std::size_t e) {
+    check_cancel(cancel);
+    for (std::size_t i = b; i < e; ++i) {
+      const ClosestHit h = bvh.closest_point(points[i]);
+      if (h.found()) distance[i] = h.distance();
+    }
+  });
   std::vector<std::pair<double, Index>> far;
-  for (std::size_t i = 0; i < points.size(); ++i) {
-    if ((i & 4095) == 0) check_cancel(cancel);
-    const ClosestHit h = bvh.closest_point(points[i]);
-    if (h.found() && h.distance() > tolerance) far.push_back({h.distance(), Index(i)});
-  }
+  for (std::size_t i = 0; i < points.size(); ++i)
+    if (distance[i] > tolerance) far.push_back({distance[i], Index(i)});
   std::sort(far.begin(), far.end(), [](const auto& a, const auto& b) {
     return a.first != b.first ? a.first > b.first : a.second < b.second;
   });
@@ -1304,24 +1310,33 @@ std::size_t SurfaceRelaxer::tighten(const std::vector<Vec3>& points, double tole
   // point counted with the quad nearest it when the call starts (owned).
   // Only the moves change them, so they are measured once for all rounds.
   std::vector<double> dev(nf), dist(points.size(), 0);
-  for (std::size_t f = 0; f < nf; ++f) {
-    if ((f & 1023) == 0) check_cancel(cancel);
-    // A coarse look first (13 points instead of 50): a quad it finds well
-    // within the tolerance keeps that figure, a lower bound, and is no
-    // target.
-    dev[f] = face_deviation(Index(f), nullptr, nullptr, 3);
-    if (dev[f] > 0.5 * tolerance) dev[f] = face_deviation(Index(f));
-  }
+  // (Both measured in parallel: each quad's and each point's own.)
+  detail::parallel_chunks(nf, 1024, options.threads, [&](std::size_t b, std::size_t e) {
+    check_cancel(cancel);
+    for (std::size_t f = b; f < e; ++f) {
+      // A coarse look first (13 points instead of 50): a quad it finds well
+      // within the tolerance keeps that figure, a lower bound, and is no
+      // target.
+      dev[f] = face_deviation(Index(f), nullptr, nullptr, 3);
+      if (dev[f] > 0.5 * tolerance) dev[f] = face_deviation(Index(f));
+    }
+  });
   std::vector<std::vector<Index>> owned(nf);
   {
     const TriangleBvh bvh(mesh_);
-    for (std::size_t i = 0; i < points.size(); ++i) {
-      if ((i & 4095) == 0) check_cancel(cancel);
-      const ClosestHit h = bvh.closest_point(points[i]);
-      if (!h.found()) continue;
-      owned[h.face].push_back(Index(i));
-      dist[i] = h.distance();
-    }
+    std::vector<Index> nearest(points.size(), kInvalidIndex);
+    detail::parallel_chunks(points.size(), 4096, options.threads,
+                            [&](std::size_t b, std::size_t e) {
+                              check_cancel(cancel);
+                              for (std::size_t i = b; i < e; ++i) {
+                                const ClosestHit h = bvh.closest_point(points[i]);
+                                if (!h.found()) continue;
+                                nearest[i] = h.face;
+                                dist[i] = h.distance();
+                              }
+                            });
+    for (std::size_t i = 0; i < points.size(); ++i)
+      if (nearest[i] != kInvalidIndex) owned[nearest[i]].push_back(Index(i));
   }
   const auto distance_to_faces = [&](const Vec3& p, const std::vector<Index>& faces) {
     double best = HUGE_VAL;
