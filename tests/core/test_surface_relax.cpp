@@ -359,6 +359,12 @@ TEST_CASE("cover moves a patch onto a tip where a single corner cannot go", "[re
   const Result single = cover(0), patch = cover(4);
   // Single moves leave the bump's side uncovered (or cover it with a
   // spike); patch moves reach more of it and leave the grid better shaped.
+  // (From this start. The outcome depends on where the relaxation leaves
+  // the grid: after 15, 25 or 40 iterations instead of 20 the patch run
+  // leaves points of the bump 0.48 from the grid (60 past the tolerance
+  // after 15 and 25), its smoothing having pulled the patch off the bump's
+  // side, against the single run's 0.27; after 30, 0.22 against 0.27. Patch moves are better on the whole, over
+  // the sweep's remeshes, not from every start.)
   CHECK(patch.moved > single.moved);
   CHECK(patch.farthest < 0.9 * single.farthest);
   CHECK(patch.quality.scaled_jacobian.min >= single.quality.scaled_jacobian.min);
