@@ -1833,7 +1833,11 @@ class Simplifier {
       const auto it = std::lower_bound(list.begin(), list.end(), q);
       return it != list.end() && *it == q ? it - list.begin() : -1;
     };
-    // The points, each with the slot of its quad in `before`.
+    // The points, each with the slot of its quad in `before`. (Most
+    // transfers move a few quads' lists, each list a cache miss and its
+    // header another: ask for all of them before reading any.)
+    for (std::size_t j = 0; j < before.size(); ++j) __builtin_prefetch(&tp_host_[before[j]]);
+    for (std::size_t j = 0; j < before.size(); ++j) __builtin_prefetch(tp_host_[before[j]].data());
     std::vector<std::pair<std::uint32_t, Hosted>>& pts = track_points_;
     pts.clear();
     for (std::size_t j = 0; j < before.size(); ++j) {
@@ -1846,6 +1850,13 @@ class Simplifier {
       return;
     }
     ++track_transfers_;
+    // M's positions of the first points, read at the end of each point's
+    // search (a cache miss each; the rest are asked for a few points ahead).
+    const Vec3* surface_positions = input_->bvh.positions().data();
+    constexpr std::size_t kAhead = 16;
+    for (std::size_t i = 0; i < std::min(pts.size(), kAhead); ++i)
+      if (pts[i].second.id < surface_vertices_)
+        __builtin_prefetch(surface_positions + pts[i].second.id);
     // Each old quad's slot in `after` (a quad on both sides), or -1.
     std::vector<std::ptrdiff_t>& same_slot = track_same_;
     same_slot.resize(before.size());
@@ -1944,11 +1955,9 @@ class Simplifier {
     }
     // Every quad of the new side gets its points now: its deviation anew.
     for (Index q : after) tp_dev_[q] = 0;
-    const Vec3* surface_positions = input_->bvh.positions().data();
     for (std::size_t i = 0; i < pts.size(); ++i) {
       // M's vertex positions are read in no order (a cache miss each): ask
       // for the one a few points ahead now.
-      constexpr std::size_t kAhead = 8;
       if (i + kAhead < pts.size() && pts[i + kAhead].second.id < surface_vertices_)
         __builtin_prefetch(surface_positions + pts[i + kAhead].second.id);
       const auto& [slot_before, t] = pts[i];
@@ -2041,7 +2050,7 @@ class Simplifier {
         const Vec3 x =
             c[best.k] * best.w0 + c[(best.k + 1) % 4] * best.w1 + c[4] * (1 - best.w0 - best.w1);
         double& d = tp_dev_[best.quad];
-        d = std::max(d, sqr_norm(x - input_->bvh.positions()[t.id]));
+        d = std::max(d, sqr_norm(x - surface_positions[t.id]));
       }
     }
   }
