@@ -4,6 +4,7 @@
 #include "mesh_builders.h"
 #include "qmap/quad_quality.h"
 #include "qmap/raycast/embree_scene.h"
+#include "qmap/surface_distance.h"
 #include "qmap/surface_relax.h"
 
 using namespace qmap;
@@ -56,6 +57,39 @@ PolyMesh grid_on(const SurfaceProjector& projector) {
 }
 
 }  // namespace
+
+TEST_CASE("relaxation and Lloyd moves end the same on one thread and on several", "[relax]") {
+  // The sweeps move the vertices of a level in parallel; the result must be
+  // the sweep in vertex order's, whatever the threads.
+  const PolyMesh surface = bump_surface();
+  const SurfaceProjector projector(surface, 0.0);
+  const SurfaceSamples samples = sample_surface(surface, 20000, 7);
+  std::vector<Vec3> normals(samples.points.size(), Vec3{0, 0, 1});
+  const std::vector<double> weights(samples.points.size(), 1.0);
+  auto run = [&](unsigned threads) {
+    PolyMesh m = plane(40, 10.0);
+    for (Vec3& p : m.positions) p = projector.on_surface(p + Vec3{0.03, 0.01, 0.1}).point;
+    SurfaceRelaxer relaxer(m, projector, {}, pinned_outline(m, 10));
+    SurfaceRelaxOptions o;
+    o.threads = threads;
+    o.iterations = 10;
+    o.area_weighted = true;
+    o.chord_weight = 3;
+    const SurfaceRelaxStats a = relaxer.relax(o);
+    const SurfaceRelaxStats b = relaxer.lloyd(samples.points, normals, weights, 3, o);
+    CHECK(a.moves > 0);
+    CHECK(b.moves > 0);
+    return m.positions;
+  };
+  const std::vector<Vec3> one = run(1);
+  for (unsigned threads : {2u, 4u}) {
+    const std::vector<Vec3> more = run(threads);
+    REQUIRE(more.size() == one.size());
+    std::size_t differ = 0;
+    for (std::size_t v = 0; v < one.size(); ++v) differ += !(more[v] == one[v]);
+    CHECK(differ == 0);
+  }
+}
 
 TEST_CASE("relaxation on a plane regularises a distorted grid without folding it", "[relax]") {
   const PolyMesh surface = plane(20, 10.0);
@@ -363,8 +397,8 @@ TEST_CASE("cover moves a patch onto a tip where a single corner cannot go", "[re
   // the grid: after 15, 25 or 40 iterations instead of 20 the patch run
   // leaves points of the bump 0.48 from the grid (60 past the tolerance
   // after 15 and 25), its smoothing having pulled the patch off the bump's
-  // side, against the single run's 0.27; after 30, 0.22 against 0.27. Patch moves are better on the whole, over
-  // the sweep's remeshes, not from every start.)
+  // side, against the single run's 0.27; after 30, 0.22 against 0.27. Patch moves are better on the
+  // whole, over the sweep's remeshes, not from every start.)
   CHECK(patch.moved > single.moved);
   CHECK(patch.farthest < 0.9 * single.farthest);
   CHECK(patch.quality.scaled_jacobian.min >= single.quality.scaled_jacobian.min);

@@ -50,7 +50,8 @@ class SurfaceProjector {
   // through triangles within `radius` of `p` (so it does not jump to
   // another sheet of a thin part the way the global closest point can);
   // falls back to the global search when the patch grows past a bound.
-  // Not thread-safe (it keeps a visit stamp per triangle).
+  // Thread-safe: each thread keeps its own visit stamp per triangle (a
+  // thread_local array as long as the largest surface it walked).
   Hit near(const Vec3& p, Index start, double radius) const;
 
   std::size_t num_segments() const { return segments_.size(); }
@@ -86,12 +87,9 @@ class SurfaceProjector {
 
  private:
   TriangleBvh surface_;
-  std::vector<Vec3> normals_;         // per triangle
-  std::vector<Vec3> points_;          // surface positions
-  std::vector<Index> vt_start_, vt_;  // vertex -> triangles
-  mutable std::vector<unsigned> stamp_;
-  mutable unsigned generation_ = 0;
-  mutable std::vector<Index> queue_;            // near()'s, kept to allocate once
+  std::vector<Vec3> normals_;                   // per triangle
+  std::vector<Vec3> points_;                    // surface positions
+  std::vector<Index> vt_start_, vt_;            // vertex -> triangles
   std::vector<std::array<Index, 2>> segments_;  // curve edges (vertex pairs)
   std::vector<std::vector<Index>> vertex_segments_;
   std::vector<Index> polyline_;  // per segment
@@ -122,7 +120,7 @@ struct SurfaceRelaxOptions {
   // so quads that cut through a curved part pull their neighbours in and
   // shrink. 0 = area only.
   double chord_weight = 0;
-  unsigned threads = 0;  // for the Lloyd iterations' queries; 0 = all cores
+  unsigned threads = 0;  // for the sweeps and the Lloyd queries; 0 = all cores
 };
 
 // cover()'s patch moves: a corner that cannot move onto an uncovered point
@@ -251,6 +249,12 @@ class SurfaceRelaxer {
 
  private:
   enum Role : std::uint8_t { kFree, kCurve, kFixed };
+  // Fills sweep_levels_.
+  void schedule_sweeps();
+  // relax()'s move of v: 1 moved, 0 refused, -1 not tried (fixed, or no
+  // neighbours to move toward).
+  int relax_vertex(Index v, const SurfaceRelaxOptions& options,
+                   const std::vector<double>& chord_factor);
   // cover()'s patch move of v onto `target` (see CoverOptions); on success
   // v is pinned there and the patch marked in `touched`.
   bool cover_with_patch(Index v, const SurfaceProjector::Hit& target, int rings, double min_quality,
@@ -314,6 +318,11 @@ class SurfaceRelaxer {
   const SurfaceProjector& surface_;
   std::vector<Index> vf_start_, vf_;
   std::vector<std::vector<Index>> nbr_, curve_nbr_;
+  // The vertices with quads in levels: a vertex comes after every lower
+  // vertex of its quads, so relax() and lloyd() move a level's vertices in
+  // parallel and end exactly where the sweep in vertex order would.
+  std::vector<std::vector<Index>> sweep_levels_;
+  std::vector<std::size_t> sweep_level_sizes_;
   std::vector<std::uint8_t> role_;
   std::vector<std::uint8_t> covered_;  // pinned by cover()
   std::vector<int> patch_ring_;        // cover_with_patch's scratch

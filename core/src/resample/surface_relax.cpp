@@ -26,6 +26,8 @@ constexpr double kMinEdgeRatio2 = 1e-6;
 // neighbourhood into the gap: 3holes' Hausdorff/d_B 0.4% -> 6.4% uncapped).
 constexpr double kChordFactorCap = 3.0;
 constexpr int kChordEvery = 5;  // iterations between updates of the weights
+// Vertices per task of the relaxation's parallel sweeps.
+constexpr std::size_t kSweepChunk = 128;
 
 // SurfaceRelaxer::raise_worst: past this fraction of the vertices in folded
 // or nearly folded quads, each vertex projects only its kRankedCandidates
@@ -73,7 +75,6 @@ SurfaceProjector::SurfaceProjector(const PolyMesh& surface, double feature_angle
     vt_start_ = std::move(vt.start);
     vt_ = std::move(vt.items);
   }
-  stamp_.assign(surface_.num_triangles(), 0);
   const detail::EdgeIndex edges = detail::build_edge_index(surface);
   const double cos_feature =
       feature_angle_deg > 0 ? std::cos(feature_angle_deg * std::numbers::pi / 180.0) : -2.0;
@@ -177,17 +178,28 @@ SurfaceProjector::Hit SurfaceProjector::on_surface(const Vec3& p, double max_dis
 }
 
 SurfaceProjector::Hit SurfaceProjector::near(const Vec3& p, Index start, double radius) const {
-  if (start == kInvalidIndex || start >= stamp_.size()) return on_surface(p);
-  if (++generation_ == 0) {  // wrapped: clear the stamps
-    std::fill(stamp_.begin(), stamp_.end(), 0);
-    generation_ = 1;
+  if (start == kInvalidIndex || start >= surface_.num_triangles()) return on_surface(p);
+  // The walk's marks, per thread (the relaxation projects in parallel): a
+  // stamp per triangle, this walk's being `generation`, and the queue.
+  struct Walk {
+    std::vector<unsigned> stamp;
+    unsigned generation = 0;
+    std::vector<Index> queue;
+  };
+  thread_local Walk walk;
+  if (walk.stamp.size() < surface_.num_triangles()) walk.stamp.resize(surface_.num_triangles(), 0);
+  if (++walk.generation == 0) {  // wrapped: clear the stamps
+    std::fill(walk.stamp.begin(), walk.stamp.end(), 0);
+    walk.generation = 1;
   }
+  std::vector<unsigned>& stamp = walk.stamp;
+  const unsigned generation = walk.generation;
   const double r2 = radius * radius;
   Hit best;
   double best_d2 = std::numeric_limits<double>::infinity();
-  std::vector<Index>& queue = queue_;
+  std::vector<Index>& queue = walk.queue;
   queue.assign(1, start);
-  stamp_[start] = generation_;
+  stamp[start] = generation;
   for (std::size_t head = 0; head < queue.size(); ++head) {
     if (queue.size() > 20000) return on_surface(p);
     const Index t = queue[head];
@@ -215,8 +227,8 @@ SurfaceProjector::Hit SurfaceProjector::near(const Vec3& p, Index start, double 
     for (Index v : tri)
       for (Index k = vt_start_[v]; k < vt_start_[v + 1]; ++k) {
         const Index u = vt_[k];
-        if (stamp_[u] == generation_) continue;
-        stamp_[u] = generation_;
+        if (stamp[u] == generation) continue;
+        stamp[u] = generation;
         queue.push_back(u);
       }
   }
@@ -373,6 +385,7 @@ SurfaceRelaxer::SurfaceRelaxer(PolyMesh& mesh, const SurfaceProjector& surface,
     if (!pinned.empty() && pinned[v]) role_[v] = kFixed;
     if (vf_start_[v] == vf_start_[v + 1]) role_[v] = kFixed;  // isolated
   }
+  schedule_sweeps();
   // Each chain of sliding vertices (between pinned ones) follows one
   // polyline of the surface: the one nearest the chain's middle vertex. Its
   // vertices start on it, at their closest points.
@@ -640,10 +653,65 @@ bool SurfaceRelaxer::try_move(Index v, const Vec3& target, double step, double m
   return false;
 }
 
+void SurfaceRelaxer::schedule_sweeps() {
+  // A vertex's move reads the vertices of its quads, and the sweep in
+  // vertex order moves the lower ones first: it comes after every lower
+  // vertex of its quads, and before every higher one. Its level is one past
+  // the highest level of its lower quad-neighbours, so the vertices of a
+  // level share no quad. (The Bunny's finest grid at default options:
+  // 9,965 vertices in 61 levels, two thirds of them in the 19 levels of
+  // 256 or more.)
+  const std::size_t nv = mesh_.num_vertices();
+  std::vector<std::size_t> level(nv, 0);
+  sweep_levels_.clear();
+  for (std::size_t v = 0; v < nv; ++v) {
+    if (vf_start_[v] == vf_start_[v + 1]) continue;  // no quad: never moves
+    std::size_t l = 0;
+    for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) {
+      const Index f = vf_[c];
+      const Index* q = mesh_.face_vertices(f);
+      for (Index k = 0; k < mesh_.face_size(f); ++k)
+        if (q[k] < v) l = std::max(l, level[q[k]] + 1);
+    }
+    level[v] = l;
+    if (l >= sweep_levels_.size()) sweep_levels_.resize(l + 1);
+    sweep_levels_[l].push_back(Index(v));
+  }
+  sweep_level_sizes_.clear();
+  for (const std::vector<Index>& l : sweep_levels_) sweep_level_sizes_.push_back(l.size());
+}
+
+int SurfaceRelaxer::relax_vertex(Index v, const SurfaceRelaxOptions& options,
+                                 const std::vector<double>& chord_factor) {
+  if (role_[v] == kFixed) return -1;
+  const auto& ring = role_[v] == kCurve ? curve_nbr_[v] : nbr_[v];
+  if (ring.empty()) return -1;
+  Vec3 target{};
+  if (role_[v] == kFree && options.area_weighted) {
+    // The area-weighted mean of the quads' centroids: a vertex moves toward
+    // its larger quads, which evens the sampling density out.
+    double wsum = 0;
+    for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) {
+      const Index f = vf_[c];
+      const Vec3 centroid = corner_mean(mesh_, f);
+      const double w =
+          norm(face_vector_area(mesh_, f)) * (chord_factor.empty() ? 1.0 : chord_factor[f]);
+      target = target + centroid * w;
+      wsum += w;
+    }
+    if (!(wsum > 0)) return -1;
+    target = target * (1.0 / wsum);
+  } else {
+    for (Index w : ring) target = target + mesh_.positions[w];
+    target = target * (1.0 / double(ring.size()));
+  }
+  return try_move(v, target, options.step, options.min_quality) ? 1 : 0;
+}
+
 SurfaceRelaxStats SurfaceRelaxer::relax(const SurfaceRelaxOptions& options,
                                         const std::atomic<bool>* cancel) {
   SurfaceRelaxStats stats;
-  const std::size_t nv = mesh_.num_vertices(), nf = mesh_.num_faces();
+  const std::size_t nf = mesh_.num_faces();
   std::vector<double> chord_factor;
   for (int it = 0; it < options.iterations; ++it) {
     check_cancel(cancel);
@@ -669,36 +737,25 @@ SurfaceRelaxStats SurfaceRelaxer::relax(const SurfaceRelaxOptions& options,
         }
       });
     }
-    for (std::size_t vi = 0; vi < nv; ++vi) {
-      if ((vi & 4095) == 0) check_cancel(cancel);
-      const Index v = Index(vi);
-      if (role_[v] == kFixed) continue;
-      const auto& ring = role_[v] == kCurve ? curve_nbr_[v] : nbr_[v];
-      if (ring.empty()) continue;
-      Vec3 target{};
-      if (role_[v] == kFree && options.area_weighted) {
-        // The area-weighted mean of the quads' centroids: a vertex moves
-        // toward its larger quads, which evens the sampling density out.
-        double wsum = 0;
-        for (Index c = vf_start_[v]; c < vf_start_[v + 1]; ++c) {
-          const Index f = vf_[c];
-          const Vec3 centroid = corner_mean(mesh_, f);
-          const double w =
-              norm(face_vector_area(mesh_, f)) * (chord_factor.empty() ? 1.0 : chord_factor[f]);
-          target = target + centroid * w;
-          wsum += w;
-        }
-        if (!(wsum > 0)) continue;
-        target = target * (1.0 / wsum);
-      } else {
-        for (Index w : ring) target = target + mesh_.positions[w];
-        target = target * (1.0 / double(ring.size()));
-      }
-      if (try_move(v, target, options.step, options.min_quality))
-        ++stats.moves;
-      else
-        ++stats.rejected;
-    }
+    // The Gauss-Seidel sweep in vertex order, run level by level
+    // (schedule_sweeps): each vertex sees its neighbours exactly as the
+    // sequential sweep leaves them, and a level's vertices move in parallel.
+    check_cancel(cancel);
+    std::atomic<std::size_t> moves{0}, rejected{0};
+    detail::parallel_groups(sweep_level_sizes_, kSweepChunk, options.threads,
+                            [&](std::size_t g, std::size_t b, std::size_t e) {
+                              std::size_t m = 0, r = 0;
+                              for (std::size_t k = b; k < e; ++k) {
+                                const int moved =
+                                    relax_vertex(sweep_levels_[g][k], options, chord_factor);
+                                m += moved > 0;
+                                r += moved == 0;
+                              }
+                              moves += m;
+                              rejected += r;
+                            });
+    stats.moves += moves;
+    stats.rejected += rejected;
   }
   return stats;
 }
@@ -754,14 +811,26 @@ SurfaceRelaxStats SurfaceRelaxer::lloyd(const std::vector<Vec3>& samples,
       sum[v] = sum[v] + samples[k * stride] * weights[k * stride];
       wsum[v] += weights[k * stride];
     }
-    for (std::size_t vi = 0; vi < nv; ++vi) {
-      const Index v = Index(vi);
-      if (role_[v] != kFree || !(wsum[v] > 0)) continue;
-      if (try_move(v, sum[v] * (1.0 / wsum[v]), options.step, options.min_quality))
-        ++stats.moves;
-      else
-        ++stats.rejected;
-    }
+    // The moves in vertex order, level by level (as in relax()).
+    std::atomic<std::size_t> moves{0}, rejected{0};
+    detail::parallel_groups(
+        sweep_level_sizes_, kSweepChunk, options.threads,
+        [&](std::size_t g, std::size_t b, std::size_t e) {
+          const std::vector<Index>& level = sweep_levels_[g];
+          std::size_t m = 0, r = 0;
+          for (std::size_t i = b; i < e; ++i) {
+            const Index v = level[i];
+            if (role_[v] != kFree || !(wsum[v] > 0)) continue;
+            if (try_move(v, sum[v] * (1.0 / wsum[v]), options.step, options.min_quality))
+              ++m;
+            else
+              ++r;
+          }
+          moves += m;
+          rejected += r;
+        });
+    stats.moves += moves;
+    stats.rejected += rejected;
   }
   return stats;
 }
