@@ -13,6 +13,34 @@
 
 namespace qmap::detail {
 
+// The first exception of a parallel loop's workers, kept to rethrow, and
+// the flag that tells the others to stop.
+class FirstError {
+ public:
+  bool stopped() const { return stop_.load(std::memory_order_relaxed); }
+  void stop() { stop_.store(true); }
+  // work(), unless the loop has stopped; an exception it throws stops it.
+  template <class Work>
+  void run(Work&& work) {
+    if (stopped()) return;
+    try {
+      work();
+    } catch (...) {
+      stop();
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (!error_) error_ = std::current_exception();
+    }
+  }
+  void rethrow() const {
+    if (error_) std::rethrow_exception(error_);
+  }
+
+ private:
+  std::atomic<bool> stop_{false};
+  std::exception_ptr error_;
+  std::mutex mutex_;
+};
+
 template <class Fn>  // fn(begin, end)
 void parallel_chunks(std::size_t n, std::size_t chunk, unsigned threads, Fn&& fn) {
   if (n == 0) return;
@@ -20,21 +48,12 @@ void parallel_chunks(std::size_t n, std::size_t chunk, unsigned threads, Fn&& fn
   const std::size_t chunks = (n + chunk - 1) / chunk;
   threads = unsigned(std::min<std::size_t>(threads, chunks));
   std::atomic<std::size_t> next{0};
-  std::atomic<bool> stop{false};
-  std::exception_ptr error;
-  std::mutex error_mutex;
+  FirstError failure;
   auto worker = [&] {
-    try {
-      for (;;) {
-        if (stop.load(std::memory_order_relaxed)) return;
-        const std::size_t c = next.fetch_add(1);
-        if (c >= chunks) return;
-        fn(c * chunk, std::min(n, (c + 1) * chunk));
-      }
-    } catch (...) {
-      stop.store(true);
-      std::lock_guard<std::mutex> lock(error_mutex);
-      if (!error) error = std::current_exception();
+    while (!failure.stopped()) {
+      const std::size_t c = next.fetch_add(1);
+      if (c >= chunks) return;
+      failure.run([&] { fn(c * chunk, std::min(n, (c + 1) * chunk)); });
     }
   };
   {
@@ -43,12 +62,12 @@ void parallel_chunks(std::size_t n, std::size_t chunk, unsigned threads, Fn&& fn
       pool.reserve(threads - 1);
       for (unsigned t = 1; t < threads; ++t) pool.emplace_back(worker);
     } catch (...) {
-      stop.store(true);
+      failure.stop();
       throw;  // the started threads join on the way out
     }
     worker();
   }
-  if (error) std::rethrow_exception(error);
+  failure.rethrow();
 }
 
 // A barrier for short phases: the threads spin (then yield) instead of
@@ -97,19 +116,7 @@ void parallel_groups(const std::vector<std::size_t>& sizes, std::size_t min_chun
   }
   std::vector<std::atomic<std::size_t>> next(sizes.size());
   SpinBarrier sync(threads);
-  std::atomic<bool> stop{false};
-  std::exception_ptr error;
-  std::mutex error_mutex;
-  const auto guarded = [&](auto&& work) {
-    if (stop.load(std::memory_order_relaxed)) return;
-    try {
-      work();
-    } catch (...) {
-      stop.store(true);
-      std::lock_guard<std::mutex> lock(error_mutex);
-      if (!error) error = std::current_exception();
-    }
-  };
+  FirstError failure;
   // Every thread passes the same barriers: two around each wide group,
   // none around the others (the calling thread's alone). A wide group goes
   // in four chunks a thread, taken in turn.
@@ -117,7 +124,7 @@ void parallel_groups(const std::vector<std::size_t>& sizes, std::size_t min_chun
     for (std::size_t g = 0; g < sizes.size(); ++g) {
       const std::size_t n = sizes[g];
       if (n < 2 * min_chunk) {
-        if (caller && n > 0) guarded([&] { fn(g, std::size_t(0), n); });
+        if (caller && n > 0) failure.run([&] { fn(g, std::size_t(0), n); });
         continue;
       }
       const std::size_t pieces = 4 * std::size_t(threads);
@@ -126,8 +133,8 @@ void parallel_groups(const std::vector<std::size_t>& sizes, std::size_t min_chun
       sync.arrive_and_wait();
       for (;;) {
         const std::size_t c = next[g].fetch_add(1);
-        if (c >= chunks || stop.load(std::memory_order_relaxed)) break;
-        guarded([&] { fn(g, c * chunk, std::min(n, (c + 1) * chunk)); });
+        if (c >= chunks || failure.stopped()) break;
+        failure.run([&] { fn(g, c * chunk, std::min(n, (c + 1) * chunk)); });
       }
       sync.arrive_and_wait();
     }
@@ -140,13 +147,13 @@ void parallel_groups(const std::vector<std::size_t>& sizes, std::size_t min_chun
     } catch (...) {
       // The started threads pass their barriers at once, doing nothing,
       // and join on the way out.
-      stop.store(true);
+      failure.stop();
       sync.break_all();
       throw;
     }
     worker(true);
   }
-  if (error) std::rethrow_exception(error);
+  failure.rethrow();
 }
 
 }  // namespace qmap::detail

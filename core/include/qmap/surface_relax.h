@@ -251,6 +251,10 @@ class SurfaceRelaxer {
   enum Role : std::uint8_t { kFree, kCurve, kFixed };
   // Fills sweep_levels_.
   void schedule_sweeps();
+  // One Gauss-Seidel sweep in vertex order, run by sweep_levels_: move(v)
+  // returns 1 moved, 0 refused, -1 not tried; the counts go to `stats`.
+  template <class Move>
+  void sweep(unsigned threads, SurfaceRelaxStats& stats, Move&& move);
   // relax()'s move of v: 1 moved, 0 refused, -1 not tried (fixed, or no
   // neighbours to move toward).
   int relax_vertex(Index v, const SurfaceRelaxOptions& options,

@@ -681,6 +681,24 @@ void SurfaceRelaxer::schedule_sweeps() {
   for (const std::vector<Index>& l : sweep_levels_) sweep_level_sizes_.push_back(l.size());
 }
 
+template <class Move>
+void SurfaceRelaxer::sweep(unsigned threads, SurfaceRelaxStats& stats, Move&& move) {
+  std::atomic<std::size_t> moves{0}, rejected{0};
+  detail::parallel_groups(sweep_level_sizes_, kSweepChunk, threads,
+                          [&](std::size_t g, std::size_t b, std::size_t e) {
+                            std::size_t m = 0, r = 0;
+                            for (std::size_t k = b; k < e; ++k) {
+                              const int moved = move(sweep_levels_[g][k]);
+                              m += moved > 0;
+                              r += moved == 0;
+                            }
+                            moves += m;
+                            rejected += r;
+                          });
+  stats.moves += moves;
+  stats.rejected += rejected;
+}
+
 int SurfaceRelaxer::relax_vertex(Index v, const SurfaceRelaxOptions& options,
                                  const std::vector<double>& chord_factor) {
   if (role_[v] == kFixed) return -1;
@@ -741,21 +759,7 @@ SurfaceRelaxStats SurfaceRelaxer::relax(const SurfaceRelaxOptions& options,
     // (schedule_sweeps): each vertex sees its neighbours exactly as the
     // sequential sweep leaves them, and a level's vertices move in parallel.
     check_cancel(cancel);
-    std::atomic<std::size_t> moves{0}, rejected{0};
-    detail::parallel_groups(sweep_level_sizes_, kSweepChunk, options.threads,
-                            [&](std::size_t g, std::size_t b, std::size_t e) {
-                              std::size_t m = 0, r = 0;
-                              for (std::size_t k = b; k < e; ++k) {
-                                const int moved =
-                                    relax_vertex(sweep_levels_[g][k], options, chord_factor);
-                                m += moved > 0;
-                                r += moved == 0;
-                              }
-                              moves += m;
-                              rejected += r;
-                            });
-    stats.moves += moves;
-    stats.rejected += rejected;
+    sweep(options.threads, stats, [&](Index v) { return relax_vertex(v, options, chord_factor); });
   }
   return stats;
 }
@@ -812,25 +816,10 @@ SurfaceRelaxStats SurfaceRelaxer::lloyd(const std::vector<Vec3>& samples,
       wsum[v] += weights[k * stride];
     }
     // The moves in vertex order, level by level (as in relax()).
-    std::atomic<std::size_t> moves{0}, rejected{0};
-    detail::parallel_groups(
-        sweep_level_sizes_, kSweepChunk, options.threads,
-        [&](std::size_t g, std::size_t b, std::size_t e) {
-          const std::vector<Index>& level = sweep_levels_[g];
-          std::size_t m = 0, r = 0;
-          for (std::size_t i = b; i < e; ++i) {
-            const Index v = level[i];
-            if (role_[v] != kFree || !(wsum[v] > 0)) continue;
-            if (try_move(v, sum[v] * (1.0 / wsum[v]), options.step, options.min_quality))
-              ++m;
-            else
-              ++r;
-          }
-          moves += m;
-          rejected += r;
-        });
-    stats.moves += moves;
-    stats.rejected += rejected;
+    sweep(options.threads, stats, [&](Index v) {
+      if (role_[v] != kFree || !(wsum[v] > 0)) return -1;
+      return try_move(v, sum[v] * (1.0 / wsum[v]), options.step, options.min_quality) ? 1 : 0;
+    });
   }
   return stats;
 }
