@@ -501,3 +501,39 @@ TEST_CASE("tighten moves a corner the cover pinned", "[relax]") {
   CHECK(cell_to_surface() < 0.8 * before);
   CHECK(mesh_quality(m).inverted == 0);
 }
+
+TEST_CASE("a boundary chain goes the way round its loop that passes no other pinned vertex",
+          "[relax]") {
+  // A disc (the square [-1, 1]^2 mapped onto it: its outline is one round
+  // loop, no corners) and a 4 x 4 grid on it whose four corners are pinned:
+  // each side's three boundary vertices slide on the quarter of the circle
+  // between two of them.
+  const auto to_disc = [](PolyMesh m, int n) {
+    for (Vec3& p : m.positions) {
+      const double x = 2.0 * p.x / n - 1, y = 2.0 * p.y / n - 1;
+      p = {x * std::sqrt(1 - y * y / 2), y * std::sqrt(1 - x * x / 2), 0};
+    }
+    return m;
+  };
+  const PolyMesh surface = to_disc(test::grid(40), 40);
+  const SurfaceProjector projector(surface, 0.0);
+  PolyMesh m = to_disc(test::grid(4), 4);
+  std::vector<char> pinned(m.num_vertices(), 0);
+  for (Index v : {Index(0), Index(4), Index(20), Index(24)}) pinned[v] = 1;  // the corners
+  // The middle of the side y = -1 (grid vertex (2, 0)) put by a bad map on
+  // the far side of the circle: the chain's middle no longer tells the way.
+  const Index middle = 2;
+  m.positions[middle] = {0, 1, 0};
+  SurfaceRelaxer relaxer(m, projector, boundary_edges(m), pinned);
+  // The side's three vertices are back on the quarter below the centre
+  // (between the corners at 225 and 315 degrees), in order.
+  double last = -HUGE_VAL;
+  for (Index v : {Index(1), Index(2), Index(3)}) {
+    const Vec3& p = m.positions[v];
+    CHECK(std::hypot(p.x, p.y) == Approx(1).margin(1e-3));  // on the 160-gon
+    CHECK(p.y < -0.7);
+    CHECK(p.x > last);
+    last = p.x;
+  }
+  CHECK(mesh_quality(m).inverted == 0);
+}

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <iterator>
 #include <numbers>
+#include <unordered_map>
 
 #include "../edge_index.h"
 #include "../incidence.h"
@@ -396,6 +397,17 @@ SurfaceRelaxer::SurfaceRelaxer(PolyMesh& mesh, const SurfaceProjector& surface,
   }
   std::vector<char> seen(nv, 0);
   std::vector<Index> chain_of(nv, kInvalidIndex);
+  // Where the pinned vertices on each closed polyline are (arc lengths):
+  // a chain between two of them follows the way round that passes no
+  // other (the base domain's boundary edges between its vertices on a loop,
+  // in the loop's order).
+  std::unordered_map<Index, std::vector<double>> pinned_on;
+  for (std::size_t v = 0; v < nv; ++v) {
+    if (role_[v] != kFixed || curve_nbr_[v].empty()) continue;
+    for (Index line : surface.polylines_at(mesh.positions[v], 1e-7 * scale))
+      if (surface.curve_closed(line))
+        pinned_on[line].push_back(surface.curve_parameter(line, mesh.positions[v]));
+  }
   for (std::size_t s = 0; s < nv; ++s) {
     if (role_[s] != kCurve || seen[s]) continue;
     std::vector<Index> chain{Index(s)};
@@ -461,10 +473,22 @@ SurfaceRelaxer::SurfaceRelaxer(PolyMesh& mesh, const SurfaceProjector& surface,
           };
           double b1 = tb;
           while (b1 < ta) b1 += total;  // forward
-          if (!inside(ta, b1, tm))
-            tb = b1 - total;  // backward
-          else
-            tb = b1;
+          // Pinned vertices strictly inside the forward way and the backward.
+          std::size_t ahead = 0, behind = 0;
+          const auto it = pinned_on.find(line);
+          if (it != pinned_on.end()) {
+            const double margin = 1e-9 * total;
+            for (double x : it->second) {
+              double y = x;
+              while (y < ta) y += total;
+              if (y - ta <= margin || std::fabs(y - b1) <= margin || y - ta >= total - margin)
+                continue;  // one of the ends
+              ++(y < b1 ? ahead : behind);
+            }
+          }
+          bool forward = inside(ta, b1, tm);
+          if ((ahead == 0) != (behind == 0)) forward = ahead == 0;
+          tb = forward ? b1 : b1 - total;
         }
         // Corners of the curve between the ends: each takes the chain
         // vertex nearest it (in order, one vertex each), which stays there;
