@@ -1,5 +1,6 @@
 // qmap_bench: the figures the issues ask for, as medians over repeated runs.
-//   qmap_bench [--repeats N] [--data DIR] [--table1 | --map | --scaling | --sweep [SIZES]]
+//   qmap_bench [--repeats N] [--data DIR]
+//              [--table1 | --map | --scaling | --sweep [SIZES] | --scaled [FACTORS]]
 // Prints, for tests/data/stanford-bunny.obj: read time, repair time, quad
 // split time, metrics (against its own quad split) time; per model: the
 // counts after repair and the split, the simplification to the coarsest
@@ -10,7 +11,8 @@
 // the triangles), to show how the time grows with the input. --sweep: every
 // model at default options at eleven grid sizes around 10,000 vertices (or
 // the SIZES given), the quality figures per model and over all (see
-// bench_sweep). Machines are
+// bench_sweep); --scaled: the same for every model scaled by eight factors
+// near 1 (or the FACTORS given), each another base domain. Machines are
 // shared and noisy: read the medians, and compare ratios within one run.
 
 #include <sys/resource.h>
@@ -20,6 +22,7 @@
 #include <algorithm>
 #include <array>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -291,58 +294,86 @@ void bench_map(const std::string& data, const std::vector<const char*>& models) 
 // a model's Hausdorff distance by half or leave an inverted quad where the
 // next has none, so one remesh per model (Table 1) says little about a
 // change. --sweep remeshes every model at default options but for
-// target_vertices, at each of `sizes`, and prints per model and over all:
-// Hausdorff/d_B (median, mean, worst; how many within 1%), inverted quads
-// (in all; remeshes with none) and how many of the remeshes differ (sizes
-// whose cells per chord round alike give the same grid).
+// target_vertices, at each of `sizes`; --scaled remeshes it at default
+// options scaled by each of `factors` (the same shape, other last bits of
+// its coordinates: the simplification is chaotic in those, so each factor
+// is another base domain, which the sizes of --sweep never change). Both
+// print per model and over all: Hausdorff/d_B (median, mean, worst; how
+// many within 1%), inverted quads (in all; remeshes with none), the median
+// scaled Jacobian, extraordinary vertices (median; remeshes with at most
+// 100) and how many of the remeshes differ (vertex count, H and SJ median).
+struct SweepVariant {
+  std::size_t target_vertices = 10000;
+  double scale = 1.0;
+};
+
 void bench_sweep(const std::string& data, const std::vector<const char*>& models,
-                 const std::vector<std::size_t>& sizes) {
-  std::printf("\nsweep: qmap::remesh at default options at %zu values of target_vertices (",
-              sizes.size());
-  for (std::size_t i = 0; i < sizes.size(); ++i) std::printf(i ? " %zu" : "%zu", sizes[i]);
+                 const std::vector<SweepVariant>& variants, bool scaled) {
+  if (scaled) {
+    std::printf("\nscaled: qmap::remesh at default options of each model scaled by %zu factors (",
+                variants.size());
+    for (std::size_t i = 0; i < variants.size(); ++i)
+      std::printf(i ? " %g" : "%g", variants[i].scale);
+  } else {
+    std::printf("\nsweep: qmap::remesh at default options at %zu values of target_vertices (",
+                variants.size());
+    for (std::size_t i = 0; i < variants.size(); ++i)
+      std::printf(i ? " %zu" : "%zu", variants[i].target_vertices);
+  }
   std::printf(
-      "); H = Hausdorff/d_B; distinct = remeshes that differ (vertex count, H and SJ median)\n");
-  std::printf("%-22s %8s %8s %8s %6s %6s %6s %6s %9s\n", "model", "H_med", "H_mean", "H_max",
-              "H<=1%", "inv", "no_inv", "SJ_med", "distinct");
+      "); H = Hausdorff/d_B; EV = extraordinary vertices; distinct = remeshes that differ "
+      "(vertex count, H and SJ median)\n");
+  std::printf("%-22s %8s %8s %8s %6s %6s %6s %6s %6s %6s %9s\n", "model", "H_med", "H_mean",
+              "H_max", "H<=1%", "inv", "no_inv", "SJ_med", "EV_med", "EV<=100", "distinct");
   std::fflush(stdout);
   std::vector<double> all_h;
-  std::size_t all_ok = 0, all_inv = 0, all_clean = 0, all_distinct = 0;
+  std::size_t all_ok = 0, all_inv = 0, all_clean = 0, all_distinct = 0, all_few = 0;
+  std::vector<double> all_ev;
   for (const char* name : models) {
-    const qmap::PolyMesh mesh = qmap::read_mesh_file(data + "/" + name).mesh;
-    std::vector<double> h, sj;
-    std::size_t ok = 0, inv = 0, clean = 0;
+    const qmap::PolyMesh original = qmap::read_mesh_file(data + "/" + name).mesh;
+    std::vector<double> h, sj, ev;
+    std::size_t ok = 0, inv = 0, clean = 0, few = 0;
     std::vector<std::array<double, 3>> seen;
-    for (const std::size_t size : sizes) {
+    for (const SweepVariant& variant : variants) {
+      qmap::PolyMesh mesh = original;
+      if (variant.scale != 1.0)
+        for (qmap::Vec3& p : mesh.positions) p = p * variant.scale;
       qmap::RemeshOptions o;
-      o.target_vertices = size;
+      o.target_vertices = variant.target_vertices;
       const qmap::RemeshResult r = qmap::remesh(mesh, o);
       const double hd = r.metrics.hausdorff_over_diag;
       const std::size_t bad = r.metrics.quality.inverted;
+      const std::size_t extraordinary = r.metrics.quality.extraordinary.total();
       h.push_back(hd);
       sj.push_back(r.metrics.quality.scaled_jacobian.median);
+      ev.push_back(double(extraordinary));
       ok += hd <= 0.01;
       inv += bad;
       clean += bad == 0;
+      few += extraordinary <= 100;
       const std::array<double, 3> key{double(r.remesh.num_vertices()), hd,
                                       r.metrics.quality.scaled_jacobian.median};
       if (std::find(seen.begin(), seen.end(), key) == seen.end()) seen.push_back(key);
     }
     double mean = 0;
     for (double x : h) mean += x / double(h.size());
-    std::printf("%-22s %8.4f %8.4f %8.4f %6zu %6zu %6zu %6.3f %9zu\n", name, median(h), mean,
-                *std::max_element(h.begin(), h.end()), ok, inv, clean, median(sj), seen.size());
+    std::printf("%-22s %8.4f %8.4f %8.4f %6zu %6zu %6zu %6.3f %6.0f %6zu %9zu\n", name, median(h),
+                mean, *std::max_element(h.begin(), h.end()), ok, inv, clean, median(sj), median(ev),
+                few, seen.size());
     std::fflush(stdout);
     all_h.insert(all_h.end(), h.begin(), h.end());
+    all_ev.insert(all_ev.end(), ev.begin(), ev.end());
     all_ok += ok;
     all_inv += inv;
     all_clean += clean;
+    all_few += few;
     all_distinct += seen.size();
   }
   double mean = 0;
   for (double x : all_h) mean += x / double(all_h.size());
-  std::printf("%-22s %8.4f %8.4f %8.4f %6zu %6zu %6zu %6s %9zu  (of %zu remeshes)\n", "all",
-              median(all_h), mean, *std::max_element(all_h.begin(), all_h.end()), all_ok, all_inv,
-              all_clean, "", all_distinct, all_h.size());
+  std::printf("%-22s %8.4f %8.4f %8.4f %6zu %6zu %6zu %6s %6.0f %6zu %9zu  (of %zu remeshes)\n",
+              "all", median(all_h), mean, *std::max_element(all_h.begin(), all_h.end()), all_ok,
+              all_inv, all_clean, "", median(all_ev), all_few, all_distinct, all_h.size());
 }
 
 }  // namespace
@@ -350,7 +381,9 @@ void bench_sweep(const std::string& data, const std::vector<const char*>& models
 int main(int argc, char** argv) {
   int repeats = 7;
   std::string data = QMAP_TEST_DATA_DIR;
-  bool table1_only = false, map_only = false, scaling_only = false, sweep_only = false;
+  bool table1_only = false, map_only = false, scaling_only = false, sweep_only = false,
+       scaled_only = false;
+  std::vector<double> scale_factors{1.0, 1.0007, 0.9993, 1.0031, 0.9969, 1.0013, 0.9987, 1.0052};
   std::vector<std::size_t> sweep_sizes{9400,  9600,  9700,  9800,  9900, 10000,
                                        10100, 10200, 10300, 10400, 10600};
   for (int i = 1; i < argc; ++i) {
@@ -380,10 +413,27 @@ int main(int argc, char** argv) {
           at = *end == ',' ? end + 1 : end;
         }
       }
+    } else if (!std::strcmp(argv[i], "--scaled")) {
+      scaled_only = true;
+      // An optional list of factors: --scaled 1,1.001,0.999
+      if (i + 1 < argc && argv[i + 1][0] != '-') {
+        scale_factors.clear();
+        for (const char* at = argv[++i]; *at;) {
+          char* end = nullptr;
+          const double v = std::strtod(at, &end);
+          if (end == at || !(v > 0) || !std::isfinite(v)) {
+            std::fprintf(stderr,
+                         "qmap_bench: --scaled needs positive factors separated by commas\n");
+            return 2;
+          }
+          scale_factors.push_back(v);
+          at = *end == ',' ? end + 1 : end;
+        }
+      }
     } else {
       std::fprintf(stderr,
                    "usage: qmap_bench [--repeats N] [--data DIR] [--table1 | --map | --scaling | "
-                   "--sweep [SIZE,SIZE,...]]\n");
+                   "--sweep [SIZE,SIZE,...] | --scaled [FACTOR,FACTOR,...]]\n");
       return 2;
     }
   }
@@ -401,9 +451,14 @@ int main(int argc, char** argv) {
       bench_scaling(data, repeats);
       return 0;
     }
-    if (sweep_only) {
-      bench_sweep(data, std::vector<const char*>(std::begin(models), std::end(models)),
-                  sweep_sizes);
+    if (sweep_only || scaled_only) {
+      std::vector<SweepVariant> variants;
+      if (sweep_only)
+        for (std::size_t size : sweep_sizes) variants.push_back({size, 1.0});
+      else
+        for (double f : scale_factors) variants.push_back({10000, f});
+      bench_sweep(data, std::vector<const char*>(std::begin(models), std::end(models)), variants,
+                  scaled_only);
       return 0;
     }
     if (table1_only) {
