@@ -502,19 +502,25 @@ TEST_CASE("tighten moves a corner the cover pinned", "[relax]") {
   CHECK(mesh_quality(m).inverted == 0);
 }
 
+namespace {
+
+// A grid made by test::grid(n) mapped from the square onto the unit disc
+// (its outline one round loop, no corners).
+PolyMesh to_disc(PolyMesh m, int n) {
+  for (Vec3& p : m.positions) {
+    const double x = 2.0 * p.x / n - 1, y = 2.0 * p.y / n - 1;
+    p = {x * std::sqrt(1 - y * y / 2), y * std::sqrt(1 - x * x / 2), 0};
+  }
+  return m;
+}
+
+}  // namespace
+
 TEST_CASE("a boundary chain goes the way round its loop that passes no other pinned vertex",
           "[relax]") {
-  // A disc (the square [-1, 1]^2 mapped onto it: its outline is one round
-  // loop, no corners) and a 4 x 4 grid on it whose four corners are pinned:
-  // each side's three boundary vertices slide on the quarter of the circle
+  // A disc and a 4 x 4 grid on it whose four corners are pinned: each
+  // side's three boundary vertices slide on the quarter of the circle
   // between two of them.
-  const auto to_disc = [](PolyMesh m, int n) {
-    for (Vec3& p : m.positions) {
-      const double x = 2.0 * p.x / n - 1, y = 2.0 * p.y / n - 1;
-      p = {x * std::sqrt(1 - y * y / 2), y * std::sqrt(1 - x * x / 2), 0};
-    }
-    return m;
-  };
   const PolyMesh surface = to_disc(test::grid(40), 40);
   const SurfaceProjector projector(surface, 0.0);
   PolyMesh m = to_disc(test::grid(4), 4);
@@ -535,5 +541,26 @@ TEST_CASE("a boundary chain goes the way round its loop that passes no other pin
     CHECK(p.x > last);
     last = p.x;
   }
+  CHECK(mesh_quality(m).inverted == 0);
+}
+
+TEST_CASE("a boundary chain between the only two pinned vertices of its loop runs as the faces do",
+          "[relax]") {
+  // The disc and grid above with only two opposite corners pinned (225 and
+  // 45 degrees): two chains of seven vertices between them, one round each
+  // half. The first chain's middle (the corner at 315 degrees) put by a
+  // bad map near 135 degrees, on the other half: neither the middle nor the
+  // pinned vertices (none between) tell the way; the faces' orientation,
+  // the grid's as the disc's, does.
+  const PolyMesh surface = to_disc(test::grid(40), 40);
+  const SurfaceProjector projector(surface, 0.0);
+  PolyMesh m = to_disc(test::grid(4), 4);
+  std::vector<char> pinned(m.num_vertices(), 0);
+  pinned[0] = pinned[24] = 1;
+  m.positions[4] = {-0.7, 0.7, 0};
+  SurfaceRelaxer relaxer(m, projector, boundary_edges(m), pinned);
+  // Below the diagonal y = x: the bottom and right sides; above: the others.
+  for (Index v : {1, 2, 3, 4, 9, 14, 19}) CHECK(m.positions[v].x - m.positions[v].y > 0.05);
+  for (Index v : {5, 10, 15, 20, 21, 22, 23}) CHECK(m.positions[v].x - m.positions[v].y < -0.05);
   CHECK(mesh_quality(m).inverted == 0);
 }

@@ -67,6 +67,11 @@ class SurfaceProjector {
   double curve_parameter(Index polyline, const Vec3& p) const;
   double curve_length(Index polyline) const;
   bool curve_closed(Index polyline) const;
+  // +1 when arc length grows along the polyline the way the surface's faces
+  // run along it (a boundary: each of its segments in one face only, that
+  // face having it in this direction), -1 the other way, 0 when neither
+  // holds (a feature curve, faces on both sides).
+  int curve_orientation(Index polyline) const { return polyline_path_[polyline].orientation; }
   Vec3 curve_point(Index polyline, double t, Index& segment) const;
   // Corners of a polyline, as arc lengths (ascending): vertices where it
   // turns by more than 60 degrees both at the vertex (its two segments) and
@@ -100,6 +105,7 @@ class SurfaceProjector {
     std::vector<double> length;   // arc length at each vertex
     bool closed = false;
     std::vector<double> corners;  // arc lengths of its corners, ascending
+    int orientation = 0;          // see curve_orientation()
   };
   std::vector<PolylinePath> polyline_path_;
   void find_corners(PolylinePath& path, double radius) const;

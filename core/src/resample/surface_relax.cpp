@@ -146,6 +146,26 @@ SurfaceProjector::SurfaceProjector(const PolyMesh& surface, double feature_angle
     }
     path.closed = path.vertices.size() > 1 && path.vertices.back() == start &&
                   vertex_segments_[start].size() == 2;
+    // Which way the faces run along it: every segment must agree.
+    int way = 0;
+    for (std::size_t k = 0; k + 1 < path.vertices.size(); ++k) {
+      const Index a = path.vertices[k], b = path.vertices[k + 1];
+      int along = 0, against = 0;
+      for (Index i = vt_start_[a]; i < vt_start_[a + 1]; ++i) {
+        const auto& t = surface_.triangle(vt_[i]);
+        for (int j = 0; j < 3; ++j) {
+          along += t[j] == a && t[(j + 1) % 3] == b;
+          against += t[j] == b && t[(j + 1) % 3] == a;
+        }
+      }
+      const int here = along == 1 && against == 0 ? 1 : along == 0 && against == 1 ? -1 : 0;
+      if (here == 0 || (way != 0 && here != way)) {
+        way = 0;
+        break;
+      }
+      way = here;
+    }
+    path.orientation = way;
   }
   {
     const BoundingBox box = bounding_box(surface);
@@ -488,6 +508,23 @@ SurfaceRelaxer::SurfaceRelaxer(PolyMesh& mesh, const SurfaceProjector& surface,
           }
           bool forward = inside(ta, b1, tm);
           if ((ahead == 0) != (behind == 0)) forward = ahead == 0;
+          // On a boundary the grid's faces run along it as the surface's
+          // do (both are oriented alike): the chain goes the way its first
+          // edge runs in the grid.
+          const int way = surface.curve_orientation(line);
+          if (way != 0) {
+            bool along = false, against = false;
+            for (Index i = vf_start_[ends[0]]; i < vf_start_[ends[0] + 1]; ++i) {
+              const Index f = vf_[i];
+              const Index* q = mesh.face_vertices(f);
+              const Index n = mesh.face_size(f);
+              for (Index j = 0; j < n; ++j) {
+                along = along || (q[j] == ends[0] && q[(j + 1) % n] == ordered[0]);
+                against = against || (q[j] == ordered[0] && q[(j + 1) % n] == ends[0]);
+              }
+            }
+            if (along != against) forward = along == (way > 0);
+          }
           tb = forward ? b1 : b1 - total;
         }
         // Corners of the curve between the ends: each takes the chain
