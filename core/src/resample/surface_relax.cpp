@@ -417,10 +417,8 @@ SurfaceRelaxer::SurfaceRelaxer(PolyMesh& mesh, const SurfaceProjector& surface,
   }
   std::vector<char> seen(nv, 0);
   std::vector<Index> chain_of(nv, kInvalidIndex);
-  // Where the pinned vertices on each closed polyline are (arc lengths):
-  // a chain between two of them follows the way round that passes no
-  // other (the base domain's boundary edges between its vertices on a loop,
-  // in the loop's order).
+  // Where the pinned vertices on each closed polyline are (arc lengths),
+  // for the way round a chain between two of them takes (below).
   std::unordered_map<Index, std::vector<double>> pinned_on;
   for (std::size_t v = 0; v < nv; ++v) {
     if (role_[v] != kFixed || curve_nbr_[v].empty()) continue;
@@ -493,38 +491,41 @@ SurfaceRelaxer::SurfaceRelaxer(PolyMesh& mesh, const SurfaceProjector& surface,
           };
           double b1 = tb;
           while (b1 < ta) b1 += total;  // forward
-          // Pinned vertices strictly inside the forward way and the backward.
-          std::size_t ahead = 0, behind = 0;
-          const auto it = pinned_on.find(line);
-          if (it != pinned_on.end()) {
-            const double margin = 1e-9 * total;
-            for (double x : it->second) {
-              double y = x;
-              while (y < ta) y += total;
-              if (y - ta <= margin || std::fabs(y - b1) <= margin || y - ta >= total - margin)
-                continue;  // one of the ends
-              ++(y < b1 ? ahead : behind);
-            }
-          }
-          bool forward = inside(ta, b1, tm);
-          if ((ahead == 0) != (behind == 0)) forward = ahead == 0;
-          // On a boundary the grid's faces run along it as the surface's
-          // do (both are oriented alike): the chain goes the way its first
-          // edge runs in the grid.
-          const int way = surface.curve_orientation(line);
-          if (way != 0) {
+          // Which way: on a boundary, the way the grid's faces run along
+          // the chain's first edge, as the surface's faces run along the
+          // boundary (both are oriented alike); else (a closed feature
+          // curve, faces on both sides) the way that passes no other
+          // pinned vertex; else the way through the chain's middle, as the
+          // map placed it.
+          int decided = 0;  // +1 forward, -1 backward, 0 not yet
+          if (const int way = surface.curve_orientation(line); way != 0) {
             bool along = false, against = false;
             for (Index i = vf_start_[ends[0]]; i < vf_start_[ends[0] + 1]; ++i) {
-              const Index f = vf_[i];
-              const Index* q = mesh.face_vertices(f);
-              const Index n = mesh.face_size(f);
+              const Index* q = mesh.face_vertices(vf_[i]);
+              const Index n = mesh.face_size(vf_[i]);
               for (Index j = 0; j < n; ++j) {
                 along = along || (q[j] == ends[0] && q[(j + 1) % n] == ordered[0]);
                 against = against || (q[j] == ordered[0] && q[(j + 1) % n] == ends[0]);
               }
             }
-            if (along != against) forward = along == (way > 0);
+            if (along != against) decided = along == (way > 0) ? 1 : -1;
           }
+          if (decided == 0) {
+            std::size_t ahead = 0, behind = 0;  // pinned vertices strictly inside
+            const auto it = pinned_on.find(line);
+            if (it != pinned_on.end()) {
+              const double margin = 1e-9 * total;
+              for (double x : it->second) {
+                double y = x;
+                while (y < ta) y += total;
+                if (y - ta <= margin || std::fabs(y - b1) <= margin || y - ta >= total - margin)
+                  continue;  // one of the ends
+                ++(y < b1 ? ahead : behind);
+              }
+            }
+            if ((ahead == 0) != (behind == 0)) decided = ahead == 0 ? 1 : -1;
+          }
+          const bool forward = decided != 0 ? decided > 0 : inside(ta, b1, tm);
           tb = forward ? b1 : b1 - total;
         }
         // Corners of the curve between the ends: each takes the chain
