@@ -28,6 +28,10 @@ RemeshMetrics compute_metrics(const PolyMesh& original, const PolyMesh& remesh,
   m.mean_distance = dist.mean;
   m.hausdorff_over_diag = dist.hausdorff / m.diagonal;
   m.mean_distance_over_diag = dist.mean / m.diagonal;
+  m.original_to_remesh_over_diag = dist.a_to_b_max / m.diagonal;
+  m.remesh_to_original_over_diag = dist.b_to_a_max / m.diagonal;
+  m.original_farthest = dist.a_to_b_witness.sample;
+  m.remesh_farthest = dist.b_to_a_witness.sample;
   m.samples_per_surface = std::max(dist.samples_a, dist.samples_b);
   return m;
 }

@@ -18,6 +18,15 @@ TEST_CASE("metrics of a cube against the cube scaled by 1.1", "[metrics]") {
   // sqrt(3) * 0.05 from the small one: exactly 0.05 d_B.
   CHECK(m.diagonal == Approx(std::sqrt(3.0)));
   CHECK(m.hausdorff_over_diag == Approx(0.05).epsilon(1e-9));
+  // Both sides, and where: the big cube's farthest points are its corners
+  // (0.05 d_B off the small one); every point of the small cube is 0.05
+  // (a face's distance) from the big one: 0.05 / sqrt(3) d_B.
+  CHECK(m.remesh_to_original_over_diag == Approx(0.05).epsilon(1e-9));
+  CHECK(m.original_to_remesh_over_diag == Approx(0.05 / std::sqrt(3.0)).epsilon(1e-6));
+  CHECK(std::fabs(m.remesh_farthest.x) == Approx(0.55));
+  CHECK(std::fabs(m.remesh_farthest.y) == Approx(0.55));
+  CHECK(std::fabs(m.remesh_farthest.z) == Approx(0.55));
+  CHECK(std::fabs(m.original_farthest.x) <= 0.5 + 1e-12);
   // Parallel faces 0.05 apart, a little more near edges and corners.
   CHECK(m.mean_distance == Approx(0.05).epsilon(0.05));
   CHECK(m.quality.quad_only);

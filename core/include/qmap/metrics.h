@@ -31,6 +31,14 @@ struct RemeshMetrics {
   double mean_distance = 0;
   double hausdorff_over_diag = 0;
   double mean_distance_over_diag = 0;
+  // Each side of the Hausdorff distance over d_B, and where it is attained:
+  // the point of the original farthest from the remesh (a tip the remesh
+  // cuts off) and the point of the remesh farthest from the original (a
+  // quad spanning a gap), in the meshes' coordinates.
+  double original_to_remesh_over_diag = 0;
+  double remesh_to_original_over_diag = 0;
+  Vec3 original_farthest;
+  Vec3 remesh_farthest;
   std::size_t samples_per_surface = 0;
 };
 
