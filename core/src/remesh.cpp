@@ -62,6 +62,10 @@ double largest_part_diagonal(const PolyMesh& m) {
   return area.empty() ? 0.0 : box[best].diagonal();
 }
 
+// A remesh farther than this from the input (Hausdorff over d_B, the
+// issue's goal) says so in a warning, with where.
+constexpr double kFarWarning = 0.01;
+
 // Most vertices a remesh may have: 2^level grids on a large base domain grow
 // fast, and the result must fit in memory and in a response.
 constexpr std::size_t kMaxOutputVertices = 20'000'000;
@@ -908,6 +912,21 @@ RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
                          std::to_string(r.metrics.quality.faces) +
                          " quads are inverted (scaled Jacobian <= 0): the relaxation could not "
                          "untangle them (usually around thin parts or where the map folded)");
+  }
+  if (r.metrics.hausdorff_over_diag > kFarWarning) {
+    // Which side, and where: the place to look at in a viewer.
+    const bool remesh_side =
+        r.metrics.remesh_to_original_over_diag >= r.metrics.original_to_remesh_over_diag;
+    const Vec3& at = remesh_side ? r.metrics.remesh_farthest : r.metrics.original_farthest;
+    char text[320];
+    std::snprintf(text, sizeof text,
+                  "the remesh is %.3g of d_B from the input at its farthest (over the %g%% "
+                  "aimed at): %s near (%.6g, %.6g, %.6g)",
+                  r.metrics.hausdorff_over_diag, 100 * kFarWarning,
+                  remesh_side ? "a quad of the remesh spans a gap or a groove of the input"
+                              : "the remesh misses a part of the input (a tip or a thin part)",
+                  at.x, at.y, at.z);
+    r.warnings.push_back(text);
   }
   if (r.metrics.quality.crushed_faces > 0)
     r.warnings.push_back(std::to_string(r.metrics.quality.crushed_faces) + " of " +

@@ -284,6 +284,13 @@ class CliTest(unittest.TestCase):
         # Crushed quads (a side under 2% of the median) are counted and said.
         crushed = m["edge_length"]["crushed_faces"]
         self.assertEqual(any("are crushed" in w for w in m["warnings"]), crushed > 0)
+        # A remesh farther than 1% of d_B says so, with the side and where.
+        far = m["hausdorff_over_diag"] > 0.01
+        self.assertEqual(any("at its farthest" in w for w in m["warnings"]), far)
+        sides = m["hausdorff_sides"]
+        self.assertAlmostEqual(max(sides["original_to_remesh"]["over_diag"],
+                                   sides["remesh_to_original"]["over_diag"]),
+                               m["hausdorff_over_diag"])
         self.assertGreater(m["edge_length"]["median"], 0)
         self.assertLessEqual(m["edge_length"]["min"], m["edge_length"]["median"])
         with open(out) as f:
