@@ -514,23 +514,30 @@ PolyMesh to_disc(PolyMesh m, int n) {
   return m;
 }
 
-}  // namespace
-
-TEST_CASE("a boundary chain goes the way round its loop that passes no other pinned vertex",
-          "[relax]") {
-  // A disc and a 4 x 4 grid on it whose four corners are pinned: each
-  // side's three boundary vertices slide on the quarter of the circle
-  // between two of them.
+// A 4 x 4 grid on the disc (the disc itself a 40 x 40 grid) with the
+// `pinned` grid vertices pinned and vertex `moved` put at `to` (where a bad
+// map would), as the relaxer's construction leaves it: each chain of
+// boundary vertices between two pinned ones spread along the circle.
+PolyMesh chains_on_disc(std::initializer_list<Index> pinned_vertices, Index moved, const Vec3& to) {
   const PolyMesh surface = to_disc(test::grid(40), 40);
   const SurfaceProjector projector(surface, 0.0);
   PolyMesh m = to_disc(test::grid(4), 4);
   std::vector<char> pinned(m.num_vertices(), 0);
-  for (Index v : {Index(0), Index(4), Index(20), Index(24)}) pinned[v] = 1;  // the corners
-  // The middle of the side y = -1 (grid vertex (2, 0)) put by a bad map on
-  // the far side of the circle: the chain's middle no longer tells the way.
-  const Index middle = 2;
-  m.positions[middle] = {0, 1, 0};
+  for (Index v : pinned_vertices) pinned[v] = 1;
+  m.positions[moved] = to;
   SurfaceRelaxer relaxer(m, projector, boundary_edges(m), pinned);
+  return m;
+}
+
+}  // namespace
+
+TEST_CASE("a boundary chain goes the way round its loop that passes no other pinned vertex",
+          "[relax]") {
+  // The grid's four corners pinned: each side's three boundary vertices
+  // slide on the quarter of the circle between two of them. The middle of
+  // the side y = -1 (grid vertex (2, 0)) put by a bad map on the far side
+  // of the circle: the chain's middle no longer tells the way.
+  const PolyMesh m = chains_on_disc({0, 4, 20, 24}, 2, {0, 1, 0});
   // The side's three vertices are back on the quarter below the centre
   // (between the corners at 225 and 315 degrees), in order.
   double last = -HUGE_VAL;
@@ -546,19 +553,13 @@ TEST_CASE("a boundary chain goes the way round its loop that passes no other pin
 
 TEST_CASE("a boundary chain between the only two pinned vertices of its loop runs as the faces do",
           "[relax]") {
-  // The disc and grid above with only two opposite corners pinned (225 and
-  // 45 degrees): two chains of seven vertices between them, one round each
-  // half. The first chain's middle (the corner at 315 degrees) put by a
-  // bad map near 135 degrees, on the other half: neither the middle nor the
-  // pinned vertices (none between) tell the way; the faces' orientation,
-  // the grid's as the disc's, does.
-  const PolyMesh surface = to_disc(test::grid(40), 40);
-  const SurfaceProjector projector(surface, 0.0);
-  PolyMesh m = to_disc(test::grid(4), 4);
-  std::vector<char> pinned(m.num_vertices(), 0);
-  pinned[0] = pinned[24] = 1;
-  m.positions[4] = {-0.7, 0.7, 0};
-  SurfaceRelaxer relaxer(m, projector, boundary_edges(m), pinned);
+  // Only two opposite corners pinned (225 and 45 degrees): two chains of
+  // seven vertices between them, one round each half. The first chain's
+  // middle (the corner at 315 degrees) put by a bad map near 135 degrees,
+  // on the other half: neither the middle nor the pinned vertices (none
+  // between) tell the way; the faces' orientation, the grid's as the
+  // disc's, does.
+  const PolyMesh m = chains_on_disc({0, 24}, 4, {-0.7, 0.7, 0});
   // Below the diagonal y = x: the bottom and right sides; above: the others.
   for (Index v : {1, 2, 3, 4, 9, 14, 19}) CHECK(m.positions[v].x - m.positions[v].y > 0.05);
   for (Index v : {5, 10, 15, 20, 21, 22, 23}) CHECK(m.positions[v].x - m.positions[v].y < -0.05);
