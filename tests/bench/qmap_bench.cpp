@@ -376,6 +376,21 @@ void bench_sweep(const std::string& data, const std::vector<const char*>& models
               all_inv, all_clean, "", median(all_ev), all_few, all_distinct, all_h.size());
 }
 
+// A comma-separated list of numbers into `out` (replacing it); false at
+// the first item that is not a number or that `ok` refuses.
+bool parse_numbers(const char* text, const std::function<bool(double)>& ok,
+                   std::vector<double>& out) {
+  out.clear();
+  for (const char* at = text; *at;) {
+    char* end = nullptr;
+    const double v = std::strtod(at, &end);
+    if (end == at || !ok(v)) return false;
+    out.push_back(v);
+    at = *end == ',' ? end + 1 : end;
+  }
+  return true;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -401,34 +416,22 @@ int main(int argc, char** argv) {
       sweep_only = true;
       // An optional list of sizes: --sweep 9000,10000,11000
       if (i + 1 < argc && argv[i + 1][0] != '-') {
-        sweep_sizes.clear();
-        for (const char* at = argv[++i]; *at;) {
-          char* end = nullptr;
-          const unsigned long v = std::strtoul(at, &end, 10);
-          if (end == at || v < 16) {
-            std::fprintf(stderr, "qmap_bench: --sweep needs sizes >= 16 separated by commas\n");
-            return 2;
-          }
-          sweep_sizes.push_back(std::size_t(v));
-          at = *end == ',' ? end + 1 : end;
+        std::vector<double> sizes;
+        if (!parse_numbers(
+                argv[++i], [](double v) { return v >= 16 && v == std::floor(v); }, sizes)) {
+          std::fprintf(stderr, "qmap_bench: --sweep needs sizes >= 16 separated by commas\n");
+          return 2;
         }
+        sweep_sizes.assign(sizes.begin(), sizes.end());
       }
     } else if (!std::strcmp(argv[i], "--scaled")) {
       scaled_only = true;
       // An optional list of factors: --scaled 1,1.001,0.999
-      if (i + 1 < argc && argv[i + 1][0] != '-') {
-        scale_factors.clear();
-        for (const char* at = argv[++i]; *at;) {
-          char* end = nullptr;
-          const double v = std::strtod(at, &end);
-          if (end == at || !(v > 0) || !std::isfinite(v)) {
-            std::fprintf(stderr,
-                         "qmap_bench: --scaled needs positive factors separated by commas\n");
-            return 2;
-          }
-          scale_factors.push_back(v);
-          at = *end == ',' ? end + 1 : end;
-        }
+      if (i + 1 < argc && argv[i + 1][0] != '-' &&
+          !parse_numbers(
+              argv[++i], [](double v) { return v > 0 && std::isfinite(v); }, scale_factors)) {
+        std::fprintf(stderr, "qmap_bench: --scaled needs positive factors separated by commas\n");
+        return 2;
       }
     } else {
       std::fprintf(stderr,
