@@ -87,8 +87,9 @@ PolyMesh refine_long_edges(const PolyMesh& mesh, const EdgeRefineOptions& option
       any = any || long_face[f];
     }
   if (any) {
-    // Thin faces with a long edge, by area.
+    // Thin faces with a long edge, by area and by count.
     double total = 0, thin = 0;
+    std::size_t thin_faces = 0;
     for (std::size_t f = 0; f < mesh.num_faces(); ++f) {
       const double a = norm(face_vector_area(mesh, f));
       total += a;
@@ -98,10 +99,19 @@ PolyMesh refine_long_edges(const PolyMesh& mesh, const EdgeRefineOptions& option
       double l2 = 0;
       for (Index i = 0; i < n; ++i)
         l2 = std::max(l2, sqr_norm(mesh.positions[v[(i + 1) % n]] - mesh.positions[v[i]]));
-      if (l2 > kThin * a) thin += a;
+      if (l2 > kThin * a) {
+        thin += a;
+        // Counted only where splitting mends it: a face at least an eighth
+        // of the split length high on its longest edge (a CAD plate's rim
+        // face, 10 by 0.2, split to 0.43; not a sliver of a subdivided box
+        // scaled thin, 0.5 by 0.01, which splitting only multiplies).
+        thin_faces += 2 * a >= 0.125 * options.max_length * std::sqrt(l2);
+      }
     }
     st.thin_fraction = total > 0 ? thin / total : 0.0;
-    any = st.thin_fraction >= options.min_thin_fraction;
+    st.thin_face_fraction = double(thin_faces) / double(mesh.num_faces());
+    any = st.thin_fraction >= options.min_thin_fraction ||
+          st.thin_face_fraction >= options.min_thin_fraction;
   }
   if (!any) {
     if (stats) *stats = st;

@@ -288,7 +288,7 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
   // cells (the surface stays the same; edge_refine.h). The quad split of a
   // long, thin triangle is a sliver the simplifier can only keep, and a base
   // domain of slivers carries no sound grid. Meshes with less than 10% of
-  // their area in such faces are left as they are.
+  // their area and of their faces in such faces are left as they are.
   t = Clock::now();
   report("split", 0);
   double area = 0;

@@ -262,6 +262,7 @@ json remesh_metrics_json(const RemeshResult& r, const RemeshOptions& options) {
              {"texel_anisotropy",
               {{"median", r.uv.texel_anisotropy_median}, {"p95", r.uv.texel_anisotropy_p95}}}};
   j["input_refinement"] = {{"thin_area_fraction", r.refinement.thin_fraction},
+                           {"thin_face_fraction", r.refinement.thin_face_fraction},
                            {"split_edges", r.refinement.split_edges},
                            {"flipped_edges", r.refinement.flipped_edges},
                            {"triangulated_faces", r.refinement.triangulated_faces}};

@@ -23,6 +23,20 @@ inline PolyMesh cube(double side = 1.0) {
   return m;
 }
 
+// A box of sides x, y, z centred at the origin, each face two triangles (as
+// a CAD or STL export writes it), outward-facing.
+inline PolyMesh cad_box(double x, double y, double z) {
+  const PolyMesh c = cube(1.0);
+  PolyMesh m;
+  for (const Vec3& p : c.positions) m.positions.push_back({p.x * x, p.y * y, p.z * z});
+  for (std::size_t f = 0; f < c.num_faces(); ++f) {
+    const Index* q = c.face_vertices(f);
+    m.add_face({q[0], q[1], q[2]});
+    m.add_face({q[0], q[2], q[3]});
+  }
+  return m;
+}
+
 inline PolyMesh tetrahedron() {
   PolyMesh m;
   m.positions = {{1, 1, 1}, {1, -1, -1}, {-1, 1, -1}, {-1, -1, 1}};

@@ -90,6 +90,30 @@ TEST_CASE("refine_long_edges: a CAD-style cylinder gets no edge longer than the 
   CHECK(again.positions == r.positions);
 }
 
+TEST_CASE("refine_long_edges: thin faces count by number too, when splitting mends them",
+          "[refine]") {
+  // A CAD plate, 10 x 10 x 0.2, two triangles a face: the rim's 8 triangles
+  // are thin and two thirds of the faces, but 4% of the area.
+  const PolyMesh plate = test::cad_box(10, 10, 0.2);
+  EdgeRefineOptions o;
+  o.max_length = 0.43;
+  o.min_thin_fraction = 0.1;
+  EdgeRefineStats st;
+  const PolyMesh r = refine_long_edges(plate, o, &st);
+  CHECK(st.thin_fraction < 0.05);
+  CHECK(st.thin_face_fraction == Approx(8.0 / 12.0));
+  CHECK(st.split_edges > 0);
+  CHECK(longest_edge(r) <= 0.43);
+  check_same_surface(plate, r);
+  // A rim 0.002 high (under an eighth of the split length): splitting would
+  // only make more slivers, so those faces do not count and nothing changes.
+  const PolyMesh sheet = test::cad_box(10, 10, 0.002);
+  const PolyMesh s = refine_long_edges(sheet, o, &st);
+  CHECK(st.thin_face_fraction == 0);
+  CHECK(st.split_edges == 0);
+  CHECK(s.corner_vertex == sheet.corner_vertex);
+}
+
 TEST_CASE("refine_long_edges leaves well-shaped or short-edged meshes alone", "[refine]") {
   // No edge above the bound: the mesh comes back as it was.
   const PolyMesh sphere = test::uv_sphere(16, 8);

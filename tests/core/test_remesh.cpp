@@ -286,6 +286,25 @@ TEST_CASE("remesh: a CAD-style cylinder (long facets, fan caps) gets a sound gri
   CHECK(s.refinement.split_edges == 0);
 }
 
+TEST_CASE("remesh: a CAD-style thin plate (two triangles a face) gets a sound grid", "[remesh]") {
+  // 10 x 10 x 0.2: the rim's eight triangles are thin but hold 4% of the
+  // area, so the area alone did not call for the refinement; by count they
+  // are two thirds of the faces. Unrefined, the remesh came out at median
+  // scaled Jacobian 0.54 with 33 inverted quads and Hausdorff/d_B 0.035 at
+  // default options, 0.89 / 5 / 0.070 at these (0.96 / 17 / 0.011 and
+  // 0.94 / 3 / 0.020 refined; measured).
+  const PolyMesh plate = test::cad_box(10, 10, 0.2);
+  RemeshOptions o;
+  o.target_vertices = 3000;
+  const RemeshResult r = remesh(plate, o);
+  check_guarantees(plate, r);
+  CHECK(r.refinement.thin_fraction < 0.1);
+  CHECK(r.refinement.thin_face_fraction == Approx(8.0 / 12.0));
+  CHECK(r.refinement.split_edges > 0);
+  CHECK(r.metrics.quality.scaled_jacobian.median > 0.9);
+  CHECK(r.metrics.hausdorff_over_diag < 0.03);
+}
+
 TEST_CASE("remesh: a thin torus is not cut across its hole", "[remesh]") {
   // Tube radius 0.1 on a ring of radius 2: 10% of d_B is wider than the tube,
   // so at the default tolerance the base domain's quads spanned the hole

@@ -23,16 +23,21 @@ namespace qmap {
 
 struct EdgeRefineOptions {
   double max_length = 0;  // edges longer than this are split (<= 0: none)
-  // Only when at least this fraction of the area lies in thin faces with a
-  // long edge (longest edge squared over area above 8: a triangle whose
-  // longest edge is more than 4 times its height on it); 0 = always.
+  // Only when at least this fraction of the area, or of the faces, is in
+  // thin faces with a long edge (longest edge squared over area above 8: a
+  // triangle whose longest edge is more than 4 times its height on it);
+  // 0 = always. (By count too: a thin plate exported CAD-style has most of
+  // its faces on its rim as slivers, but only a few percent of its area.
+  // Counted are the thin faces at least max_length / 8 high on their
+  // longest edge, which splitting mends.)
   double min_thin_fraction = 0;
   double flat_deg = 1.0;                  // two triangles within this angle count as one plane
   std::size_t max_vertices = 20'000'000;  // stop splitting beyond this many vertices
 };
 
 struct EdgeRefineStats {
-  double thin_fraction = 0;  // of the area, in thin faces with a long edge
+  double thin_fraction = 0;       // of the area, in thin faces with a long edge
+  double thin_face_fraction = 0;  // of the faces, thin with a long edge (and high enough)
   std::size_t split_edges = 0;
   std::size_t flipped_edges = 0;
   std::size_t triangulated_faces = 0;  // polygons with a long edge, cut into triangles
