@@ -20,6 +20,7 @@ find_package(Threads REQUIRED)
 find_package(draco CONFIG REQUIRED)
 find_package(embree 3.13 CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
+find_package(OpenMesh CONFIG REQUIRED)
 find_package(SQLite3 REQUIRED)
 
 add_subdirectory(core)

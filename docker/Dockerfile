@@ -18,7 +18,7 @@ RUN cmake -S /src -B /build -DCMAKE_BUILD_TYPE=Release -DQMAP_BUILD_TESTS=OFF \
  && install -D -m 0755 /build/server/qmap /out/usr/local/bin/qmap
 
 FROM debian:bookworm-slim AS runtime
-# Runtime libraries only: Draco, Embree (with oneTBB), SQLite, cpp-httplib
+# Runtime libraries only: Draco, Embree (with oneTBB), OpenMesh, SQLite, cpp-httplib
 # (Debian builds it as a shared library; it brings OpenSSL, zlib and brotli),
 # curl for the health check.
 RUN apt-get update \
@@ -26,6 +26,7 @@ RUN apt-get update \
       libdraco7 \
       libembree3-3 \
       libtbb12 \
+      libopenmesh1 \
       libsqlite3-0 \
       libcpp-httplib0.11 \
       curl \

@@ -71,7 +71,7 @@ grep -i '^RUN .*apt-get install' "$tmp/runtime" | tr ' ' '\n' |
   sort -u > "$tmp/runtime-packages"
 dev=$(grep -E -- '-dev$|^(g\+\+|gcc|cmake|make|catch2|pkg-config)' "$tmp/runtime-packages" || true)
 if [ -z "$dev" ]; then ok "runtime stage installs no -dev packages or compilers"; else fail "runtime stage installs build packages: $dev"; fi
-for p in libdraco7 libembree3-3 libtbb12 libsqlite3-0 libcpp-httplib0.11; do
+for p in libdraco7 libembree3-3 libtbb12 libopenmesh1 libsqlite3-0 libcpp-httplib0.11; do
   if grep -qx "$p" "$tmp/runtime-packages"; then ok "runtime installs $p"; else fail "runtime stage does not install $p"; fi
 done
 if grep -qi '^RUN .*--no-install-recommends' "$tmp/runtime"; then ok "runtime uses --no-install-recommends"; else fail "runtime apt-get install without --no-install-recommends"; fi

@@ -9,6 +9,7 @@ packages=(
   nlohmann-json3-dev libsqlite3-dev
   libdraco-dev draco
   libembree-dev libtbb-dev
+  libopenmesh-dev
   catch2
   libcpp-httplib-dev
   python3 python3-jsonschema python3-yaml

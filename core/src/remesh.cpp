@@ -294,10 +294,18 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
   double area = 0;
   for (std::size_t f = 0; f < b.original.num_faces(); ++f)
     area += norm(face_vector_area(b.original, f));
+  const double cell = std::sqrt(area / double(std::max<std::size_t>(options.target_vertices, 8)));
+  // Slivers first: the short edge of a thin triangle, under a cell long,
+  // collapses where the surface stays as it is (inside a plane, along a
+  // straight crease or boundary; sliver_collapse.h). What splitting cannot
+  // mend (a thin-scaled subdivided box's rim) this removes.
+  SliverCollapseOptions sco;
+  sco.max_length = cell;
+  const PolyMesh collapsed = collapse_slivers(b.original, sco, &b.slivers);
   EdgeRefineOptions eo;
-  eo.max_length = 3 * std::sqrt(area / double(std::max<std::size_t>(options.target_vertices, 8)));
+  eo.max_length = 3 * cell;
   eo.min_thin_fraction = 0.1;
-  b.surface = refine_long_edges(b.original, eo, &b.refinement);
+  b.surface = refine_long_edges(collapsed, eo, &b.refinement);
   b.quads = catmull_clark_split(b.surface);
   const PolyMesh& quads = b.quads;
   b.seconds.split = seconds_since(t);
@@ -640,6 +648,7 @@ RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
   RemeshResult r;
   r.repairs = bm.repairs;
   r.input_topology = bm.input_topology;
+  r.slivers = bm.slivers;
   r.refinement = bm.refinement;
   r.base_tolerance = bm.base_tolerance;
   r.base_retries = bm.base_retries;

@@ -263,6 +263,9 @@ json remesh_metrics_json(const RemeshResult& r, const RemeshOptions& options) {
               {{"median", r.uv.texel_anisotropy_median}, {"p95", r.uv.texel_anisotropy_p95}}}};
   j["input_refinement"] = {{"thin_area_fraction", r.refinement.thin_fraction},
                            {"thin_face_fraction", r.refinement.thin_face_fraction},
+                           {"sliver_faces", r.slivers.thin_faces_before},
+                           {"sliver_faces_left", r.slivers.thin_faces_after},
+                           {"collapsed_edges", r.slivers.collapsed_edges},
                            {"split_edges", r.refinement.split_edges},
                            {"flipped_edges", r.refinement.flipped_edges},
                            {"triangulated_faces", r.refinement.triangulated_faces}};

@@ -1,6 +1,7 @@
 #pragma once
 // Small meshes built in code, with counts known by hand.
 #include <cmath>
+#include <utility>
 #include <vector>
 
 #include "qmap/mesh.h"
@@ -111,6 +112,55 @@ inline PolyMesh quad_torus(double R, double r, int nu, int nv) {
   for (int i = 0; i < nu; ++i)
     for (int j = 0; j < nv; ++j)
       m.add_face({id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)});
+  return m;
+}
+
+// A box of sides x, y, z with its corner at the origin, each face an n x n
+// grid of cells, each cell two triangles (a modeller's subdivided cube,
+// scaled), outward-facing.
+inline PolyMesh grid_box(int n, double x, double y, double z) {
+  PolyMesh m;
+  const double size[3] = {x, y, z};
+  std::vector<std::vector<std::vector<Index>>> id(
+      n + 1, std::vector<std::vector<Index>>(n + 1, std::vector<Index>(n + 1, kInvalidIndex)));
+  auto vertex = [&](int i, int j, int k) {
+    Index& v = id[i][j][k];
+    if (v == kInvalidIndex) {
+      v = Index(m.positions.size());
+      m.positions.push_back({size[0] * i / n, size[1] * j / n, size[2] * k / n});
+    }
+    return v;
+  };
+  for (int axis = 0; axis < 3; ++axis)
+    for (int side = 0; side < 2; ++side)
+      for (int a = 0; a < n; ++a)
+        for (int b = 0; b < n; ++b) {
+          auto at = [&](int u, int w) {
+            int c[3];
+            c[axis] = side * n;
+            c[(axis + 1) % 3] = u;
+            c[(axis + 2) % 3] = w;
+            return vertex(c[0], c[1], c[2]);
+          };
+          Index q[4] = {at(a, b), at(a + 1, b), at(a + 1, b + 1), at(a, b + 1)};
+          if (side == 0) std::swap(q[1], q[3]);
+          m.add_face({q[0], q[1], q[2]});
+          m.add_face({q[0], q[2], q[3]});
+        }
+  return m;
+}
+
+// An n x m grid of triangulated cells, w x h, in the plane z = 0 (a disk).
+inline PolyMesh tri_grid(int n, int nm, double w, double h) {
+  PolyMesh m;
+  for (int j = 0; j <= nm; ++j)
+    for (int i = 0; i <= n; ++i) m.positions.push_back({w * i / n, h * j / nm, 0});
+  auto id = [n](int i, int j) { return Index(j * (n + 1) + i); };
+  for (int j = 0; j < nm; ++j)
+    for (int i = 0; i < n; ++i) {
+      m.add_face({id(i, j), id(i + 1, j), id(i + 1, j + 1)});
+      m.add_face({id(i, j), id(i + 1, j + 1), id(i, j + 1)});
+    }
   return m;
 }
 

@@ -305,6 +305,27 @@ TEST_CASE("remesh: a CAD-style thin plate (two triangles a face) gets a sound gr
   CHECK(r.metrics.hausdorff_over_diag < 0.03);
 }
 
+TEST_CASE("remesh: a subdivided box scaled thin (slivers round its rim) gets a sound grid",
+          "[remesh]") {
+  // 10 x 10 x 0.2, each face 20 x 20 cells: the rim's 3,200 triangles are
+  // 0.5 by 0.01, too low for splitting to mend. Their quad split's slivers
+  // stayed in the base domain (at these options 9,545 quads after four
+  // retries at half the tolerance, the remesh's median scaled Jacobian
+  // 0.044); collapsed inside the rim's planes first, they leave a rim one
+  // triangle high (612 base quads, no retry, 0.937, Hausdorff/d_B 0.020;
+  // measured).
+  const PolyMesh plate = test::grid_box(20, 10, 10, 0.2);
+  RemeshOptions o;
+  o.target_vertices = 3000;
+  const RemeshResult r = remesh(plate, o);
+  check_guarantees(plate, r);
+  CHECK(r.slivers.thin_faces_before == 3200);
+  CHECK(r.slivers.collapsed_edges > 0);
+  CHECK(r.base_retries == 0);
+  CHECK(r.metrics.quality.scaled_jacobian.median > 0.9);
+  CHECK(r.metrics.hausdorff_over_diag < 0.03);
+}
+
 TEST_CASE("remesh: a thin torus is not cut across its hole", "[remesh]") {
   // Tube radius 0.1 on a ring of radius 2: 10% of d_B is wider than the tube,
   // so at the default tolerance the base domain's quads spanned the hole

@@ -22,6 +22,7 @@
 #include "qmap/metrics.h"
 #include "qmap/progress.h"
 #include "qmap/simplify.h"
+#include "qmap/sliver_collapse.h"
 #include "qmap/topology.h"
 
 namespace qmap {
@@ -83,7 +84,9 @@ struct RemeshResult {
   std::size_t base_extraordinary = 0;
   std::size_t keyframes = 0;
   RepairReport repairs;
-  // Long input edges split before the quad split (edge_refine.h).
+  // Slivers' short edges collapsed (sliver_collapse.h), then long input
+  // edges split (edge_refine.h), before the quad split.
+  SliverCollapseStats slivers;
   EdgeRefineStats refinement;
   TopologyReport input_topology;
   RemeshMetrics metrics;
@@ -121,7 +124,7 @@ struct MapLevel {
 // onto it, relaxed. remesh() resamples through it; `qmap map` shows it.
 struct BaseMap {
   PolyMesh original;          // the input after repair
-  PolyMesh surface;           // after long-edge refinement (the same surface)
+  PolyMesh surface;           // after sliver collapse and long-edge refinement (the same surface)
   PolyMesh quads;             // M: the quad split of `surface`
   SimplifyResult simplified;  // the base domain M^0 and the tracked points
   // M's nodes: its vertices, then its quad centroids (then, with a layout
@@ -151,6 +154,7 @@ struct BaseMap {
   std::vector<MapLevel> levels;
   RepairReport repairs;
   TopologyReport input_topology;
+  SliverCollapseStats slivers;
   EdgeRefineStats refinement;
   double base_tolerance = 0;  // as in RemeshResult
   int base_retries = 0;
