@@ -8,16 +8,11 @@
 #include "qmap/edge_refine.h"
 #include "qmap/raycast/embree_scene.h"
 #include "qmap/topology.h"
+#include "surface_checks.h"
 
 using namespace qmap;
 
 namespace {
-
-double total_area(const PolyMesh& m) {
-  double a = 0;
-  for (std::size_t f = 0; f < m.num_faces(); ++f) a += norm(face_vector_area(m, f));
-  return a;
-}
 
 double longest_edge(const PolyMesh& m) {
   double l = 0;
@@ -47,13 +42,7 @@ double median_slenderness(const PolyMesh& m) {
 }
 
 void check_same_surface(const PolyMesh& before, const PolyMesh& after) {
-  const TopologyReport a = analyze_topology(before), b = analyze_topology(after);
-  CHECK(b.manifold());
-  CHECK(b.consistently_oriented());
-  CHECK(b.genus == a.genus);
-  CHECK(b.components == a.components);
-  CHECK(b.boundary_loops == a.boundary_loops);
-  CHECK(total_area(after) == Approx(total_area(before)).epsilon(1e-9));
+  test::check_same_topology_and_area(before, after);
   // The input's vertices stay where they were, the new ones lie on it.
   for (std::size_t v = 0; v < before.num_vertices(); ++v)
     REQUIRE(after.positions[v] == before.positions[v]);

@@ -10,16 +10,11 @@
 #include "qmap/raycast/embree_scene.h"
 #include "qmap/sliver_collapse.h"
 #include "qmap/topology.h"
+#include "surface_checks.h"
 
 using namespace qmap;
 
 namespace {
-
-double total_area(const PolyMesh& m) {
-  double a = 0;
-  for (std::size_t f = 0; f < m.num_faces(); ++f) a += norm(face_vector_area(m, f));
-  return a;
-}
 
 // Signed volume (closed meshes).
 double volume(const PolyMesh& m) {
@@ -40,13 +35,7 @@ std::set<std::tuple<double, double, double>> point_set(const PolyMesh& m) {
 // The same surface both ways: every vertex of each on the other, the same
 // area, topology and orientation, and no vertex that was not one before.
 void check_same_surface(const PolyMesh& before, const PolyMesh& after) {
-  const TopologyReport a = analyze_topology(before), b = analyze_topology(after);
-  CHECK(b.manifold());
-  CHECK(b.consistently_oriented());
-  CHECK(b.genus == a.genus);
-  CHECK(b.components == a.components);
-  CHECK(b.boundary_loops == a.boundary_loops);
-  CHECK(total_area(after) == Approx(total_area(before)).epsilon(1e-9));
+  test::check_same_topology_and_area(before, after);
   const auto old_points = point_set(before);
   for (const Vec3& p : after.positions) REQUIRE(old_points.count({p.x, p.y, p.z}) == 1);
   const TriangleBvh on_before(before), on_after(after);
