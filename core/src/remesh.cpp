@@ -597,10 +597,16 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   // (the cow; over the 110 remeshes of `qmap_bench --sweep`); a torus of
   // 3,072 triangles, tube radius 0.5 on a ring of radius 2, ended at 0.069
   // with 5 inverted quads (two cells spanning its tube next to a fold of
-  // the map) and comes out at 0.0013 with none at half the tolerance.
-  if (!stops_by_tolerance(options) || !(options.retry_hausdorff > 0) ||
-      !(r.metrics.hausdorff_over_diag > options.retry_hausdorff) ||
-      r.base_retries >= kBaseRetries) {
+  // the map) and comes out at 0.0013 with none at half the tolerance. So
+  // is one left with inverted quads (RemeshOptions::retry_inverted): a thin
+  // plate's rim is thinner than the tolerance, and the base domain's quads
+  // that turn round it leave folded cells (a CAD plate 10 x 10 x 0.2: 17
+  // inverted at the tolerance, none at half of it). Over the 80 remeshes of
+  // `qmap_bench --scaled`, see the README.
+  const bool far_off =
+      options.retry_hausdorff > 0 && r.metrics.hausdorff_over_diag > options.retry_hausdorff;
+  const bool inverted = options.retry_inverted && r.metrics.quality.inverted > 0;
+  if (!stops_by_tolerance(options) || !(far_off || inverted) || r.base_retries >= kBaseRetries) {
     if (progress) progress("done", 1);
     return r;
   }
@@ -613,13 +619,17 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   const bool second = again.metrics.quality.inverted != r.metrics.quality.inverted
                           ? again.metrics.quality.inverted < r.metrics.quality.inverted
                           : again.metrics.hausdorff_over_diag < r.metrics.hausdorff_over_diag;
-  char text[300];
+  char why[80];
+  if (far_off)
+    std::snprintf(why, sizeof why, "over %.2g", options.retry_hausdorff);
+  else
+    std::snprintf(why, sizeof why, "inverted quads left");
+  char text[360];
   std::snprintf(text, sizeof text,
                 "the remesh at base_tolerance %.3g was %.3g of d_B off the input (Hausdorff, %zu "
-                "inverted quads), over %.2g: made again at %.3g (%.3g, %zu inverted quads); kept "
-                "the %s",
+                "inverted quads), %s: made again at %.3g (%.3g, %zu inverted quads); kept the %s",
                 options.base_tolerance / double(1 << r.base_retries), r.metrics.hausdorff_over_diag,
-                r.metrics.quality.inverted, options.retry_hausdorff, again_options.base_tolerance,
+                r.metrics.quality.inverted, why, again_options.base_tolerance,
                 again.metrics.hausdorff_over_diag, again.metrics.quality.inverted,
                 second ? "second" : "first");
   RemeshResult& kept = second ? again : r;

@@ -303,6 +303,16 @@ TEST_CASE("remesh: a CAD-style thin plate (two triangles a face) gets a sound gr
   CHECK(r.refinement.split_edges > 0);
   CHECK(r.metrics.quality.scaled_jacobian.median > 0.9);
   CHECK(r.metrics.hausdorff_over_diag < 0.03);
+  // The rim is thinner than the tolerance: quads of the base domain turn
+  // round it and leave folded cells, so the remesh is made again at half
+  // the tolerance, and the better kept.
+  RemeshOptions once = o;
+  once.retry_inverted = false;
+  const RemeshResult first = remesh(plate, once);
+  REQUIRE(first.metrics.quality.inverted > 0);
+  REQUIRE_FALSE(r.warnings.empty());
+  CHECK(r.warnings.front().find("inverted quads left: made again at 0.05") != std::string::npos);
+  CHECK(r.metrics.quality.inverted < first.metrics.quality.inverted);
 }
 
 TEST_CASE("remesh: a subdivided box scaled thin (slivers round its rim) gets a sound grid",
@@ -385,6 +395,7 @@ TEST_CASE("remesh: a remesh far off the input is made again at half the toleranc
   CHECK(r.base_tolerance == Approx(second ? 0.05 : 0.1));
   RemeshOptions plain = o;
   plain.retry_hausdorff = 0;
+  plain.retry_inverted = false;
   plain.base_tolerance = second ? 0.1 : 0.05;  // the other one
   const RemeshResult other = remesh(sphere, plain);
   CHECK(other.warnings.size() + 1 == r.warnings.size());  // no retry without the bound

@@ -47,6 +47,10 @@ struct RemeshOptions {
   // the tolerance and the better of the two kept (fewer inverted quads, then
   // nearer), with a warning; 0 = never. (Not a server or CLI option.)
   double retry_hausdorff = 0.05;
+  // Likewise a remesh left with inverted quads (thin plates, whose rim is
+  // thinner than the tolerance: a 10 x 10 x 0.2 plate 17-22 inverted, none
+  // to 3 at half the tolerance). (Not a server or CLI option.)
+  bool retry_inverted = true;
   // Metrics sampling (0 = automatic) and seed.
   std::size_t metric_samples = 0;
   unsigned threads = 0;  // 0 = all cores
