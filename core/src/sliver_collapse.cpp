@@ -128,6 +128,18 @@ PolyMesh collapse_slivers(const PolyMesh& mesh, const SliverCollapseOptions& opt
     if (mesh.face_size(f) != 3) return done(mesh);
   for (Index c : mesh.corner_vertex)
     if (c >= mesh.num_vertices()) return done(mesh);
+  // Counted first on the mesh itself: most inputs have no sliver, and need
+  // no half-edge copy.
+  const double max2 = options.max_length * options.max_length;
+  for (std::size_t f = 0; f < mesh.num_faces(); ++f) {
+    const Index* v = mesh.face_vertices(f);
+    const Vec3 &a = mesh.positions[v[0]], &b = mesh.positions[v[1]], &c = mesh.positions[v[2]];
+    const double s2 = std::min({sqr_norm(b - a), sqr_norm(c - b), sqr_norm(a - c)});
+    st.thin_faces_before += s2 < max2 && thinness(OmPoint(a.x, a.y, a.z), OmPoint(b.x, b.y, b.z),
+                                                  OmPoint(c.x, c.y, c.z)) > kThin;
+  }
+  st.thin_faces_after = st.thin_faces_before;
+  if (st.thin_faces_before == 0) return done(mesh);
   // OpenMesh reports a face it cannot add on its error stream; the answer is
   // to leave the mesh alone, which needs no message.
   static std::once_flag quiet;
@@ -144,10 +156,6 @@ PolyMesh collapse_slivers(const PolyMesh& mesh, const SliverCollapseOptions& opt
     const std::vector<OmMesh::VertexHandle> face{vh[v[0]], vh[v[1]], vh[v[2]]};
     if (!m.add_face(face).is_valid()) return done(mesh);
   }
-  const double max2 = options.max_length * options.max_length;
-  st.thin_faces_before = thin_edges(m, max2).size();
-  st.thin_faces_after = st.thin_faces_before;
-  if (st.thin_faces_before == 0) return done(mesh);
   Collapser collapser(m, options.flat_deg);
   // Shortest first, either way along the edge; again while a round collapses
   // anything (a collapse can make a neighbour's edge collapsible).
