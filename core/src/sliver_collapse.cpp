@@ -167,7 +167,11 @@ PolyMesh collapse_slivers(const PolyMesh& mesh, const SliverCollapseOptions& opt
     std::size_t collapsed = 0;
     for (const auto& [l2, h] : todo) {
       (void)l2;
-      if (m.status(m.face_handle(h)).deleted()) continue;
+      // (A collapse this round may have removed the edge, or the face: a
+      // deleted face's halfedges are left without one.)
+      if (m.status(m.edge_handle(h)).deleted()) continue;
+      const OmMesh::FaceHandle f = m.face_handle(h);
+      if (!f.is_valid() || m.status(f).deleted()) continue;
       if (collapser.try_collapse(h) || collapser.try_collapse(m.opposite_halfedge_handle(h)))
         ++collapsed;
     }
