@@ -13,11 +13,6 @@ namespace qmap {
 
 namespace {
 
-// Thin: the longest edge squared over the area above this (a triangle whose
-// longest edge is more than 4 times its height on it; a right isosceles
-// triangle scores 4, an equilateral one 2.3).
-constexpr double kThin = 8.0;
-
 std::uint64_t edge_key(Index a, Index b) {
   if (a > b) std::swap(a, b);
   return (std::uint64_t(a) << 32) | b;
@@ -99,7 +94,7 @@ PolyMesh refine_long_edges(const PolyMesh& mesh, const EdgeRefineOptions& option
       double l2 = 0;
       for (Index i = 0; i < n; ++i)
         l2 = std::max(l2, sqr_norm(mesh.positions[v[(i + 1) % n]] - mesh.positions[v[i]]));
-      if (l2 > kThin * a) {
+      if (l2 > kThinFace * a) {
         thin += a;
         // Counted only where splitting mends it: a face at least an eighth
         // of the split length high on its longest edge (a CAD plate's rim

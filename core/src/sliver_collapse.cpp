@@ -8,6 +8,8 @@
 #include <utility>
 #include <vector>
 
+#include "qmap/edge_refine.h"
+
 // OpenMesh is seen only here: its half-edge mesh gives the collapse and its
 // link-condition check (is_collapse_ok), which keep the mesh manifold.
 
@@ -21,9 +23,6 @@ struct Traits : OpenMesh::DefaultTraits {
 };
 using OmMesh = OpenMesh::TriMesh_ArrayKernelT<Traits>;
 using OmPoint = OmMesh::Point;
-
-// Thin as edge_refine.cpp counts it: the longest edge squared over the area.
-constexpr double kThin = 8.0;
 
 double thinness(const OmPoint& a, const OmPoint& b, const OmPoint& c) {
   const double area = 0.5 * OpenMesh::cross(b - a, c - a).norm();
@@ -51,7 +50,7 @@ std::vector<std::pair<double, OmMesh::HalfedgeHandle>> thin_edges(const OmMesh& 
       const double l2 = m.calc_edge_sqr_length(h);
       if (l2 < s2) s2 = l2, shortest = h;
     }
-    if (s2 < max2 && thinness(p[0], p[1], p[2]) > kThin) out.push_back({s2, shortest});
+    if (s2 < max2 && thinness(p[0], p[1], p[2]) > kThinFace) out.push_back({s2, shortest});
   }
   return out;
 }
@@ -136,7 +135,7 @@ PolyMesh collapse_slivers(const PolyMesh& mesh, const SliverCollapseOptions& opt
     const Vec3 &a = mesh.positions[v[0]], &b = mesh.positions[v[1]], &c = mesh.positions[v[2]];
     const double s2 = std::min({sqr_norm(b - a), sqr_norm(c - b), sqr_norm(a - c)});
     st.thin_faces_before += s2 < max2 && thinness(OmPoint(a.x, a.y, a.z), OmPoint(b.x, b.y, b.z),
-                                                  OmPoint(c.x, c.y, c.z)) > kThin;
+                                                  OmPoint(c.x, c.y, c.z)) > kThinFace;
   }
   st.thin_faces_after = st.thin_faces_before;
   if (st.thin_faces_before == 0) return done(mesh);

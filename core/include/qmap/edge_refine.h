@@ -21,13 +21,17 @@
 
 namespace qmap {
 
+// A thin face: its longest edge squared over its area above this (a
+// triangle whose longest edge is more than 4 times its height on it; a right
+// isosceles triangle scores 4, an equilateral one 2.3). The refinement and
+// the sliver collapse (sliver_collapse.h) count thin faces alike.
+inline constexpr double kThinFace = 8.0;
+
 struct EdgeRefineOptions {
   double max_length = 0;  // edges longer than this are split (<= 0: none)
   // Only when at least this fraction of the area, or of the faces, is in
-  // thin faces with a long edge (longest edge squared over area above 8: a
-  // triangle whose longest edge is more than 4 times its height on it);
-  // 0 = always. (By count too: a thin plate exported CAD-style has most of
-  // its faces on its rim as slivers, but only a few percent of its area.
+  // thin faces (kThinFace) with a long edge; 0 = always. (By count too: a thin plate exported
+  // CAD-style has most of its faces on its rim as slivers, but only a few percent of its area.
   // Counted are the thin faces at least max_length / 8 high on their
   // longest edge, which splitting mends.)
   double min_thin_fraction = 0;

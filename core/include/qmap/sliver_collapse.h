@@ -27,9 +27,8 @@
 namespace qmap {
 
 struct SliverCollapseOptions {
-  // The shortest edge of a thin triangle (longest edge squared over area above
-  // 8, as edge_refine.h counts them) collapses when shorter than this (<= 0:
-  // none).
+  // The shortest edge of a thin triangle (kThinFace in edge_refine.h)
+  // collapses when shorter than this (<= 0: none).
   double max_length = 0;
   // Faces within this angle count as one plane: a true plane up to the
   // rounding of written coordinates (six decimals on a sliver 0.01 high tilt
