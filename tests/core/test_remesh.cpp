@@ -322,8 +322,9 @@ TEST_CASE("remesh: a subdivided box scaled thin (slivers round its rim) gets a s
   // stayed in the base domain (at these options 9,545 quads after four
   // retries at half the tolerance, the remesh's median scaled Jacobian
   // 0.044); collapsed inside the rim's planes first, they leave a rim one
-  // triangle high (612 base quads, no retry, 0.937, Hausdorff/d_B 0.020;
-  // measured).
+  // triangle high (612 base quads, no thin-quad retry, 0.937, Hausdorff/d_B
+  // 0.020 and 7 inverted quads, measured before the retry on inverted
+  // quads, which may now make it again at half the tolerance).
   const PolyMesh plate = test::grid_box(20, 10, 10, 0.2);
   RemeshOptions o;
   o.target_vertices = 3000;
