@@ -322,17 +322,21 @@ void bench_sweep(const std::string& data, const std::vector<const char*>& models
   }
   std::printf(
       "); H = Hausdorff/d_B; EV = extraordinary vertices; distinct = remeshes that differ "
-      "(vertex count, H and SJ median)\n");
-  std::printf("%-22s %8s %8s %8s %6s %6s %6s %6s %6s %6s %9s\n", "model", "H_med", "H_mean",
-              "H_max", "H<=1%", "inv", "no_inv", "SJ_med", "EV_med", "EV<=100", "distinct");
+      "(vertex count, H and SJ median); SJ>=.95 = remeshes with a median scaled Jacobian of 0.95 "
+      "or more; gates = remeshes meeting all four of the issue's gates (H <= 1%%, no inverted "
+      "quad, SJ median >= 0.95, EV <= 100)\n");
+  std::printf("%-22s %8s %8s %8s %6s %6s %6s %6s %7s %6s %6s %6s %9s\n", "model", "H_med", "H_mean",
+              "H_max", "H<=1%", "inv", "no_inv", "SJ_med", "SJ>=.95", "EV_med", "EV<=100", "gates",
+              "distinct");
   std::fflush(stdout);
   std::vector<double> all_h;
   std::size_t all_ok = 0, all_inv = 0, all_clean = 0, all_distinct = 0, all_few = 0;
+  std::size_t all_square = 0, all_gates = 0;
   std::vector<double> all_ev;
   for (const char* name : models) {
     const qmap::PolyMesh original = qmap::read_mesh_file(data + "/" + name).mesh;
     std::vector<double> h, sj, ev;
-    std::size_t ok = 0, inv = 0, clean = 0, few = 0;
+    std::size_t ok = 0, inv = 0, clean = 0, few = 0, square = 0, gates = 0;
     std::vector<std::array<double, 3>> seen;
     for (const SweepVariant& variant : variants) {
       qmap::PolyMesh mesh = original;
@@ -351,15 +355,18 @@ void bench_sweep(const std::string& data, const std::vector<const char*>& models
       inv += bad;
       clean += bad == 0;
       few += extraordinary <= 100;
+      const bool sq = r.metrics.quality.scaled_jacobian.median >= 0.95;
+      square += sq;
+      gates += hd <= 0.01 && bad == 0 && sq && extraordinary <= 100;
       const std::array<double, 3> key{double(r.remesh.num_vertices()), hd,
                                       r.metrics.quality.scaled_jacobian.median};
       if (std::find(seen.begin(), seen.end(), key) == seen.end()) seen.push_back(key);
     }
     double mean = 0;
     for (double x : h) mean += x / double(h.size());
-    std::printf("%-22s %8.4f %8.4f %8.4f %6zu %6zu %6zu %6.3f %6.0f %6zu %9zu\n", name, median(h),
-                mean, *std::max_element(h.begin(), h.end()), ok, inv, clean, median(sj), median(ev),
-                few, seen.size());
+    std::printf("%-22s %8.4f %8.4f %8.4f %6zu %6zu %6zu %6.3f %7zu %6.0f %6zu %6zu %9zu\n", name,
+                median(h), mean, *std::max_element(h.begin(), h.end()), ok, inv, clean, median(sj),
+                square, median(ev), few, gates, seen.size());
     std::fflush(stdout);
     all_h.insert(all_h.end(), h.begin(), h.end());
     all_ev.insert(all_ev.end(), ev.begin(), ev.end());
@@ -367,13 +374,16 @@ void bench_sweep(const std::string& data, const std::vector<const char*>& models
     all_inv += inv;
     all_clean += clean;
     all_few += few;
+    all_square += square;
+    all_gates += gates;
     all_distinct += seen.size();
   }
   double mean = 0;
   for (double x : all_h) mean += x / double(all_h.size());
-  std::printf("%-22s %8.4f %8.4f %8.4f %6zu %6zu %6zu %6s %6.0f %6zu %9zu  (of %zu remeshes)\n",
-              "all", median(all_h), mean, *std::max_element(all_h.begin(), all_h.end()), all_ok,
-              all_inv, all_clean, "", median(all_ev), all_few, all_distinct, all_h.size());
+  std::printf(
+      "%-22s %8.4f %8.4f %8.4f %6zu %6zu %6zu %6s %7zu %6.0f %6zu %6zu %9zu  (of %zu remeshes)\n",
+      "all", median(all_h), mean, *std::max_element(all_h.begin(), all_h.end()), all_ok, all_inv,
+      all_clean, "", all_square, median(all_ev), all_few, all_gates, all_distinct, all_h.size());
 }
 
 // A comma-separated list of numbers into `out` (replacing it); false at
@@ -398,6 +408,7 @@ int main(int argc, char** argv) {
   std::string data = QMAP_TEST_DATA_DIR;
   bool table1_only = false, map_only = false, scaling_only = false, sweep_only = false,
        scaled_only = false;
+  std::string only_models;  // --models a.obj,b.off: the sweeps and Table 1 on these only
   std::vector<double> scale_factors{1.0, 1.0007, 0.9993, 1.0031, 0.9969, 1.0013, 0.9987, 1.0052};
   std::vector<std::size_t> sweep_sizes{9400,  9600,  9700,  9800,  9900, 10000,
                                        10100, 10200, 10300, 10400, 10600};
@@ -406,6 +417,8 @@ int main(int argc, char** argv) {
       repeats = std::max(1, std::atoi(argv[++i]));
     else if (!std::strcmp(argv[i], "--data") && i + 1 < argc)
       data = argv[++i];
+    else if (!std::strcmp(argv[i], "--models") && i + 1 < argc)
+      only_models = argv[++i];
     else if (!std::strcmp(argv[i], "--table1"))
       table1_only = true;
     else if (!std::strcmp(argv[i], "--map"))
@@ -435,8 +448,9 @@ int main(int argc, char** argv) {
       }
     } else {
       std::fprintf(stderr,
-                   "usage: qmap_bench [--repeats N] [--data DIR] [--table1 | --map | --scaling | "
-                   "--sweep [SIZE,SIZE,...] | --scaled [FACTOR,FACTOR,...]]\n");
+                   "usage: qmap_bench [--repeats N] [--data DIR] [--models NAME,NAME,...] "
+                   "[--table1 | --map | --scaling | --sweep [SIZE,SIZE,...] | --scaled "
+                   "[FACTOR,FACTOR,...]]\n");
       return 2;
     }
   }
@@ -445,9 +459,18 @@ int main(int argc, char** argv) {
                           "camelhead.off",      "cow.obj",
                           "spot.obj",           "horse_quad.obj",
                           "suzanne.obj",        "decimated-knight.off"};
+  std::vector<const char*> chosen;
+  for (const char* name : models)
+    if (only_models.empty() ||
+        ("," + only_models + ",").find("," + std::string(name) + ",") != std::string::npos)
+      chosen.push_back(name);
+  if (chosen.empty()) {
+    std::fprintf(stderr, "qmap_bench: --models names none of the shipped models\n");
+    return 2;
+  }
   try {
     if (map_only) {
-      bench_map(data, std::vector<const char*>(std::begin(models), std::end(models)));
+      bench_map(data, chosen);
       return 0;
     }
     if (scaling_only) {
@@ -460,12 +483,11 @@ int main(int argc, char** argv) {
         for (std::size_t size : sweep_sizes) variants.push_back({size, 1.0});
       else
         for (double f : scale_factors) variants.push_back({10000, f});
-      bench_sweep(data, std::vector<const char*>(std::begin(models), std::end(models)), variants,
-                  scaled_only);
+      bench_sweep(data, chosen, variants, scaled_only);
       return 0;
     }
     if (table1_only) {
-      bench_table1(data, std::vector<const char*>(std::begin(models), std::end(models)));
+      bench_table1(data, chosen);
       return 0;
     }
     const std::string bunny_path = data + "/stanford-bunny.obj";
