@@ -34,6 +34,7 @@ paths:
         - {name: base_quads, in: query, schema: {type: integer, minimum: 0}, description: "stop simplifying at this many base quads"}
         - {name: max_extraordinary, in: query, schema: {type: integer, minimum: 0}, description: "or at this many extraordinary vertices"}
         - {name: base_tolerance, in: query, schema: {type: number, minimum: 0}, description: "base domain deviation allowed, relative to the bounding-box diagonal"}
+        - {name: extraordinary_goal, in: query, schema: {type: integer, minimum: -1}, description: "at the deviation stop, simplify on where the domain does not deviate yet toward at most this many extraordinary vertices; -1 = off (default)"}
         - {name: target_vertices, in: query, schema: {type: integer, minimum: 0}, description: "about this many output vertices"}
         - {name: level, in: query, schema: {type: integer, minimum: 0, maximum: 16}, description: "when > 0, each base quad becomes a 2^level grid"}
         - {name: feature_angle, in: query, schema: {type: number, minimum: 0, maximum: 180}, description: "dihedral angle (degrees) above which edges are feature curves; 0 = off"}
@@ -280,6 +281,7 @@ components:
         base_quads: {type: integer, minimum: 0}
         max_extraordinary: {type: integer, minimum: 0}
         base_tolerance: {type: number, minimum: 0}
+        extraordinary_goal: {type: integer, minimum: -1}
         target_vertices: {type: integer, minimum: 0}
         level: {type: integer, minimum: 0, maximum: 16}
         feature_angle: {type: number, minimum: 0, maximum: 180}

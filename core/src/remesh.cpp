@@ -233,6 +233,9 @@ void validate(const RemeshOptions& o) {
     throw OptionError("bad_option", "option 'feature_angle' must be in [0, 180) degrees");
   if (!(o.keyframe_distance > 0 && o.keyframe_distance <= 1))
     throw OptionError("bad_option", "option 'keyframe_distance' must be in (0, 1]");
+  if (o.extraordinary_goal < -1)
+    throw OptionError("bad_option",
+                      "option 'extraordinary_goal' must be -1 (off) or a number of vertices");
   if (!(o.retry_hausdorff >= 0))
     throw OptionError("bad_option", "option 'retry_hausdorff' must be 0 (off) or positive");
 }
@@ -357,6 +360,7 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
     const double whole = bounding_box(quads).diagonal();
     const double part = largest_part_diagonal(quads);
     so.max_distance = options.base_tolerance * (whole > 0 && part > 0 ? part / whole : 1.0);
+    so.extraordinary_goal = options.extraordinary_goal;
   }
   // (Progress never goes back: a retry's bar holds until it passes the
   // fraction the attempt before reached.)
@@ -663,6 +667,7 @@ RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
   r.base_tolerance = bm.base_tolerance;
   r.base_retries = bm.base_retries;
   r.base_valence_collapses = s.stats.valence_collapses;
+  r.base_kept_deviating = s.stats.kept_deviating;
   r.warnings = bm.warnings;
   r.seconds = bm.seconds;
   r.base = s.base;

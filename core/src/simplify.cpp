@@ -532,7 +532,8 @@ class Simplifier {
     for (Index q : alive_list_) push_quad(q);
     std::size_t applied_since_refill = 0;
     // (A deviation stop in the split phase ends the whole run.)
-    while (!stopped_by_distance_ && !reached()) {
+    while (!stopped_by_distance_ && !reached() &&
+           !(frozen_deviation_ && long(extraordinary_) <= opt_.extraordinary_goal)) {
       if (heap_.empty()) {
         if (split && applied_since_refill == 0) break;
         // Smoothing and rotations change the neighbourhoods of operations
@@ -540,7 +541,11 @@ class Simplifier {
         if (applied_since_refill == 0 && !try_polychords()) {
           // Last phase: accept any unfolded quad. Coarse domains of curved
           // or thin shapes need it; the floor kept the fine levels well shaped.
-          if (min_quality_ > 1e-3) {
+          if (frozen_deviation_) {
+            // (Simplifying on keeps the judgement the domain had when it
+            // first deviated: no worse-shaped quads than the stop's.)
+            break;
+          } else if (min_quality_ > 1e-3) {
             min_quality_ = 1e-3;
           } else if (judge_ == Judge::kSurfaceCorners) {
             judge_ = Judge::kOwnCorners;
@@ -586,8 +591,14 @@ class Simplifier {
             finish_tracking();
             tracked_distance_ = tracked_deviation();
             if (tracked_distance_ > opt_.max_distance) {
-              stopped_by_distance_ = true;
-              break;
+              // SimplifyOptions::extraordinary_goal: short of it, the places
+              // that deviate stay as they are and the rest goes on.
+              if (split || opt_.extraordinary_goal < 0 ||
+                  long(extraordinary_) <= opt_.extraordinary_goal) {
+                stopped_by_distance_ = true;
+                break;
+              }
+              if (freeze_deviating()) next_boundary_check_ = active_quads() - active_quads() / 20;
             }
           }
           min_quality_ = opt_.min_quality;
@@ -598,6 +609,15 @@ class Simplifier {
       }
     }
     if (split) return;
+    if (frozen_deviation_) {
+      // The frozen places are the domain's again.
+      frozen_at_end_ = frozen_quads_;
+      stats_.kept_deviating = frozen_quads_;
+      qfrozen_.clear();
+      pinned_.clear();
+      frozen_quads_ = 0;
+      stopped_by_distance_ = true;
+    }
     if (opt_.valence_collapses && stopped_by_distance_) valence_collapses();
     final_valence_pass();
     if (opt_.track_points && opt_.max_distance > 0) {
@@ -607,7 +627,15 @@ class Simplifier {
     }
     // With no target, the coarsest domain is what was asked for.
     target_reached = !has_target || reached() || stopped_by_distance_;
-    if (stopped_by_distance_) {
+    if (stopped_by_distance_ && frozen_at_end_ > 0) {
+      char text[320];
+      std::snprintf(text, sizeof text,
+                    "the domain deviates from the input by more than %.3g of d_B (%.3g) in "
+                    "places; simplified on elsewhere (%zu quads kept where it deviates) toward "
+                    "at most %ld extraordinary vertices",
+                    opt_.max_distance, tracked_distance_, frozen_at_end_, opt_.extraordinary_goal);
+      stop_reason = text;
+    } else if (stopped_by_distance_) {
       char text[160];
       std::snprintf(text, sizeof text,
                     "the domain deviates from the input by more than %.3g of d_B (%.3g)",
@@ -2055,6 +2083,33 @@ class Simplifier {
     }
   }
 
+  // SimplifyOptions::extraordinary_goal: freezes every quad that hosts a
+  // point of M tracked farther than 3/4 of max_distance from it, and the
+  // quads around it (sharing a vertex), and pins their vertices, as the split
+  // phase freezes the other half; true when a quad is newly frozen. (Points
+  // move only with an operation that removes their quad, so a frozen quad's
+  // deviation stays what it is.)
+  bool freeze_deviating() {
+    constexpr double kShare = 0.75;
+    const double far = kShare * opt_.max_distance * diag_;
+    if (qfrozen_.size() < quads_.size()) qfrozen_.resize(quads_.size(), 0);
+    if (pinned_.size() < pos_.size()) pinned_.resize(pos_.size(), 0);
+    std::vector<Index> seeds;
+    for (Index q : alive_list_)
+      if (!qfrozen_[q] && q < tp_dev_.size() && tp_dev_[q] > far * far) seeds.push_back(q);
+    const std::size_t before = frozen_quads_;
+    for (Index q : seeds)
+      for (Index v : quads_[q])
+        for (Index r : vq_[v])
+          if (!qfrozen_[r]) {
+            qfrozen_[r] = 1;
+            ++frozen_quads_;
+            for (Index w : quads_[r]) pinned_[w] = 1;
+          }
+    frozen_deviation_ = frozen_deviation_ || frozen_quads_ > before;
+    return frozen_quads_ > before;
+  }
+
   // Largest distance from a vertex of M to its tracked point, over d_B.
   double tracked_deviation() const {
     double worst = 0;
@@ -2078,6 +2133,10 @@ class Simplifier {
 
  private:
   bool stopped_by_distance_ = false;
+  // SimplifyOptions::extraordinary_goal: places frozen where the domain
+  // deviates (and how many quads were, once the run ends).
+  bool frozen_deviation_ = false;
+  std::size_t frozen_at_end_ = 0;
   double tracked_distance_ = 0;
   std::size_t surface_vertices_ = 0;
   std::vector<Tracked> tp_lost_;  // points no quad took (normally none)
@@ -2249,10 +2308,10 @@ class Simplifier {
     commit_keyframe();
   }
   // In the split phase a keyframe holds the region's quads only (see
-  // merge_region_keyframes).
+  // merge_region_keyframes); the places extraordinary_goal freezes are in it.
   void commit_keyframe() {
     std::vector<Index> remap;
-    keyframes_.push_back(snapshot(&remap, !qfrozen_.empty()));
+    keyframes_.push_back(snapshot(&remap, split_target_ > 0 && !qfrozen_.empty()));
     keyframe_ids_.push_back(ids_of(remap, keyframes_.back().num_vertices()));
     start_keyframe();
   }

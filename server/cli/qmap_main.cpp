@@ -56,7 +56,7 @@ const char* kUsage =
     "          [--base-quads N | --max-extraordinary N]   vertex at its image on the base\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--base-tolerance T]   domain;\n"
     "          [--guide-weights W[,W...]] [--carry-down fallback|first|never]\n"
-    "          [--allow-folds] [--progress | --no-progress]\n"
+    "          [--extraordinary-goal N] [--allow-folds] [--progress | --no-progress]\n"
     "          (JSON summary; --guide-weights: the layout's routing guide, each weight\n"
     "          tried in turn until the paths get apart; default 50,5; --carry-down: when\n"
     "          to try the layout of a finer level carried down the simplification's\n"
@@ -64,7 +64,11 @@ const char* kUsage =
     "  remesh IN -o OUT                   the whole pipeline: quad remesh with UVs + metrics\n"
     "          [--base-quads N | --max-extraordinary N] [--target-vertices N | --level L]\n"
     "          [--feature-angle DEG] [--keyframe-distance D] [--metrics FILE] [--base FILE]\n"
-    "          [--progress | --no-progress]\n"
+    "          [--base-tolerance T] [--extraordinary-goal N] [--progress | --no-progress]\n"
+    "          (--base-tolerance: with no base target, stop simplifying where the base\n"
+    "          deviates from the input by more than T of the bounding-box diagonal, default\n"
+    "          0.1; --extraordinary-goal: where it first deviates with more extraordinary\n"
+    "          vertices than N, simplify on where it does not yet, toward N; default off)\n"
     "\n"
     "formats read: OBJ, OFF, PLY (ascii/binary), STL (ascii/binary), Draco (.drc);\n"
     "detected from the content. Written: by the extension of OUT (.obj .off .ply .stl .drc).\n"
@@ -355,9 +359,9 @@ qmap::RemeshOptions remesh_options(const Args& a, std::initializer_list<const ch
 int cmd_map(const Args& a) {
   if (a.positional.size() != 1) throw UsageError("map needs exactly one input file");
   const std::string out = need_output(a, "map");
-  const qmap::RemeshOptions opt = remesh_options(
-      a,
-      {"base-quads", "max-extraordinary", "feature-angle", "keyframe-distance", "base-tolerance"});
+  const qmap::RemeshOptions opt =
+      remesh_options(a, {"base-quads", "max-extraordinary", "feature-angle", "keyframe-distance",
+                         "base-tolerance", "extraordinary-goal"});
   qmap::validate(opt);
   const qmap::ReadResult in = qmap::read_mesh_file(a.positional[0]);
   for (const std::string& w : in.warnings) std::cerr << "qmap: warning: " << w << "\n";
@@ -487,9 +491,9 @@ int cmd_map(const Args& a) {
 int cmd_remesh(const Args& a) {
   if (a.positional.size() != 1) throw UsageError("remesh needs exactly one input file");
   const std::string out = need_output(a, "remesh");
-  const qmap::RemeshOptions opt =
-      remesh_options(a, {"base-quads", "max-extraordinary", "target-vertices", "level",
-                         "feature-angle", "keyframe-distance", "base-tolerance"});
+  const qmap::RemeshOptions opt = remesh_options(
+      a, {"base-quads", "max-extraordinary", "target-vertices", "level", "feature-angle",
+          "keyframe-distance", "base-tolerance", "extraordinary-goal"});
   if (a.has("--target-vertices") && a.has("--level"))
     throw UsageError("give --target-vertices or --level, not both");
   qmap::validate(opt);
@@ -538,17 +542,18 @@ int main(int argc, char** argv) {
                                       "--keyframe-distance", "--keyframes-dir", "--feature-angle"},
                                      {"--progress", "--no-progress"}));
     if (cmd == "map")
-      return cmd_map(
-          parse_args(argc, argv,
-                     {"-o", "--base", "--base-quads", "--max-extraordinary", "--keyframe-distance",
-                      "--feature-angle", "--base-tolerance", "--guide-weights", "--carry-down"},
-                     {"--allow-folds", "--progress", "--no-progress"}));
+      return cmd_map(parse_args(argc, argv,
+                                {"-o", "--base", "--base-quads", "--max-extraordinary",
+                                 "--keyframe-distance", "--feature-angle", "--base-tolerance",
+                                 "--extraordinary-goal", "--guide-weights", "--carry-down"},
+                                {"--allow-folds", "--progress", "--no-progress"}));
     if (cmd == "remesh")
-      return cmd_remesh(parse_args(
-          argc, argv,
-          {"-o", "--base-quads", "--max-extraordinary", "--target-vertices", "--level",
-           "--feature-angle", "--keyframe-distance", "--base-tolerance", "--metrics", "--base"},
-          {"--progress", "--no-progress"}));
+      return cmd_remesh(
+          parse_args(argc, argv,
+                     {"-o", "--base-quads", "--max-extraordinary", "--target-vertices", "--level",
+                      "--feature-angle", "--keyframe-distance", "--base-tolerance",
+                      "--extraordinary-goal", "--metrics", "--base"},
+                     {"--progress", "--no-progress"}));
     throw UsageError("unknown command '" + cmd + "'");
   } catch (const UsageError& e) {
     std::cerr << "qmap: " << e.what() << "\n(run 'qmap --help' for usage)\n";

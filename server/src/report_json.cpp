@@ -197,6 +197,12 @@ void set_option(RemeshOptions& o, const std::string& name, Get&& integer_of, Get
     o.max_extraordinary = static_cast<long>(non_negative(integer_of(), name));
   } else if (name == "base_tolerance") {
     o.base_tolerance = number_of();
+  } else if (name == "extraordinary_goal") {
+    const long long g = integer_of();
+    if (g < -1)
+      throw OptionError("bad_option",
+                        "option 'extraordinary_goal' must be -1 (off) or a number of vertices");
+    o.extraordinary_goal = static_cast<long>(g);
   } else if (name == "target_vertices") {
     o.target_vertices = non_negative(integer_of(), name);
   } else if (name == "level") {
@@ -211,7 +217,8 @@ void set_option(RemeshOptions& o, const std::string& name, Get&& integer_of, Get
     throw OptionError("unknown_option",
                       "unknown option '" + name +
                           "' (known: base_quads, max_extraordinary, base_tolerance, "
-                          "target_vertices, level, feature_angle, keyframe_distance)");
+                          "extraordinary_goal, target_vertices, level, feature_angle, "
+                          "keyframe_distance)");
   }
 }
 
@@ -244,6 +251,7 @@ json remesh_options_json(const RemeshOptions& o) {
             {"keyframe_distance", o.keyframe_distance}};
   j["base_quads"] = o.base_quads ? json(o.base_quads) : json(nullptr);
   j["max_extraordinary"] = o.max_extraordinary >= 0 ? json(o.max_extraordinary) : json(nullptr);
+  j["extraordinary_goal"] = o.extraordinary_goal >= 0 ? json(o.extraordinary_goal) : json(nullptr);
   return j;
 }
 
@@ -255,7 +263,8 @@ json remesh_metrics_json(const RemeshResult& r, const RemeshOptions& options) {
                       {"stop_reason", r.simplify_stop_reason},
                       {"tolerance", r.base_tolerance},
                       {"retries", r.base_retries},
-                      {"valence_collapses", r.base_valence_collapses}};
+                      {"valence_collapses", r.base_valence_collapses},
+                      {"kept_deviating", r.base_kept_deviating}};
   j["uv"] = {{"charts", r.uv.charts},
              {"flipped_faces", r.uv.flipped_faces},
              {"overlapping_faces", r.uv.overlapping_faces},

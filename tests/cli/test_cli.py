@@ -412,12 +412,39 @@ class CliTest(unittest.TestCase):
         self.assertEqual(r.returncode, 2)
         self.assertIn("exclude", r.stderr)
 
+    def test_remesh_extraordinary_goal(self):
+        # The knight first deviates with more than 100 extraordinary vertices:
+        # with the goal its domain simplifies on where it does not deviate,
+        # and the metrics say how many quads were kept where it did.
+        model = os.path.join(DATA, "decimated-knight.off")
+        runs = {}
+        for name, args in (("plain", ()), ("goal", ("--extraordinary-goal", "100"))):
+            out, metrics = self.path(name + ".obj"), self.path(name + ".json")
+            r = run("remesh", model, "-o", out, "--metrics", metrics, "--target-vertices", "2000",
+                    *args)
+            self.assertEqual(r.returncode, 0, r.stderr)
+            with open(metrics) as f:
+                runs[name] = json.load(f)
+        plain, goal = runs["plain"], runs["goal"]
+        jsonschema.validate(goal, schema("metrics.schema.json"))
+        self.assertIsNone(plain["options"]["extraordinary_goal"])
+        self.assertEqual(goal["options"]["extraordinary_goal"], 100)
+        self.assertEqual(plain["base_domain"]["kept_deviating"], 0)
+        self.assertGreater(goal["base_domain"]["kept_deviating"], 0)
+        self.assertIn("in places", goal["base_domain"]["stop_reason"])
+        self.assertLess(goal["base_domain"]["extraordinary_vertices"],
+                        plain["base_domain"]["extraordinary_vertices"])
+        self.assertEqual(goal["extraordinary_vertices"]["total"],
+                         goal["base_domain"]["extraordinary_vertices"])
+
     def test_remesh_bad_options(self):
         model = os.path.join(DATA, "decimated-knight.off")
         for args, needle in [(("--level", "x"), "level"),
                              (("--target-vertices", "3"), "target_vertices"),
                              (("--base-quads", "5", "--max-extraordinary", "5"), "exclude"),
-                             (("--target-vertices", "500", "--level", "2"), "not both")]:
+                             (("--target-vertices", "500", "--level", "2"), "not both"),
+                             (("--extraordinary-goal", "-2"), "extraordinary_goal"),
+                             (("--extraordinary-goal", "many"), "extraordinary_goal")]:
             r = run("remesh", model, "-o", self.path("r.obj"), *args)
             self.assertEqual(r.returncode, 2, (args, r.stderr))
             self.assertIn(needle, r.stderr)

@@ -455,6 +455,58 @@ TEST_CASE("simplify: valence collapses after the deviation stop take extraordina
   CHECK(r.stats.valence_collapses == 0);
 }
 
+TEST_CASE("simplify: extraordinary_goal simplifies on where the domain does not deviate yet",
+          "[simplify]") {
+  // The remesh's settings at the deviation stop, with and without the goal:
+  // the knight first deviates by more than the tolerance with more than 100
+  // extraordinary vertices (118 in its base as shipped), the cow with more
+  // than 60. With the goal the places that deviate are kept as they are and
+  // the rest goes on: a coarser domain, fewer extraordinary vertices, every
+  // guarantee kept, every point of M still mapped, and the domain no
+  // farther from M than twice the tolerance.
+  for (const auto& [name, goal] :
+       {std::pair<const char*, long>{"decimated-knight.off", 100}, {"cow.obj", 60}}) {
+    INFO(name);
+    const PolyMesh m = load_split(name);
+    SimplifyOptions o;
+    o.keep_keyframes = false;
+    o.track_points = true;
+    o.track_centroids = false;
+    o.max_distance = 0.1;
+    o.fine_level_rotations = true;
+    o.corners_only_at_boundary_corners = true;
+    o.valence_collapses = true;
+    const SimplifyResult without = simplify_to_base_domain(m, o);
+    o.extraordinary_goal = goal;
+    const SimplifyResult with = simplify_to_base_domain(m, o);
+    REQUIRE(long(without.extraordinary) > goal);
+    CHECK(without.stats.kept_deviating == 0);
+    CHECK(with.stats.kept_deviating > 0);
+    CHECK(with.stats.kept_deviating < with.base_quads);
+    CHECK(with.base_quads < without.base_quads);
+    CHECK(with.extraordinary < without.extraordinary);
+    CHECK(with.stop_reason.find("in places") != std::string::npos);
+    CHECK(without.stop_reason.find("in places") == std::string::npos);
+    CHECK(with.tracked_distance <= 2 * o.max_distance);
+    check_guarantees(m, with.base, true);
+    std::size_t mapped = 0;
+    for (const auto& p : with.point_map) mapped += p.face < with.base.num_faces();
+    CHECK(mapped == m.num_vertices());
+  }
+  // A goal the stop already meets changes nothing.
+  const PolyMesh m = load_split("spot.obj");
+  SimplifyOptions o;
+  o.keep_keyframes = false;
+  o.track_points = true;
+  o.max_distance = 0.1;
+  const SimplifyResult plain = simplify_to_base_domain(m, o);
+  o.extraordinary_goal = long(plain.extraordinary) + 50;
+  const SimplifyResult met = simplify_to_base_domain(m, o);
+  CHECK(met.stats.kept_deviating == 0);
+  CHECK(met.base_quads == plain.base_quads);
+  CHECK(met.base.positions == plain.base.positions);
+}
+
 TEST_CASE("simplify: a run tracking points on its own thread can be cancelled", "[simplify]") {
   const PolyMesh m = load_split("spot.obj");
   SimplifyOptions o;

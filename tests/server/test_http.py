@@ -325,6 +325,8 @@ class FastTest(ServerTestCase):
                           "bad_option", "'level'")
         self.assert_error(s.request("POST", "/v1/jobs?target_vertices=many", read(KNIGHT)), 400,
                           "bad_option", "'target_vertices'")
+        self.assert_error(s.request("POST", "/v1/jobs?extraordinary_goal=-2", read(KNIGHT)), 400,
+                          "bad_option", "'extraordinary_goal'")
         body, ctype = multipart([("mesh", "k.off", read(KNIGHT)), ("options", None, b"{nope")])
         self.assert_error(s.request("POST", "/v1/jobs", body, {"Content-Type": ctype}), 400,
                           "bad_options")

@@ -44,7 +44,11 @@ REMESH_OPTIONS = (
      "stop simplifying at this many extraordinary vertices (excludes --base-quads)"),
     ("--base-tolerance", "base_tolerance", float,
      "with neither of the above: stop when the base domain deviates by more than this "
-     "fraction of the bounding-box diagonal, (0, 1] (server default 0.05)"),
+     "fraction of the bounding-box diagonal, (0, 1] (server default 0.1)"),
+    ("--extraordinary-goal", "extraordinary_goal", int,
+     "with neither of the first two: where the domain first deviates with more extraordinary "
+     "vertices than this, simplify on where it does not deviate yet, toward this many "
+     "(-1: off, the server default)"),
     ("--target-vertices", "target_vertices", int,
      "about this many vertices in the remesh (server default 10000)"),
     ("--level", "level", int,

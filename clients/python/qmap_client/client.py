@@ -27,8 +27,8 @@ DEFAULT_URL = "http://127.0.0.1:8080"
 TERMINAL_STATES = ("succeeded", "failed", "cancelled")
 RESULT_FORMATS = ("obj", "drc")
 # The core's option names (core/include/qmap/remesh.h), as the server takes them.
-OPTION_NAMES = ("base_quads", "max_extraordinary", "base_tolerance", "target_vertices",
-                "level", "feature_angle", "keyframe_distance")
+OPTION_NAMES = ("base_quads", "max_extraordinary", "base_tolerance", "extraordinary_goal",
+                "target_vertices", "level", "feature_angle", "keyframe_distance")
 DRACO_MAGIC = b"DRACO"
 
 from ._version import __version__ as _version

@@ -34,6 +34,18 @@ struct RemeshOptions {
   std::size_t base_quads = 0;
   long max_extraordinary = -1;
   double base_tolerance = 0.1;
+  // At the deviation stop (no base_quads / max_extraordinary): a domain
+  // with more extraordinary vertices than this when it first deviates
+  // simplifies on where it does not deviate yet, toward at most this many
+  // (SimplifyOptions::extraordinary_goal); -1 = stop at the first deviation
+  // (the default). At 100, over the 80 remeshes of `qmap_bench --scaled`:
+  // with at most 100 extraordinary vertices 49 -> 58, within 1%
+  // Hausdorff/d_B 39 -> 44, with an inverted quad 1 -> 0, but with a median
+  // scaled Jacobian of at least 0.95 71 -> 62 (the coarser domain has
+  // worse-shaped quads, and a remesh's cells follow its quads' shapes), and
+  // all four of the gates met on 30 against 27; a trade, not a
+  // better default (README "Benchmark").
+  long extraordinary_goal = -1;
   // Output density: about target_vertices vertices, or, when level > 0, every
   // base quad split into a 2^level x 2^level grid.
   std::size_t target_vertices = 10000;
@@ -105,6 +117,10 @@ struct RemeshResult {
   // Of the simplification's collapses, those made for valence after the
   // deviation stop (SimplifyOptions::valence_collapses).
   std::size_t base_valence_collapses = 0;
+  // Base quads kept as they were where the domain deviated while the rest
+  // simplified on (RemeshOptions::extraordinary_goal); 0 when it stopped at
+  // the first deviation.
+  std::size_t base_kept_deviating = 0;
   // Sub-triangles of M whose image on the base domain is folded, before and
   // after the map's relaxation (map_untangle.h).
   std::size_t map_flips_before = 0, map_flips_after = 0;

@@ -121,6 +121,17 @@ struct SimplifyOptions {
   // vertex of M to its tracked point, checked every time another 5% of the
   // quads is gone). 0 = off.
   double max_distance = 0;
+  // With max_distance: when the domain first deviates by more with more
+  // extraordinary vertices than this, the run does not stop there. The
+  // quads that deviate (hosting a point tracked farther than 3/4 of
+  // max_distance) and those around them are frozen, and the rest of the
+  // domain simplifies on, each place frozen as it comes to deviate, until
+  // the domain has at most this many extraordinary vertices or no operation
+  // applies in the judgement it had at the first deviation. So one tip or
+  // thin part that reaches the tolerance early no longer holds the whole
+  // domain at a fine level. Negative = off (the first deviation stops the
+  // run). Not in the split phase, whose deviation stops the run.
+  long extraordinary_goal = -1;
   // Edges of M whose dihedral angle (between the two quads' normals) is above
   // this many degrees are feature curves: no operation collapses across them,
   // so they stay base-domain edges. 0 = off (the default, as in Blender's and
@@ -177,7 +188,10 @@ struct SimplifyStats {
   std::size_t rotations = 0;
   std::size_t valence_collapses = 0;  // of `collapses`: SimplifyOptions::valence_collapses
   std::size_t polychords = 0;         // polychord collapses
-  std::size_t rejected = 0;           // operations refused by a topology or geometry check
+  // SimplifyOptions::extraordinary_goal: quads kept as they were where the
+  // domain deviated (0: the run stopped at the first deviation, or had none).
+  std::size_t kept_deviating = 0;
+  std::size_t rejected = 0;  // operations refused by a topology or geometry check
   std::size_t smoothing_moves = 0;
   std::size_t keyframes_by_distance = 0;  // committed: farther than d from the last
   std::size_t keyframes_by_flip = 0;      // committed: the last would flip on projection
