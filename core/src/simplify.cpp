@@ -549,6 +549,14 @@ class Simplifier {
             min_quality_ = 1e-3;
           } else if (judge_ == Judge::kSurfaceCorners) {
             judge_ = Judge::kOwnCorners;
+          } else if (opt_.corners_only_at_boundary_corners && !corners_moved_ &&
+                     too_many_smooth_corners()) {
+            // Corners the input already has on a smooth boundary (a disc
+            // that is one polygon: every boundary vertex of its split is
+            // one) may move, as long as no more of them are made: else such
+            // a domain cannot coarsen at all (the disc's fan of 64 thin
+            // quads stayed as it was).
+            corners_moved_ = true;
           } else if (judge_ == Judge::kOwnCorners && opt_.max_distance <= 0) {
             // Not under a deviation stop (the remesh's default): there a
             // well-shaped domain matters more than the last few quads, and
@@ -562,6 +570,8 @@ class Simplifier {
           }
         }
         applied_since_refill = 0;
+        // (Corners move only while there are more than a disc needs.)
+        if (corners_moved_ && !too_many_smooth_corners()) corners_moved_ = false;
         for (Index q : alive_list_) push_quad(q);
         continue;
       }
@@ -691,6 +701,7 @@ class Simplifier {
       for (Index v : loop) pts.push_back(pos_[v]);
       pts.push_back(pos_[loop.front()]);
       for (std::size_t i : polyline_corners(pts, true, 0.05 * diag_)) boundary_corner_[loop[i]] = 1;
+      ++boundary_loops_;
     }
   }
 
@@ -835,8 +846,12 @@ class Simplifier {
     for (const Quad& q : p.added)
       for (Index v : q) add_once(touched_, v);
     std::vector<const Quad*>& qs = fan_buffer_;
+    // (corners_only_at_boundary_corners, relaxed: the domain corners on a
+    // smooth part of the boundary among these vertices, before and after.)
+    int smooth_corners_before = 0, smooth_corners_after = 0;
     for (Index v : touched_) {
       const bool dies = std::find(p.dead.begin(), p.dead.end(), v) != p.dead.end();
+      smooth_corners_before += boundary_[v] && vq_[v].size() == 1 && !boundary_corner_[v];
       qs.clear();
       for (Index q : vq_[v])
         if (std::find(p.removed.begin(), p.removed.end(), q) == p.removed.end())
@@ -857,14 +872,29 @@ class Simplifier {
       if (s.boundary != was_boundary) return false;
       // See SimplifyOptions::corners_only_at_boundary_corners.
       if (opt_.corners_only_at_boundary_corners && s.boundary && s.quads == 1 &&
-          vq_[v].size() >= 2 && !boundary_corner_[v])
-        return false;
+          !boundary_corner_[v]) {
+        if (!corners_moved_ && vq_[v].size() >= 2) return false;
+        ++smooth_corners_after;
+      }
       // Interior valence 2 (a doublet) only as the transient of a collapse,
       // which removes it at once.
       if (!s.boundary && s.valence() < (allow_doublets ? 2u : 3u)) return false;
     }
-    return true;
+    return !corners_moved_ || smooth_corners_after <= smooth_corners_before;
   }
+
+  // A boundary vertex in a single quad where M's boundary has no corner
+  // (corners_only_at_boundary_corners): M has them where a face of the input
+  // has two boundary edges in a row (a polygon's fan on the boundary).
+  std::size_t smooth_corners() const {
+    std::size_t n = 0;
+    for (std::size_t v = 0; v < pos_.size(); ++v)
+      n += valive_[v] && boundary_[v] && vq_[v].size() == 1 && !boundary_corner_[v];
+    return n;
+  }
+  // More of them than a disc needs (four a boundary loop): only then may
+  // they move (a domain with its four spread round a disc keeps them).
+  bool too_many_smooth_corners() const { return smooth_corners() > 4 * boundary_loops_; }
 
   bool valid_geometry(const Proposal& p, bool relaxed) {
     if (!pinned_.empty())
@@ -2133,6 +2163,10 @@ class Simplifier {
 
  private:
   bool stopped_by_distance_ = false;
+  // corners_only_at_boundary_corners, relaxed: an operation may move a
+  // domain corner along a smooth boundary (make one where it removes one).
+  bool corners_moved_ = false;
+  std::size_t boundary_loops_ = 0;  // of M (detect_boundary_corners)
   // SimplifyOptions::extraordinary_goal: places frozen where the domain
   // deviates (and how many quads were, once the run ends).
   bool frozen_deviation_ = false;

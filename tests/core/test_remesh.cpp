@@ -4,8 +4,10 @@
 // >= 0.95, no inverted quad, Hausdorff/d_B <= 1%, at most 100 extraordinary
 // vertices) are not all met yet; README "Benchmark" has the figures.
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <cstring>
 #include <string>
+#include <vector>
 
 #include "mesh_builders.h"
 #include "qmap/base_charts.h"
@@ -247,6 +249,32 @@ TEST_CASE("remesh: a flat rectangle keeps its corners", "[remesh]") {
     CHECK(nearest < 1e-9);
   }
   CHECK(r.metrics.hausdorff_over_diag < 1e-6);
+}
+
+TEST_CASE("remesh: a disc that is one polygon coarsens and comes out sound", "[remesh]") {
+  // A flat 64-gon: its split is a fan of 64 thin quads round a vertex of
+  // valence 64, every boundary vertex of the split a domain corner on a
+  // smooth boundary. With corners allowed only at the boundary's corners
+  // no operation applied and the fan was the base domain (median scaled
+  // Jacobian 0.167, 3 inverted quads); the corners may move along the
+  // boundary once nothing else applies, as long as no more are made.
+  PolyMesh disc;
+  const int n = 64;
+  std::vector<Index> ring;
+  for (int k = 0; k < n; ++k) {
+    disc.positions.push_back({std::cos(2 * M_PI * k / n), std::sin(2 * M_PI * k / n), 0});
+    ring.push_back(Index(k));
+  }
+  disc.add_face(ring);
+  RemeshOptions o;
+  o.target_vertices = 2000;
+  const RemeshResult r = remesh(disc, o);
+  check_guarantees(disc, r);
+  CHECK(r.base_quads < 16);
+  CHECK(r.metrics.quality.inverted == 0);
+  CHECK(r.metrics.quality.scaled_jacobian.median > 0.7);
+  CHECK_FALSE(r.approximate);
+  CHECK(r.metrics.hausdorff_over_diag < 0.01);
 }
 
 TEST_CASE("remesh: a UV sphere's 128-valent poles get a coarse base domain", "[remesh]") {

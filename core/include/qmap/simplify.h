@@ -145,6 +145,10 @@ struct SimplifyOptions {
   // that quad's corner would be a straight angle, and the grid resampled
   // into it degenerate there. The remesh asks for it; off by default, as it
   // keeps open models' coarsest domains finer (camelhead 1 -> 20 quads).
+  // Once nothing else applies, corners the domain already has on a smooth
+  // part of the boundary (M has them where an input face has two boundary
+  // edges in a row: a disc that is one polygon has nothing else) may move
+  // along it: an operation may make one where it removes one.
   bool corners_only_at_boundary_corners = false;
   // Edge rotations toward valence 4 around each collapse also while the
   // domain has more than 1/8 of M's quads. Off by default: at those finest
