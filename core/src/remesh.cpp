@@ -302,9 +302,12 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
   // collapses where the surface stays as it is (inside a plane, along a
   // straight crease or boundary; sliver_collapse.h). What splitting cannot
   // mend (a thin-scaled subdivided box's rim) this removes.
+  // Before them, polygons with a reflex corner become triangles: their
+  // quad split round the vertex average would fold (polygon_triangulate.h).
+  const PolyMesh convex = triangulate_nonconvex_polygons(b.original, &b.polygons);
   SliverCollapseOptions sco;
   sco.max_length = cell;
-  const PolyMesh collapsed = collapse_slivers(b.original, sco, &b.slivers);
+  const PolyMesh collapsed = collapse_slivers(convex, sco, &b.slivers);
   EdgeRefineOptions eo;
   eo.max_length = 3 * cell;
   eo.min_thin_fraction = 0.1;
@@ -662,6 +665,7 @@ RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
   RemeshResult r;
   r.repairs = bm.repairs;
   r.input_topology = bm.input_topology;
+  r.polygons = bm.polygons;
   r.slivers = bm.slivers;
   r.refinement = bm.refinement;
   r.base_tolerance = bm.base_tolerance;

@@ -277,7 +277,9 @@ json remesh_metrics_json(const RemeshResult& r, const RemeshOptions& options) {
                            {"collapsed_edges", r.slivers.collapsed_edges},
                            {"split_edges", r.refinement.split_edges},
                            {"flipped_edges", r.refinement.flipped_edges},
-                           {"triangulated_faces", r.refinement.triangulated_faces}};
+                           {"triangulated_faces", r.refinement.triangulated_faces},
+                           {"nonconvex_polygons", r.polygons.nonconvex_polygons},
+                           {"triangulated_polygons", r.polygons.triangulated}};
   j["map"] = {{"folded_triangles_before_relaxation", r.map_flips_before},
               {"folded_triangles", r.map_flips_after}};
   j["options"] = remesh_options_json(options);

@@ -277,6 +277,28 @@ TEST_CASE("remesh: a disc that is one polygon coarsens and comes out sound", "[r
   CHECK(r.metrics.hausdorff_over_diag < 0.01);
 }
 
+TEST_CASE("remesh: an L-shaped polygon is cut into triangles, not folded by the split",
+          "[remesh]") {
+  // One L-shaped hexagon: split round its vertex average, its reflex
+  // corner's quad is a dart and the remesh had an inverted quad (marked
+  // approximate); cut into triangles first (polygon_triangulate.h) it comes
+  // out sound and covers the L exactly.
+  PolyMesh ell;
+  for (const Vec3& p :
+       {Vec3{3, 0, 0}, Vec3{5, 0, 0}, Vec3{5, 1, 0}, Vec3{4, 1, 0}, Vec3{4, 2, 0}, Vec3{3, 2, 0}})
+    ell.positions.push_back(p);
+  ell.add_face({0, 1, 2, 3, 4, 5});
+  RemeshOptions o;
+  o.target_vertices = 2000;
+  const RemeshResult r = remesh(ell, o);
+  check_guarantees(ell, r);
+  CHECK(r.polygons.nonconvex_polygons == 1);
+  CHECK(r.polygons.triangulated == 1);
+  CHECK(r.metrics.quality.inverted == 0);
+  CHECK_FALSE(r.approximate);
+  CHECK(r.metrics.hausdorff_over_diag < 1e-6);
+}
+
 TEST_CASE("remesh: a UV sphere's 128-valent poles get a coarse base domain", "[remesh]") {
   // Its pole fans were kept (valence above 64 refused; then every collapse
   // next to a split triangle's centre judged on the doublet it leaves): the

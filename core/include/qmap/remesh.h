@@ -22,6 +22,7 @@
 #include "qmap/metrics.h"
 #include "qmap/progress.h"
 #include "qmap/simplify.h"
+#include "qmap/polygon_triangulate.h"
 #include "qmap/sliver_collapse.h"
 #include "qmap/topology.h"
 
@@ -102,6 +103,7 @@ struct RemeshResult {
   RepairReport repairs;
   // Slivers' short edges collapsed (sliver_collapse.h), then long input
   // edges split (edge_refine.h), before the quad split.
+  PolygonTriangulateStats polygons;
   SliverCollapseStats slivers;
   EdgeRefineStats refinement;
   TopologyReport input_topology;
@@ -174,6 +176,7 @@ struct BaseMap {
   std::vector<MapLevel> levels;
   RepairReport repairs;
   TopologyReport input_topology;
+  PolygonTriangulateStats polygons;
   SliverCollapseStats slivers;
   EdgeRefineStats refinement;
   double base_tolerance = 0;  // as in RemeshResult
