@@ -308,7 +308,7 @@ struct SweepVariant {
 };
 
 void bench_sweep(const std::string& data, const std::vector<const char*>& models,
-                 const std::vector<SweepVariant>& variants, bool scaled) {
+                 const std::vector<SweepVariant>& variants, bool scaled, long goal) {
   if (scaled) {
     std::printf("\nscaled: qmap::remesh at default options of each model scaled by %zu factors (",
                 variants.size());
@@ -321,10 +321,11 @@ void bench_sweep(const std::string& data, const std::vector<const char*>& models
       std::printf(i ? " %zu" : "%zu", variants[i].target_vertices);
   }
   std::printf(
-      "); H = Hausdorff/d_B; EV = extraordinary vertices; distinct = remeshes that differ "
+      ")%s; H = Hausdorff/d_B; EV = extraordinary vertices; distinct = remeshes that differ "
       "(vertex count, H and SJ median); SJ>=.95 = remeshes with a median scaled Jacobian of 0.95 "
       "or more; gates = remeshes meeting all four of the issue's gates (H <= 1%%, no inverted "
-      "quad, SJ median >= 0.95, EV <= 100)\n");
+      "quad, SJ median >= 0.95, EV <= 100)\n",
+      goal >= 0 ? (", extraordinary_goal " + std::to_string(goal)).c_str() : "");
   std::printf("%-22s %8s %8s %8s %6s %6s %6s %6s %7s %6s %6s %6s %9s\n", "model", "H_med", "H_mean",
               "H_max", "H<=1%", "inv", "no_inv", "SJ_med", "SJ>=.95", "EV_med", "EV<=100", "gates",
               "distinct");
@@ -344,6 +345,7 @@ void bench_sweep(const std::string& data, const std::vector<const char*>& models
         for (qmap::Vec3& p : mesh.positions) p = p * variant.scale;
       qmap::RemeshOptions o;
       o.target_vertices = variant.target_vertices;
+      o.extraordinary_goal = goal;
       const qmap::RemeshResult r = qmap::remesh(mesh, o);
       const double hd = r.metrics.hausdorff_over_diag;
       const std::size_t bad = r.metrics.quality.inverted;
@@ -408,6 +410,7 @@ int main(int argc, char** argv) {
   std::string data = QMAP_TEST_DATA_DIR;
   bool table1_only = false, map_only = false, scaling_only = false, sweep_only = false,
        scaled_only = false;
+  long goal = -1;  // --extraordinary-goal N: the sweeps with RemeshOptions::extraordinary_goal
   std::string only_models;  // --models a.obj,b.off: the sweeps and Table 1 on these only
   std::vector<double> scale_factors{1.0, 1.0007, 0.9993, 1.0031, 0.9969, 1.0013, 0.9987, 1.0052};
   std::vector<std::size_t> sweep_sizes{9400,  9600,  9700,  9800,  9900, 10000,
@@ -417,6 +420,8 @@ int main(int argc, char** argv) {
       repeats = std::max(1, std::atoi(argv[++i]));
     else if (!std::strcmp(argv[i], "--data") && i + 1 < argc)
       data = argv[++i];
+    else if (!std::strcmp(argv[i], "--extraordinary-goal") && i + 1 < argc)
+      goal = std::atol(argv[++i]);
     else if (!std::strcmp(argv[i], "--models") && i + 1 < argc)
       only_models = argv[++i];
     else if (!std::strcmp(argv[i], "--table1"))
@@ -449,6 +454,7 @@ int main(int argc, char** argv) {
     } else {
       std::fprintf(stderr,
                    "usage: qmap_bench [--repeats N] [--data DIR] [--models NAME,NAME,...] "
+                   "[--extraordinary-goal N] "
                    "[--table1 | --map | --scaling | --sweep [SIZE,SIZE,...] | --scaled "
                    "[FACTOR,FACTOR,...]]\n");
       return 2;
@@ -483,7 +489,7 @@ int main(int argc, char** argv) {
         for (std::size_t size : sweep_sizes) variants.push_back({size, 1.0});
       else
         for (double f : scale_factors) variants.push_back({10000, f});
-      bench_sweep(data, chosen, variants, scaled_only);
+      bench_sweep(data, chosen, variants, scaled_only, goal);
       return 0;
     }
     if (table1_only) {
