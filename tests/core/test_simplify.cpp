@@ -74,6 +74,26 @@ void check_guarantees(const PolyMesh& input, const PolyMesh& base, bool convex =
   CHECK(worst <= 1e-9 * diag);
 }
 
+// The remesh's settings for the simplification at a deviation stop
+// (remesh.cpp), without the valence collapses.
+SimplifyOptions remesh_settings(double max_distance) {
+  SimplifyOptions o;
+  o.keep_keyframes = false;
+  o.track_points = true;
+  o.track_centroids = false;
+  o.max_distance = max_distance;
+  o.fine_level_rotations = true;
+  o.corners_only_at_boundary_corners = true;
+  return o;
+}
+
+// Every vertex of M tracked onto a face of the base domain.
+void check_every_vertex_mapped(const PolyMesh& m, const SimplifyResult& r) {
+  std::size_t mapped = 0;
+  for (const auto& p : r.point_map) mapped += p.face < r.base.num_faces();
+  CHECK(mapped == m.num_vertices());
+}
+
 }  // namespace
 
 TEST_CASE("simplify: a cube's split goes back to a cube", "[simplify]") {
@@ -422,13 +442,7 @@ TEST_CASE("simplify: valence collapses after the deviation stop take extraordina
   for (const char* name : {"horse_quad.obj", "spot.obj"}) {
     INFO(name);
     const PolyMesh m = load_split(name);
-    SimplifyOptions o;
-    o.keep_keyframes = false;
-    o.track_points = true;
-    o.track_centroids = false;
-    o.max_distance = 0.1;
-    o.fine_level_rotations = true;
-    o.corners_only_at_boundary_corners = true;
+    SimplifyOptions o = remesh_settings(0.1);
     const SimplifyResult without = simplify_to_base_domain(m, o);
     o.valence_collapses = true;
     const SimplifyResult with = simplify_to_base_domain(m, o);
@@ -440,9 +454,7 @@ TEST_CASE("simplify: valence collapses after the deviation stop take extraordina
     CHECK(with.extraordinary + with.stats.valence_collapses <= without.extraordinary);
     CHECK(with.stop_reason.find("deviates") != std::string::npos);
     check_guarantees(m, with.base, true);
-    std::size_t mapped = 0;
-    for (const auto& p : with.point_map) mapped += p.face < with.base.num_faces();
-    CHECK(mapped == m.num_vertices());
+    check_every_vertex_mapped(m, with);
   }
   // Without a deviation stop (a quad target) they do nothing.
   const PolyMesh m = load_split("spot.obj");
@@ -468,13 +480,7 @@ TEST_CASE("simplify: extraordinary_goal simplifies on where the domain does not 
        {std::pair<const char*, long>{"decimated-knight.off", 100}, {"cow.obj", 60}}) {
     INFO(name);
     const PolyMesh m = load_split(name);
-    SimplifyOptions o;
-    o.keep_keyframes = false;
-    o.track_points = true;
-    o.track_centroids = false;
-    o.max_distance = 0.1;
-    o.fine_level_rotations = true;
-    o.corners_only_at_boundary_corners = true;
+    SimplifyOptions o = remesh_settings(0.1);
     o.valence_collapses = true;
     const SimplifyResult without = simplify_to_base_domain(m, o);
     o.extraordinary_goal = goal;
@@ -489,16 +495,11 @@ TEST_CASE("simplify: extraordinary_goal simplifies on where the domain does not 
     CHECK(without.stop_reason.find("in places") == std::string::npos);
     CHECK(with.tracked_distance <= 2 * o.max_distance);
     check_guarantees(m, with.base, true);
-    std::size_t mapped = 0;
-    for (const auto& p : with.point_map) mapped += p.face < with.base.num_faces();
-    CHECK(mapped == m.num_vertices());
+    check_every_vertex_mapped(m, with);
   }
   // A goal the stop already meets changes nothing.
   const PolyMesh m = load_split("spot.obj");
-  SimplifyOptions o;
-  o.keep_keyframes = false;
-  o.track_points = true;
-  o.max_distance = 0.1;
+  SimplifyOptions o = remesh_settings(0.1);
   const SimplifyResult plain = simplify_to_base_domain(m, o);
   o.extraordinary_goal = long(plain.extraordinary) + 50;
   const SimplifyResult met = simplify_to_base_domain(m, o);
