@@ -252,8 +252,9 @@ class Client:
 
         mesh: a path (str or os.PathLike) to an OBJ or Draco file, or the
         file's bytes. Options are the server's (``base_quads``,
-        ``max_extraordinary``, ``base_tolerance``, ``target_vertices``,
-        ``level``, ``feature_angle``, ``keyframe_distance``); None values are
+        ``max_extraordinary``, ``base_tolerance``, ``extraordinary_goal``,
+        ``target_vertices``, ``level``, ``feature_angle``,
+        ``keyframe_distance``); None values are
         left out. The server checks them: a bad one raises BadRequestError
         with code ``bad_option`` naming it.
         """
