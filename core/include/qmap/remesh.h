@@ -40,11 +40,11 @@ struct RemeshOptions {
   // simplifies on where it does not deviate yet, toward at most this many
   // (SimplifyOptions::extraordinary_goal); -1 = stop at the first deviation
   // (the default). At 100, over the 80 remeshes of `qmap_bench --scaled`:
-  // with at most 100 extraordinary vertices 49 -> 58, within 1%
-  // Hausdorff/d_B 39 -> 44, with an inverted quad 1 -> 0, but with a median
-  // scaled Jacobian of at least 0.95 71 -> 62 (the coarser domain has
+  // with at most 100 extraordinary vertices 47 -> 55, within 1%
+  // Hausdorff/d_B 39 -> 43, with an inverted quad 2 either way, but with a
+  // median scaled Jacobian of at least 0.95 72 -> 62 (the coarser domain has
   // worse-shaped quads, and a remesh's cells follow its quads' shapes), and
-  // all four of the gates met on 30 against 27; a trade, not a
+  // all four of the gates met on 29 against 27; a trade, not a
   // better default (README "Benchmark").
   long extraordinary_goal = -1;
   // Output density: about target_vertices vertices, or, when level > 0, every
