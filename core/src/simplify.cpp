@@ -621,7 +621,6 @@ class Simplifier {
     if (split) return;
     if (frozen_deviation_) {
       // The frozen places are the domain's again.
-      frozen_at_end_ = frozen_quads_;
       stats_.kept_deviating = frozen_quads_;
       qfrozen_.clear();
       pinned_.clear();
@@ -637,13 +636,14 @@ class Simplifier {
     }
     // With no target, the coarsest domain is what was asked for.
     target_reached = !has_target || reached() || stopped_by_distance_;
-    if (stopped_by_distance_ && frozen_at_end_ > 0) {
+    if (stopped_by_distance_ && stats_.kept_deviating > 0) {
       char text[320];
       std::snprintf(text, sizeof text,
                     "the domain deviates from the input by more than %.3g of d_B (%.3g) in "
                     "places; simplified on elsewhere (%zu quads kept where it deviates) toward "
                     "at most %ld extraordinary vertices",
-                    opt_.max_distance, tracked_distance_, frozen_at_end_, opt_.extraordinary_goal);
+                    opt_.max_distance, tracked_distance_, stats_.kept_deviating,
+                    opt_.extraordinary_goal);
       stop_reason = text;
     } else if (stopped_by_distance_) {
       char text[160];
@@ -2168,9 +2168,8 @@ class Simplifier {
   bool corners_moved_ = false;
   std::size_t boundary_loops_ = 0;  // of M (detect_boundary_corners)
   // SimplifyOptions::extraordinary_goal: places frozen where the domain
-  // deviates (and how many quads were, once the run ends).
+  // deviates (how many quads, once the run ends: stats_.kept_deviating).
   bool frozen_deviation_ = false;
-  std::size_t frozen_at_end_ = 0;
   double tracked_distance_ = 0;
   std::size_t surface_vertices_ = 0;
   std::vector<Tracked> tp_lost_;  // points no quad took (normally none)
