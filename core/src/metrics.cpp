@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "qmap/errors.h"
+#include "qmap/polygon_triangulate.h"
 #include "qmap/progress.h"
 #include "qmap/surface_distance.h"
 
@@ -23,7 +24,11 @@ RemeshMetrics compute_metrics(const PolyMesh& original, const PolyMesh& remesh,
   d.samples_per_surface = options.samples;
   d.seed = options.seed;
   d.threads = options.threads;
-  const SurfaceDistance dist = surface_distance(original, remesh, d, cancel);
+  // The original's surface with its non-convex polygons cut into triangles:
+  // a fan over an L- or U-shaped face covers ground outside it (a U's notch)
+  // and would count the remesh as missing it.
+  const SurfaceDistance dist =
+      surface_distance(triangulate_nonconvex_polygons(original), remesh, d, cancel);
   m.hausdorff = dist.hausdorff;
   m.mean_distance = dist.mean;
   m.hausdorff_over_diag = dist.hausdorff / m.diagonal;

@@ -48,6 +48,33 @@ TEST_CASE("metrics of a mesh against itself", "[metrics]") {
   CHECK(m.quality.extraordinary.corners == 4);
 }
 
+TEST_CASE("metrics read a non-convex polygon of the original as its own area", "[metrics]") {
+  // One U-shaped octagon (3 x 2 with a 1 x 1 notch at the top) against the
+  // same U as five unit-height rectangles. A fan from the first corner covers
+  // the notch too, which would put the original's farthest point in it,
+  // 0.5 from the rectangles.
+  PolyMesh u;
+  u.positions = {{0, 0, 0}, {3, 0, 0}, {3, 2, 0}, {2, 2, 0},
+                 {2, 1, 0}, {1, 1, 0}, {1, 2, 0}, {0, 2, 0}};
+  u.add_face({0, 1, 2, 3, 4, 5, 6, 7});
+  PolyMesh rects;
+  rects.positions = u.positions;
+  rects.positions.push_back({1, 0, 0});  // 8
+  rects.positions.push_back({2, 0, 0});  // 9
+  rects.positions.push_back({0, 1, 0});  // 10
+  rects.positions.push_back({3, 1, 0});  // 11
+  rects.add_face({0, 8, 5, 10});
+  rects.add_face({8, 9, 4, 5});
+  rects.add_face({9, 1, 11, 4});
+  rects.add_face({10, 5, 6, 7});
+  rects.add_face({4, 11, 2, 3});
+  MetricsOptions opt;
+  opt.samples = 20000;
+  const RemeshMetrics m = compute_metrics(u, rects, opt);
+  CHECK(m.hausdorff_over_diag == Approx(0.0).margin(1e-12));
+  CHECK(m.mean_distance == Approx(0.0).margin(1e-12));
+}
+
 TEST_CASE("metrics honour the cancel flag", "[metrics]") {
   std::atomic<bool> cancel{true};
   CHECK_THROWS_AS(compute_metrics(test::cube(), test::cube(), {}, &cancel), CancelledError);
