@@ -304,10 +304,10 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options,
   // mend (a thin-scaled subdivided box's rim) this removes.
   // Before them, polygons with a reflex corner become triangles: their
   // quad split round the vertex average would fold (polygon_triangulate.h).
-  const PolyMesh convex = triangulate_nonconvex_polygons(b.original, &b.polygons);
+  b.exact = triangulate_nonconvex_polygons(b.original, &b.polygons);
   SliverCollapseOptions sco;
   sco.max_length = cell;
-  const PolyMesh collapsed = collapse_slivers(convex, sco, &b.slivers);
+  const PolyMesh collapsed = collapse_slivers(b.exact, sco, &b.slivers);
   EdgeRefineOptions eo;
   eo.max_length = 3 * cell;
   eo.min_thin_fraction = 0.1;
@@ -718,10 +718,10 @@ RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
   }
   std::reverse(sizes.begin(), sizes.end());
   const BaseLocator locator(r.base, base_charts, std::move(node_pos), node_base, tris);
-  const SurfaceProjector surface(original, options.feature_angle);
+  const SurfaceProjector surface(bm.exact, options.feature_angle);
   const BoundingBox box = bounding_box(original);
   const double diagonal = norm(box.max - box.min);
-  const SurfaceSamplesForLloyd lloyd_samples = samples_for_lloyd(original);
+  const SurfaceSamplesForLloyd lloyd_samples = samples_for_lloyd(bm.exact);
   const BaseCurves curves = base_curves_and_pins(r.base, s.base_feature_edges, surface, diagonal);
   BaseGrid grid;
   std::vector<Index> hosts;  // of the previous grid's vertices

@@ -14,6 +14,7 @@
 #include "qmap/io/read_mesh.h"
 #include "qmap/map_untangle.h"
 #include "qmap/mesh_repair.h"
+#include "qmap/polygon_triangulate.h"
 #include "qmap/raycast/embree_scene.h"
 #include "qmap/remesh.h"
 #include "qmap/surface_distance.h"
@@ -44,8 +45,9 @@ void check_guarantees(const PolyMesh& input, const RemeshResult& r) {
   CHECK(r.uv.overlapping_faces == 0);
   CHECK(r.uv.charts == r.base_quads);
   CHECK(r.remesh.corner_uv.size() == r.remesh.num_corners());
-  // Exact backward projection: every vertex lies on the input surface.
-  const TriangleBvh surface(original);
+  // Exact backward projection: every vertex lies on the input surface (its
+  // non-convex polygons as triangles: a fan would cover an L's notch).
+  const TriangleBvh surface(triangulate_nonconvex_polygons(original));
   double worst = 0;
   for (const Vec3& p : r.remesh.positions)
     worst = std::max(worst, surface.closest_point(p).distance());
@@ -297,6 +299,31 @@ TEST_CASE("remesh: an L-shaped polygon is cut into triangles, not folded by the 
   CHECK(r.metrics.quality.inverted == 0);
   CHECK_FALSE(r.approximate);
   CHECK(r.metrics.hausdorff_over_diag < 1e-6);
+}
+
+TEST_CASE("remesh: an L-shaped prism's remesh stays on its faces, not over the notch", "[remesh]") {
+  // A bracket: the L extruded, its two caps L-shaped hexagons. The remesh's
+  // vertices were put on the input read with each cap as a fan from its
+  // first corner, which covers the notch: 23 of them landed there, in the
+  // cap's plane (Hausdorff/d_B 0.092), and a flat U-shaped plate came out
+  // with 144 inverted quads.
+  PolyMesh prism;
+  const Vec3 ell[6] = {{0, 0, 0}, {2, 0, 0}, {2, 1, 0}, {1, 1, 0}, {1, 2, 0}, {0, 2, 0}};
+  for (double z : {0.0, 0.5})
+    for (const Vec3& p : ell) prism.positions.push_back({p.x, p.y, z});
+  prism.add_face({5, 4, 3, 2, 1, 0});
+  prism.add_face({6, 7, 8, 9, 10, 11});
+  for (Index i = 0; i < 6; ++i) prism.add_face({i, (i + 1) % 6, 6 + (i + 1) % 6, 6 + i});
+  RemeshOptions o;
+  o.target_vertices = 4000;
+  const RemeshResult r = remesh(prism, o);
+  check_guarantees(prism, r);
+  CHECK(r.polygons.triangulated == 2);
+  std::size_t over_notch = 0;
+  for (const Vec3& p : r.remesh.positions) over_notch += p.x > 1 + 1e-6 && p.y > 1 + 1e-6;
+  CHECK(over_notch == 0);
+  CHECK(r.metrics.quality.inverted == 0);
+  CHECK(r.metrics.hausdorff_over_diag <= 0.01);
 }
 
 TEST_CASE("remesh: a UV sphere's 128-valent poles get a coarse base domain", "[remesh]") {

@@ -20,9 +20,9 @@
 #include "qmap/mesh.h"
 #include "qmap/mesh_repair.h"
 #include "qmap/metrics.h"
+#include "qmap/polygon_triangulate.h"
 #include "qmap/progress.h"
 #include "qmap/simplify.h"
-#include "qmap/polygon_triangulate.h"
 #include "qmap/sliver_collapse.h"
 #include "qmap/topology.h"
 
@@ -145,7 +145,11 @@ struct MapLevel {
 // base domain (made again when it comes out of thin quads) and the map of M
 // onto it, relaxed. remesh() resamples through it; `qmap map` shows it.
 struct BaseMap {
-  PolyMesh original;          // the input after repair
+  PolyMesh original;  // the input after repair
+  // `original` with its non-convex polygons cut into triangles (a fan over
+  // an L-shaped face covers ground outside it): the surface the remesh's
+  // vertices are put on.
+  PolyMesh exact;
   PolyMesh surface;           // after sliver collapse and long-edge refinement (the same surface)
   PolyMesh quads;             // M: the quad split of `surface`
   SimplifyResult simplified;  // the base domain M^0 and the tracked points
