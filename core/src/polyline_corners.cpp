@@ -5,6 +5,32 @@
 
 namespace qmap {
 
+namespace {
+
+// Whether a closed polyline (first point repeated last) runs straight
+// between consecutive corners: no point farther from the chord joining the
+// two corners around it than kStraight of the chord's length. Fewer than
+// two corners: not a polygon.
+constexpr double kStraight = 0.02;
+bool straight_between(const std::vector<Vec3>& points, const std::vector<std::size_t>& corners) {
+  if (corners.size() < 2) return false;
+  const std::size_t m = points.size() - 1;  // distinct points
+  for (std::size_t c = 0; c < corners.size(); ++c) {
+    const std::size_t a = corners[c], b = corners[(c + 1) % corners.size()];
+    const Vec3 &pa = points[a], &pb = points[b];
+    const Vec3 chord = pb - pa;
+    const double l2 = sqr_norm(chord);
+    if (!(l2 > 0)) return false;
+    for (std::size_t i = (a + 1) % m; i != b; i = (i + 1) % m) {
+      const double t = std::clamp(dot(points[i] - pa, chord) / l2, 0.0, 1.0);
+      if (sqr_norm(points[i] - (pa + chord * t)) > kStraight * kStraight * l2) return false;
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
 std::vector<std::size_t> polyline_corners(const std::vector<Vec3>& points, bool closed,
                                           double radius) {
   std::vector<std::size_t> corners;
@@ -14,9 +40,11 @@ std::vector<std::size_t> polyline_corners(const std::vector<Vec3>& points, bool 
   for (std::size_t i = 1; i < n; ++i) length[i] = length[i - 1] + norm(points[i] - points[i - 1]);
   const double total = length.back();
   if (!(total > 0)) return corners;
-  // A closed curve shorter than 8 r (a small hole) has no corners: at its
-  // scale a scanner's zigzag looks like them.
-  if (closed && total < 8 * radius) return corners;
+  // A closed curve shorter than 8 r (a small hole) is judged at an eighth of
+  // its length, where a scanner's zigzag can look like corners: its corners
+  // count only if the curve runs straight between them (a square hole in a
+  // plate), else it has none.
+  const bool small_loop = closed && total < 8 * radius;
   const double r = std::min(radius, total / 8);
   // The point at arc length t (wrapped on a closed polyline, clamped on an
   // open one).
@@ -57,6 +85,7 @@ std::vector<std::size_t> polyline_corners(const std::vector<Vec3>& points, bool 
     }
     if (sharpest) corners.push_back(i);
   }
+  if (small_loop && !straight_between(points, corners)) corners.clear();
   return corners;
 }
 

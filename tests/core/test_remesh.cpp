@@ -326,6 +326,40 @@ TEST_CASE("remesh: an L-shaped prism's remesh stays on its faces, not over the n
   CHECK(r.metrics.hausdorff_over_diag <= 0.01);
 }
 
+TEST_CASE("remesh: a plate with small square holes keeps the holes' corners", "[remesh]") {
+  // A flat 9 x 9 plate of unit quads cut four a unit, with a 1 x 1 hole in
+  // the middle of each 3 x 3 block. Each hole is shorter than 40% of d_B,
+  // where corners were not looked for (a scan's small hole has none): the
+  // simplifier merged their corners away, the base domain covered the holes
+  // and the remesh bent round their corners (Hausdorff/d_B 0.039, 3
+  // inverted quads). Their sides run straight between the corners, so they
+  // are corners.
+  constexpr int n = 4, side = 9 * n;
+  PolyMesh plate;
+  for (int j = 0; j <= side; ++j)
+    for (int i = 0; i <= side; ++i) plate.positions.push_back({double(i) / n, double(j) / n, 0});
+  const auto id = [&](int i, int j) { return Index(j * (side + 1) + i); };
+  for (int j = 0; j < side; ++j)
+    for (int i = 0; i < side; ++i)
+      if ((i / n) % 3 != 1 || (j / n) % 3 != 1)
+        plate.add_face({id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)});
+  repair_mesh(plate);  // drops the holes' inner vertices
+  RemeshOptions o;
+  o.target_vertices = 3000;
+  const RemeshResult r = remesh(plate, o);
+  check_guarantees(plate, r);
+  CHECK(r.metrics.remesh_topology.boundary_loops == 10);
+  CHECK(r.metrics.quality.inverted == 0);
+  CHECK(r.metrics.hausdorff_over_diag < 1e-9);
+  // Each hole corner is a vertex of the remesh.
+  std::size_t corners = 0;
+  for (const Vec3& p : r.remesh.positions)
+    for (double x : {1.0, 2.0, 4.0, 5.0, 7.0, 8.0})
+      for (double y : {1.0, 2.0, 4.0, 5.0, 7.0, 8.0})
+        corners += std::fabs(p.x - x) < 1e-9 && std::fabs(p.y - y) < 1e-9;
+  CHECK(corners == 36);
+}
+
 TEST_CASE("remesh: a UV sphere's 128-valent poles get a coarse base domain", "[remesh]") {
   // Its pole fans were kept (valence above 64 refused; then every collapse
   // next to a split triangle's centre judged on the doublet it leaves): the
