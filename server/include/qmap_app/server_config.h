@@ -22,7 +22,9 @@ struct ServerConfig {
   double job_timeout_s = 600;   // 0 = no limit
   double retention_hours = 72;  // 0 = keep forever
   std::string api_keys_file;    // empty = auth off
-  std::size_t max_faces = 5'000'000;
+  // A remesh's peak memory grows about 4 KB an input face (a 1.1M-triangle
+  // scan: 4.6 GB, 250 s): two jobs of 2M faces at once fit in 24 GB.
+  std::size_t max_faces = 2'000'000;
   // Connection handling: threads serving HTTP (never the pipeline), sockets
   // waiting for one beyond that get 503, idle reads time out.
   unsigned http_threads = 32;

@@ -62,7 +62,7 @@ const char* server_usage() {
   return "usage: qmap-server [--host 127.0.0.1] [--port 8080] [--workers N (default: cores)]\n"
          "                   [--data-dir ./qmap-data] [--max-upload-mb 256] [--max-queued 1000]\n"
          "                   [--job-timeout-s 600] [--retention-hours 72] [--api-keys FILE]\n"
-         "                   [--max-faces 5000000] [--http-threads 32] [--read-timeout-s 20]\n"
+         "                   [--max-faces 2000000] [--http-threads 32] [--read-timeout-s 20]\n"
          "  --port 0 picks a free port; the log line 'qmap-server: listening on http://HOST:PORT'\n"
          "  names it. --job-timeout-s 0 and --retention-hours 0 mean no limit.\n";
 }
