@@ -613,6 +613,30 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   const bool far_off =
       options.retry_hausdorff > 0 && r.metrics.hausdorff_over_diag > options.retry_hausdorff;
   const bool inverted = options.retry_inverted && r.metrics.quality.inverted > 0;
+  if (stops_by_tolerance(options) && !far_off && !inverted && options.retry_missed > 0 &&
+      options.extraordinary_goal < 0 && r.metrics.hausdorff_over_diag > options.retry_missed &&
+      r.metrics.original_to_remesh_over_diag >= r.metrics.remesh_to_original_over_diag) {
+    RemeshOptions again_options = options;
+    again_options.extraordinary_goal = long(r.base_extraordinary);
+    again_options.base_tolerance = options.base_tolerance / 2;
+    RemeshResult again = remesh_once(input, again_options, attempt_progress("retry: "), cancel);
+    const bool second = again.metrics.quality.inverted <= r.metrics.quality.inverted &&
+                        again.metrics.hausdorff_over_diag <= 0.5 * r.metrics.hausdorff_over_diag;
+    char text[400];
+    std::snprintf(text, sizeof text,
+                  "the remesh missed a part of the input (%.3g of d_B off it, over %.2g): made "
+                  "again at base_tolerance %.3g, simplifying on where the base domain does not "
+                  "deviate, toward at most %zu extraordinary vertices (%.3g, %zu extraordinary "
+                  "vertices, %zu inverted quads); kept the %s",
+                  r.metrics.hausdorff_over_diag, options.retry_missed, again_options.base_tolerance,
+                  r.base_extraordinary, again.metrics.hausdorff_over_diag, again.base_extraordinary,
+                  again.metrics.quality.inverted, second ? "second" : "first");
+    RemeshResult& kept = second ? again : r;
+    kept.warnings.insert(kept.warnings.begin(), text);
+    kept.seconds.total = seconds_since(t_start);
+    if (progress) progress("done", 1);
+    return std::move(kept);
+  }
   if (!stops_by_tolerance(options) || !(far_off || inverted) || r.base_retries >= kBaseRetries) {
     if (progress) progress("done", 1);
     return r;

@@ -104,16 +104,32 @@ TEST_CASE("remesh: suzanne's big faces are covered inside, not only at their cor
   CHECK(d.a_to_b_max / bounding_box(suzanne).diagonal() < 0.015);
 }
 
-TEST_CASE("remesh: the cow at default options comes out without an inverted quad", "[remesh]") {
+TEST_CASE("remesh: the cow at default options keeps its ears and horns, with no inverted quad",
+          "[remesh]") {
   // Its quads at the head and tail bent over thin flaps were left folded
   // (27 over qmap_bench --sweep's eleven sizes, at least one at each; two
   // here) until mend_folds moved two corners of a folded quad at once.
+  // Its ears and horns, thinner than the tolerance, were flattened into the
+  // head by the base domain and covered by a few long quads (Hausdorff/d_B
+  // 0.032, on the input's side): the remesh is made again at half the
+  // tolerance with the first domain's extraordinary count as the goal, which
+  // keeps them (RemeshOptions::retry_missed), and says so.
   const PolyMesh cow = model("cow.obj");
   const RemeshResult r = remesh(cow, RemeshOptions{});
   check_guarantees(cow, r);
   CHECK(r.metrics.quality.inverted == 0);
   CHECK(!r.approximate);
-  CHECK(r.metrics.quality.scaled_jacobian.median >= 0.95);
+  CHECK(r.metrics.hausdorff_over_diag <= 0.01);
+  CHECK(r.metrics.quality.scaled_jacobian.median >= 0.93);
+  REQUIRE_FALSE(r.warnings.empty());
+  CHECK(r.warnings.front().find("missed a part of the input") != std::string::npos);
+  CHECK(r.warnings.front().find("kept the second") != std::string::npos);
+  // Without the retry, the first remesh as it was.
+  RemeshOptions once;
+  once.retry_missed = 0;
+  const RemeshResult first = remesh(cow, once);
+  CHECK(first.metrics.hausdorff_over_diag > 0.02);
+  CHECK(first.metrics.quality.inverted == 0);
 }
 
 TEST_CASE("map_to_base_domain: every node of M mapped once, the relaxation's figures its own",

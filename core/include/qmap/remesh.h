@@ -64,6 +64,15 @@ struct RemeshOptions {
   // thinner than the tolerance: a 10 x 10 x 0.2 plate 17-22 inverted, none
   // to 3 at half the tolerance). (Not a server or CLI option.)
   bool retry_inverted = true;
+  // Likewise a remesh that misses a part of the input (Hausdorff/d_B above
+  // this, attained on the input's side: an ear or a horn thinner than the
+  // tolerance, which the base domain flattened), when neither retry above
+  // applies and no extraordinary_goal is set: made again with the
+  // extraordinary_goal at the first base domain's extraordinary count (the
+  // places that deviate keep their quads, the rest simplifies as far), and
+  // the second kept if it is at most half as far with no more inverted
+  // quads; 0 = never. (Not a server or CLI option.)
+  double retry_missed = 0.01;
   // Metrics sampling (0 = automatic) and seed.
   std::size_t metric_samples = 0;
   unsigned threads = 0;  // 0 = all cores
