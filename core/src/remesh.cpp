@@ -613,6 +613,13 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   const bool far_off =
       options.retry_hausdorff > 0 && r.metrics.hausdorff_over_diag > options.retry_hausdorff;
   const bool inverted = options.retry_inverted && r.metrics.quality.inverted > 0;
+  // The attempt kept, with the retry's warning first.
+  const auto finish = [&](RemeshResult& kept, const char* text) {
+    kept.warnings.insert(kept.warnings.begin(), text);
+    kept.seconds.total = seconds_since(t_start);
+    if (progress) progress("done", 1);
+    return std::move(kept);
+  };
   if (stops_by_tolerance(options) && !far_off && !inverted && options.retry_missed > 0 &&
       options.extraordinary_goal < 0 && r.metrics.hausdorff_over_diag > options.retry_missed &&
       r.metrics.original_to_remesh_over_diag >= r.metrics.remesh_to_original_over_diag) {
@@ -631,11 +638,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
                   r.metrics.hausdorff_over_diag, options.retry_missed, again_options.base_tolerance,
                   r.base_extraordinary, again.metrics.hausdorff_over_diag, again.base_extraordinary,
                   again.metrics.quality.inverted, second ? "second" : "first");
-    RemeshResult& kept = second ? again : r;
-    kept.warnings.insert(kept.warnings.begin(), text);
-    kept.seconds.total = seconds_since(t_start);
-    if (progress) progress("done", 1);
-    return std::move(kept);
+    return finish(second ? again : r, text);
   }
   if (!stops_by_tolerance(options) || !(far_off || inverted) || r.base_retries >= kBaseRetries) {
     if (progress) progress("done", 1);
@@ -663,11 +666,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
                 r.metrics.quality.inverted, why, again_options.base_tolerance,
                 again.metrics.hausdorff_over_diag, again.metrics.quality.inverted,
                 second ? "second" : "first");
-  RemeshResult& kept = second ? again : r;
-  kept.warnings.insert(kept.warnings.begin(), text);
-  kept.seconds.total = seconds_since(t_start);
-  if (progress) progress("done", 1);
-  return std::move(kept);
+  return finish(second ? again : r, text);
 }
 
 namespace {

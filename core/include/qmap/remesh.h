@@ -67,9 +67,12 @@ struct RemeshOptions {
   // Likewise a remesh that misses a part of the input (Hausdorff/d_B above
   // this, attained on the input's side: an ear or a horn thinner than the
   // tolerance, which the base domain flattened), when neither retry above
-  // applies and no extraordinary_goal is set: made again with the
-  // extraordinary_goal at the first base domain's extraordinary count (the
-  // places that deviate keep their quads, the rest simplifies as far), and
+  // applies and no extraordinary_goal is set: made again at half the
+  // tolerance with the extraordinary_goal at the first base domain's
+  // extraordinary count (the places that deviate keep their quads, the rest
+  // simplifies on toward as few extraordinary vertices as before; the cow's
+  // ears and horns: 0.0323 -> 0.0080, 88 -> 101 extraordinary vertices, SJ
+  // median 0.967 -> 0.937), and
   // the second kept if it is at most half as far with no more inverted
   // quads; 0 = never. (Not a server or CLI option.)
   double retry_missed = 0.01;
