@@ -1,6 +1,7 @@
 #include "qmap/mesh_repair.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <sstream>
@@ -25,7 +26,9 @@ std::vector<std::string> RepairReport::describe() const {
   add(non_simple_faces, "non-simple faces (a vertex visited twice) dropped");
   add(zero_area_faces, "zero-area faces dropped");
   add(duplicate_faces, "duplicate faces dropped");
-  add(split_vertices, "vertices added by splitting non-manifold vertices");
+  add(cut_edges, "non-manifold edges cut apart (the extra sheets detached along them)");
+  add(bridging_faces, "faces dropped at non-manifold edges, joined to the surface on both sides");
+  add(split_vertices, "vertices added by splitting non-manifold vertices and cut edges");
   add(flipped_faces, "faces flipped to make orientation consistent");
   add(reoriented_components, "closed components turned to face outward");
   add(unreferenced_vertices, "unreferenced vertices removed");
@@ -153,6 +156,164 @@ void reverse_face(PolyMesh& mesh, std::size_t f) {
   if (mesh.has_uvs()) std::reverse(mesh.corner_uv.begin() + b, mesh.corner_uv.begin() + e);
 }
 
+// The corner pairs to join at non-manifold edge e (three or more faces).
+// Two faces that run the edge opposite ways continue each other with one
+// orientation; of such pairs the flattest are taken first (the largest
+// angle between them about the edge, so a sheet goes on past a fin or a
+// wall standing on it, which is left over), and of two as flat the one
+// whose wedge both faces turn their backs to (two solids touching along an
+// edge stay apart; for a planar face the side its normal points to follows
+// from which way it runs the edge), each face in one pair at most. When no
+// two faces run the edge opposite ways, the flattest pair.
+std::vector<std::array<Index, 2>> sheet_pairs(const PolyMesh& mesh, const EdgeIndex& ix,
+                                              std::size_t e) {
+  const auto [a, b] = ix.edge_vertices[e];
+  const Vec3 pa = mesh.positions[a];
+  const Vec3 t = normalized(mesh.positions[b] - pa);
+  struct Sheet {
+    Index corner;
+    double angle;  // about t, from the first face
+    bool forward;  // runs the edge from a to b
+  };
+  std::vector<Sheet> sheets;
+  Vec3 u{}, w{};
+  for (Index k = 0; k < ix.face_count(e); ++k) {
+    const Index c = ix.corners(e)[k];
+    const Index f = ix.corner_face[c];
+    // The direction from the edge into the face: its corners' mean, off the
+    // edge's line.
+    Vec3 mid{};
+    for (Index i = mesh.face_start[f]; i < mesh.face_start[f + 1]; ++i)
+      mid = mid + mesh.positions[mesh.corner_vertex[i]];
+    Vec3 d = mid * (1.0 / double(mesh.face_size(f))) - pa;
+    d = d - t * dot(d, t);
+    if (k == 0) {
+      u = normalized(d);
+      w = cross(t, u);
+    }
+    sheets.push_back({c, std::atan2(dot(d, w), dot(d, u)), mesh.corner_vertex[c] == a});
+  }
+  const double pi = std::acos(-1.0);
+  struct Candidate {
+    double score;
+    std::size_t i, j;
+  };
+  std::vector<Candidate> candidates;
+  for (std::size_t i = 0; i < sheets.size(); ++i)
+    for (std::size_t j = i + 1; j < sheets.size(); ++j) {
+      if (sheets[i].forward == sheets[j].forward) continue;
+      // The wedge from the earlier face counter-clockwise to the later one
+      // lies behind both when the earlier runs the edge backward.
+      const double ccw = std::fmod(sheets[j].angle - sheets[i].angle + 4 * pi, 2 * pi);
+      const double gap = std::min(ccw, 2 * pi - ccw);
+      const bool behind = ccw <= pi ? !sheets[i].forward : !sheets[j].forward;
+      candidates.push_back({gap + (behind ? 0.01 : 0.0), i, j});
+    }
+  std::stable_sort(candidates.begin(), candidates.end(),
+                   [](const Candidate& x, const Candidate& y) { return x.score > y.score; });
+  std::vector<std::array<Index, 2>> out;
+  std::vector<bool> used(sheets.size(), false);
+  for (const Candidate& c : candidates) {
+    if (used[c.i] || used[c.j]) continue;
+    used[c.i] = used[c.j] = true;
+    out.push_back({sheets[c.i].corner, sheets[c.j].corner});
+  }
+  if (!out.empty()) return out;
+  double best = -1;
+  std::array<Index, 2> pick{};
+  for (std::size_t i = 0; i < sheets.size(); ++i)
+    for (std::size_t j = i + 1; j < sheets.size(); ++j) {
+      const double ccw = std::fmod(sheets[j].angle - sheets[i].angle + 4 * pi, 2 * pi);
+      const double gap = std::min(ccw, 2 * pi - ccw);
+      if (gap > best) {
+        best = gap;
+        pick = {sheets[i].corner, sheets[j].corner};
+      }
+    }
+  out.push_back(pick);
+  return out;
+}
+
+// Removes the faces marked in `drop` (vertices stay).
+void drop_faces(PolyMesh& mesh, const std::vector<bool>& drop) {
+  PolyMesh kept;
+  kept.positions = std::move(mesh.positions);
+  kept.uvs = std::move(mesh.uvs);
+  const bool has_uv = !mesh.corner_uv.empty();
+  for (std::size_t f = 0; f < mesh.num_faces(); ++f) {
+    if (drop[f]) continue;
+    const Index b = mesh.face_start[f], e = mesh.face_start[f + 1];
+    kept.corner_vertex.insert(kept.corner_vertex.end(), mesh.corner_vertex.begin() + b,
+                              mesh.corner_vertex.begin() + e);
+    if (has_uv)
+      kept.corner_uv.insert(kept.corner_uv.end(), mesh.corner_uv.begin() + b,
+                            mesh.corner_uv.begin() + e);
+    kept.face_start.push_back(Index(kept.corner_vertex.size()));
+  }
+  mesh = std::move(kept);
+}
+
+// Steps 3 and 4 of repair_mesh: joins the corners across every edge
+// (sheet_pairs at a non-manifold one, counted in `cut`) and gives every
+// fan of corners at a vertex that is not the first its own copy of the
+// vertex (counted in `split`). Returns the edge index of the mesh before
+// the split.
+EdgeIndex join_and_split(PolyMesh& mesh, std::size_t& cut, std::size_t& split) {
+  // 3. The corner pairs joined across each edge: an edge's two corners, and
+  //    at a non-manifold edge (three or more faces) the sheets paired the way
+  //    solids touching there would be (sheet_pairs), the faces left over cut
+  //    loose along it. Step 4 then gives a cut face its own copies of the
+  //    edge's vertices wherever nothing else joins it to the rest there.
+  EdgeIndex ix = detail::build_edge_index(mesh);
+  std::vector<std::array<Index, 2>> joins;
+  joins.reserve(ix.num_edges());
+  for (std::size_t e = 0; e < ix.num_edges(); ++e) {
+    if (ix.face_count(e) == 2) {
+      joins.push_back({ix.corners(e)[0], ix.corners(e)[1]});
+    } else if (ix.face_count(e) > 2) {
+      const std::vector<std::array<Index, 2>> pairs = sheet_pairs(mesh, ix, e);
+      joins.insert(joins.end(), pairs.begin(), pairs.end());
+      ++cut;
+    }
+  }
+
+  // 4. Split non-manifold vertices: corners at one vertex that are not joined
+  //    through a joined edge form separate fans; each extra fan gets its own
+  //    copy.
+  {
+    const std::size_t nc = mesh.num_corners();
+    DisjointSets fans(nc);
+    for (const auto& [c1, c2] : joins) {
+      // Orientation is not consistent yet: match the corners by vertex.
+      if (mesh.corner_vertex[c1] == mesh.corner_vertex[c2]) {
+        fans.unite(c1, c2);
+        fans.unite(ix.next_corner[c1], ix.next_corner[c2]);
+      } else {
+        fans.unite(c1, ix.next_corner[c2]);
+        fans.unite(ix.next_corner[c1], c2);
+      }
+    }
+    std::vector<Index> root_vertex(nc, kInvalidIndex);  // fan root -> vertex used
+    std::vector<Index> first_root(mesh.num_vertices(), kInvalidIndex);
+    for (std::size_t c = 0; c < nc; ++c) {
+      const Index v = mesh.corner_vertex[c];
+      const Index r = fans.find(static_cast<Index>(c));
+      if (root_vertex[r] == kInvalidIndex) {
+        if (first_root[v] == kInvalidIndex) {
+          first_root[v] = r;
+          root_vertex[r] = v;
+        } else {
+          root_vertex[r] = static_cast<Index>(mesh.positions.size());
+          mesh.positions.push_back(mesh.positions[v]);
+          ++split;
+        }
+      }
+      mesh.corner_vertex[c] = root_vertex[r];
+    }
+  }
+  return ix;
+}
+
 }  // namespace
 
 RepairReport repair_mesh(PolyMesh& mesh, const RepairOptions& options) {
@@ -252,32 +413,47 @@ RepairReport repair_mesh(PolyMesh& mesh, const RepairOptions& options) {
       i = j;
     }
     rep.duplicate_faces = std::size_t(std::count(drop.begin(), drop.end(), true));
-    if (rep.duplicate_faces) {
-      PolyMesh kept;
-      kept.positions = std::move(mesh.positions);
-      kept.uvs = std::move(mesh.uvs);
-      for (std::size_t f = 0; f < mesh.num_faces(); ++f) {
-        if (drop[f]) continue;
-        const Index b = mesh.face_start[f], e = mesh.face_start[f + 1];
-        kept.corner_vertex.insert(kept.corner_vertex.end(), mesh.corner_vertex.begin() + b,
-                                  mesh.corner_vertex.begin() + e);
-        if (has_uv)
-          kept.corner_uv.insert(kept.corner_uv.end(), mesh.corner_uv.begin() + b,
-                                mesh.corner_uv.begin() + e);
-        kept.face_start.push_back(Index(kept.corner_vertex.size()));
-      }
-      mesh = std::move(kept);
-    }
+    if (rep.duplicate_faces) drop_faces(mesh, drop);
   }
   if (mesh.num_faces() == 0)
     throw InvalidMeshError("no_faces", "all " + std::to_string(input_faces) +
                                            " faces are degenerate (repeated vertices or zero "
                                            "area); nothing is left to remesh");
 
-  // 3. Non-manifold edges cannot be repaired without guessing which sheets
-  //    belong together: refuse them.
-  EdgeIndex ix = detail::build_edge_index(mesh);
-  {
+  // 3. The corner pairs joined across each edge: an edge's two corners, and
+  //    at a non-manifold edge (three or more faces) the sheets paired the way
+  //    solids touching there would be (sheet_pairs), the faces left over cut
+  //    loose along it.
+  // 4. Split non-manifold vertices: corners at one vertex that are not joined
+  //    through a joined edge form separate fans; each extra fan gets its own
+  //    copy (so a cut face gets its own copies of the edge's vertices
+  //    wherever nothing else joins it to the rest there).
+  EdgeIndex ix = join_and_split(mesh, rep.cut_edges, rep.split_vertices);
+  // Splitting never separates the two corners of a joined edge, so without
+  // cuts the edge index stays valid for step 5. A face left over at a cut
+  // edge that stays joined to the rest at both of its ends (through other
+  // faces around each) still shares the edge: a wall inside a solid, or
+  // a face bridging two sheets that overlap. Such faces are dropped, and
+  // the joins and splits made again.
+  if (rep.cut_edges > 0) {
+    ix = detail::build_edge_index(mesh);
+    std::vector<bool> drop(mesh.num_faces(), false);
+    for (std::size_t e = 0; e < ix.num_edges(); ++e) {
+      if (ix.face_count(e) <= 2) continue;
+      std::vector<bool> paired(ix.face_count(e), false);
+      for (const auto& pair : sheet_pairs(mesh, ix, e))
+        for (Index k = 0; k < ix.face_count(e); ++k)
+          if (ix.corners(e)[k] == pair[0] || ix.corners(e)[k] == pair[1]) paired[k] = true;
+      for (Index k = 0; k < ix.face_count(e); ++k)
+        if (!paired[k]) drop[ix.corner_face[ix.corners(e)[k]]] = true;
+    }
+    rep.bridging_faces = std::size_t(std::count(drop.begin(), drop.end(), true));
+    if (rep.bridging_faces > 0) {
+      drop_faces(mesh, drop);
+      std::size_t cut_again = 0;
+      join_and_split(mesh, cut_again, rep.split_vertices);
+      ix = detail::build_edge_index(mesh);
+    }
     std::size_t bad = 0, example = 0;
     for (std::size_t e = 0; e < ix.num_edges(); ++e)
       if (ix.face_count(e) > 2 && bad++ == 0) example = e;
@@ -286,48 +462,12 @@ RepairReport repair_mesh(PolyMesh& mesh, const RepairOptions& options) {
       throw TopologyError(
           "non_manifold_edge",
           std::to_string(bad) + " non-manifold edge" + (bad > 1 ? "s" : "") +
-              " (shared by 3 or more faces); for example the edge between vertices " +
+              " (shared by 3 or more faces) left after cutting the extra sheets loose; for "
+              "example the edge between vertices " +
               std::to_string(a) + " " + fmt_point(mesh.positions[a]) + " and " + std::to_string(b) +
               " " + fmt_point(mesh.positions[b]) + " has " +
               std::to_string(ix.face_count(example)) +
               " faces. Separate or delete the extra sheets and upload again.");
-    }
-  }
-
-  // 4. Split non-manifold vertices: corners at one vertex that are not joined
-  //    through shared edges form separate fans; each extra fan gets its own copy. Splitting never
-  //    separates the two corners of an edge, so the edge index stays valid for step 5.
-  {
-    const std::size_t nc = mesh.num_corners();
-    DisjointSets fans(nc);
-    for (std::size_t e = 0; e < ix.num_edges(); ++e) {
-      if (ix.face_count(e) != 2) continue;
-      const Index c1 = ix.corners(e)[0], c2 = ix.corners(e)[1];
-      // Orientation is not consistent yet: match the corners by vertex.
-      if (mesh.corner_vertex[c1] == mesh.corner_vertex[c2]) {
-        fans.unite(c1, c2);
-        fans.unite(ix.next_corner[c1], ix.next_corner[c2]);
-      } else {
-        fans.unite(c1, ix.next_corner[c2]);
-        fans.unite(ix.next_corner[c1], c2);
-      }
-    }
-    std::vector<Index> root_vertex(nc, kInvalidIndex);  // fan root -> vertex used
-    std::vector<Index> first_root(mesh.num_vertices(), kInvalidIndex);
-    for (std::size_t c = 0; c < nc; ++c) {
-      const Index v = mesh.corner_vertex[c];
-      const Index r = fans.find(static_cast<Index>(c));
-      if (root_vertex[r] == kInvalidIndex) {
-        if (first_root[v] == kInvalidIndex) {
-          first_root[v] = r;
-          root_vertex[r] = v;
-        } else {
-          root_vertex[r] = static_cast<Index>(mesh.positions.size());
-          mesh.positions.push_back(mesh.positions[v]);
-          ++rep.split_vertices;
-        }
-      }
-      mesh.corner_vertex[c] = root_vertex[r];
     }
   }
 

@@ -46,6 +46,8 @@ json repairs_json(const RepairReport& r) {
           {"non_simple_faces", r.non_simple_faces},
           {"zero_area_faces", r.zero_area_faces},
           {"duplicate_faces", r.duplicate_faces},
+          {"cut_edges", r.cut_edges},
+          {"bridging_faces", r.bridging_faces},
           {"split_vertices", r.split_vertices},
           {"flipped_faces", r.flipped_faces},
           {"reoriented_components", r.reoriented_components},

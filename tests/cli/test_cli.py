@@ -17,6 +17,22 @@ DATA = os.environ["QMAP_TEST_DATA_DIR"]
 PROTO = os.environ["QMAP_PROTO_DIR"]
 
 
+
+def moebius_obj(n=8):
+    """A Moebius strip of n quads: no repair makes it orientable."""
+    lines = []
+    for i in range(n):
+        t = 2 * math.pi * i / n
+        c = (math.cos(t), math.sin(t), 0.0)
+        w = (0.3 * math.cos(t / 2) * math.cos(t), 0.3 * math.cos(t / 2) * math.sin(t),
+             0.3 * math.sin(t / 2))
+        lines.append("v %.6f %.6f %.6f" % tuple(c[k] - w[k] for k in range(3)))
+        lines.append("v %.6f %.6f %.6f" % tuple(c[k] + w[k] for k in range(3)))
+    for i in range(n - 1):
+        lines.append("f %d %d %d %d" % (2 * i + 1, 2 * i + 3, 2 * i + 4, 2 * i + 2))
+    lines.append("f %d 2 1 %d" % (2 * n - 1, 2 * n))  # the half twist
+    return "\n".join(lines) + "\n"
+
 def run(*args):
     return subprocess.run([QMAP, *args], capture_output=True, text=True, timeout=120)
 
@@ -89,14 +105,28 @@ class CliTest(unittest.TestCase):
         self.assertEqual(r.returncode, 1, r.stderr)
         self.assertIn("write_error", r.stderr)
 
-    def test_non_manifold_edge_is_refused(self):
+    def test_non_manifold_edge_is_cut_apart(self):
+        # A fin standing on a sheet of two triangles: cut loose along the edge.
         p = self.path("fin.obj")
         with open(p, "w") as f:
             f.write("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nf 1 2 3\nf 2 1 4\nf 1 2 5\n")
         r = run("info", p)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        self.assertIn("1 non-manifold edges cut apart", r.stdout)
+        r = run("info", p, "--json")
+        report = json.loads(r.stdout)
+        jsonschema.validate(report, schema("mesh_report.schema.json"))
+        self.assertEqual(report["repairs"]["cut_edges"], 1)
+        self.assertEqual(report["components"], 2)
+        self.assertTrue(report["manifold"])
+
+    def test_non_orientable_is_refused(self):
+        p = self.path("moebius.obj")
+        with open(p, "w") as f:
+            f.write(moebius_obj())
+        r = run("info", p)
         self.assertEqual(r.returncode, 3)
-        self.assertIn("non_manifold_edge", r.stderr)
-        self.assertIn("1 non-manifold edge", r.stderr)
+        self.assertIn("non_orientable", r.stderr)
 
     def test_info_json_matches_schema_and_counts(self):
         r = run("info", os.path.join(DATA, "cow.obj"), "--json")

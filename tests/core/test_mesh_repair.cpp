@@ -125,19 +125,80 @@ TEST_CASE("non-manifold vertices are split", "[repair]") {
   CHECK(t.boundary_loops == 2);
 }
 
-TEST_CASE("what cannot be repaired is refused with a message", "[repair]") {
-  SECTION("non-manifold edge") {
+namespace {
+// Two unit cubes side by side along x (offset by `shift`), each with its own
+// vertices: the repair's weld joins what coincides.
+PolyMesh two_cubes(const Vec3& shift) {
+  PolyMesh m = test::cube();
+  const PolyMesh c = test::cube();
+  for (const Vec3& p : c.positions) m.positions.push_back(p + shift);
+  for (std::size_t f = 0; f < c.num_faces(); ++f) {
+    std::vector<Index> q(c.face_vertices(f), c.face_vertices(f) + c.face_size(f));
+    for (Index& v : q) v += 8;
+    m.add_face(q);
+  }
+  return m;
+}
+}  // namespace
+
+TEST_CASE("non-manifold edges are cut apart", "[repair]") {
+  SECTION("a fin standing on a sheet is detached from it") {
     PolyMesh m;
     m.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}};
     m.add_face({0, 1, 2});
     m.add_face({1, 0, 3});
-    m.add_face({0, 1, 4});
-    const std::string e = error_code<TopologyError>(m);
-    CHECK_THAT(e, Catch::StartsWith("non_manifold_edge"));
-    CHECK_THAT(e, Catch::Contains("1 non-manifold edge"));
-    CHECK_THAT(e, Catch::Contains("vertices 0"));
-    CHECK_THAT(e, Catch::Contains("has 3 faces"));
+    m.add_face({0, 1, 4});  // the fin
+    const RepairReport r = repair_mesh(m);
+    CHECK(r.cut_edges == 1);
+    CHECK(r.bridging_faces == 0);
+    CHECK(r.split_vertices == 2);
+    const TopologyReport t = analyze_topology(m);
+    CHECK(t.manifold());
+    CHECK(t.components == 2);
+    // The sheet's two triangles still share their edge; the fin has copies.
+    const Index* a = m.face_vertices(0);
+    const Index* b = m.face_vertices(1);
+    const Index* fin = m.face_vertices(2);
+    CHECK(a[0] == b[1]);
+    CHECK(a[1] == b[0]);
+    CHECK(fin[0] != a[0]);
+    CHECK(fin[1] != a[1]);
+    CHECK(m.positions[fin[0]].x == 0);
+    CHECK(m.positions[fin[1]].x == 1);
   }
+  SECTION("two cubes touching along an edge come apart closed") {
+    PolyMesh m = two_cubes({1, 1, 0});
+    const RepairReport r = repair_mesh(m);
+    CHECK(r.welded_vertices == 2);
+    CHECK(r.cut_edges == 1);
+    CHECK(r.bridging_faces == 0);
+    const TopologyReport t = analyze_topology(m);
+    CHECK(t.manifold());
+    REQUIRE(t.components == 2);
+    CHECK(t.closed());
+    CHECK(t.genus == 0);
+    CHECK(m.num_faces() == 12);
+  }
+  SECTION("a wall inside a box is left over and the box stays closed") {
+    // Two cubes sharing a face: the face's second copy is a duplicate, and
+    // the one left stands on the box's four middle edges, three faces each.
+    PolyMesh m = two_cubes({1, 0, 0});
+    const RepairReport r = repair_mesh(m);
+    CHECK(r.duplicate_faces == 1);
+    CHECK(r.cut_edges == 4);
+    const TopologyReport t = analyze_topology(m);
+    CHECK(t.manifold());
+    REQUIRE(t.components == 2);
+    // The box of ten faces is closed; the wall is a loose quad.
+    std::size_t closed_faces = 0;
+    for (const ComponentTopology& c : t.per_component)
+      if (c.boundary_loops == 0) closed_faces += c.faces;
+    CHECK(closed_faces == 10);
+    CHECK(t.boundary_loops == 1);
+  }
+}
+
+TEST_CASE("what cannot be repaired is refused with a message", "[repair]") {
   SECTION("Moebius strip") {
     PolyMesh m;
     const int n = 8;

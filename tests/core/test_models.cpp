@@ -63,3 +63,24 @@ TEST_CASE("models: cow's non-manifold vertex is split and reported", "[models]")
   CHECK(rep.split_vertices == 1);
   CHECK(analyze_topology(m).genus == 0);
 }
+
+TEST_CASE("models: a real asset's non-manifold edges are cut apart", "[models]") {
+  // beetle.obj (a car body from Blender, alecjacobson/common-3d-test-models):
+  // fenders and trim stand on the body along 47 edges of three faces.
+  PolyMesh m = read_mesh_file(std::string(QMAP_TEST_DATA_DIR) + "/assets/beetle.obj").mesh;
+  const TopologyReport before = analyze_topology(m);
+  CHECK(before.non_manifold_edges == 47);
+  const RepairReport rep = repair_mesh(m);
+  CHECK(rep.cut_edges == 47);
+  // Seven faces each meet the rest at both ends of such an edge and are
+  // dropped; the other sheets come loose along it.
+  CHECK(rep.bridging_faces == 7);
+  const TopologyReport t = analyze_topology(m);
+  CHECK(t.manifold());
+  CHECK(t.consistently_oriented());
+  CHECK(t.faces == 2053 - 7);
+  CHECK(t.components == 7);
+  const PolyMesh s = catmull_clark_split(m);
+  CHECK(s.is_quad_only());
+  CHECK(analyze_topology(s).manifold());
+}

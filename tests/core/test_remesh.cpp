@@ -619,6 +619,24 @@ TEST_CASE("remesh: far-off debris does not loosen the tolerance for the main par
   CHECK(r.metrics.hausdorff_over_diag * whole / bunny < 0.1);
 }
 
+TEST_CASE("remesh: a real asset with non-manifold edges is cut apart and remeshed", "[remesh]") {
+  // beetle.obj: a car body whose fenders and trim stand on it along edges
+  // of three faces (refused before the repair cut them apart).
+  const PolyMesh input = model("assets/beetle.obj");
+  RemeshOptions o;
+  o.target_vertices = 4000;
+  const RemeshResult r = remesh(input, o);
+  CHECK(r.repairs.cut_edges == 47);
+  check_guarantees(input, r);
+  // A thin shell of long slivers: its base domains come out thin and are
+  // made again at smaller tolerances, and a few quads span the body's
+  // inside (README "Validation and repair"). Floors under this version's figures
+  // (median 0.77, Hausdorff/d_B 0.0095 at 4,000 vertices; 10,723 base
+  // quads, one cell each).
+  CHECK(r.metrics.quality.scaled_jacobian.median >= 0.7);
+  CHECK(r.metrics.hausdorff_over_diag <= 0.05);
+}
+
 TEST_CASE("remesh: every model at default options keeps its guarantees", "[remesh][slow]") {
   struct Floor {
     const char* file;

@@ -8,6 +8,7 @@ the environment, with Debian's python3 (python3-jsonschema, python3-yaml).
 submits every model of tests/data as raw OBJ, as multipart and as Draco."""
 import http.client
 import json
+import math
 import os
 import re
 import signal
@@ -353,8 +354,18 @@ class FastTest(ServerTestCase):
         # 422: the foundation's validation messages.
         self.assert_error(s.request("POST", "/v1/jobs", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 7\n"),
                           422, "index_out_of_range", "line 4")
-        fin = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nf 1 2 3\nf 2 1 4\nf 1 2 5\n"
-        self.assert_error(s.request("POST", "/v1/jobs", fin), 422, "non_manifold_edge")
+        moebius = []
+        for i in range(8):
+            t = 2 * math.pi * i / 8
+            w = (0.3 * math.cos(t / 2) * math.cos(t), 0.3 * math.cos(t / 2) * math.sin(t),
+                 0.3 * math.sin(t / 2))
+            for side in (-1, 1):
+                moebius.append("v %.6f %.6f %.6f" % (math.cos(t) + side * w[0],
+                                                     math.sin(t) + side * w[1], side * w[2]))
+        moebius += ["f %d %d %d %d" % (2 * i + 1, 2 * i + 3, 2 * i + 4, 2 * i + 2)
+                    for i in range(7)] + ["f 15 2 1 16"]
+        self.assert_error(s.request("POST", "/v1/jobs", "\n".join(moebius).encode()), 422,
+                          "non_orientable")
         # 413 before the body is read: a 4 MB Content-Length, only a few bytes sent.
         sock = socket.create_connection(("127.0.0.1", s.port), timeout=10)
         sock.sendall(b"POST /v1/jobs HTTP/1.1\r\nHost: x\r\nContent-Length: 4000000\r\n\r\nv 0 0 0\n")
