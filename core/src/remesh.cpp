@@ -62,9 +62,17 @@ double largest_part_diagonal(const PolyMesh& m) {
   return area.empty() ? 0.0 : box[best].diagonal();
 }
 
+// A retry with as many inverted quads as the first attempt is kept only if
+// nearer the input by this factor.
+constexpr double kRetryNearer = 0.9;
+
 // A remesh farther than this from the input (Hausdorff over d_B, the
 // issue's goal) says so in a warning, with where.
 constexpr double kFarWarning = 0.01;
+
+// A remesh with more than this times the target's vertices says so (the
+// chords' cells are rounded, so a few percent over is normal).
+constexpr double kOvershootWarning = 1.5;
 
 // Most vertices a remesh may have: 2^level grids on a large base domain grow
 // fast, and the result must fit in memory and in a response.
@@ -649,10 +657,15 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   // (Its progress goes out as "retry: <stage>": a stage the server does not
   // know, so a job's progress holds where the first attempt left it.)
   RemeshResult again = remesh_once(input, again_options, attempt_progress("retry: "), cancel);
-  // The better: fewer inverted quads, then nearer the input.
+  // The better: fewer inverted quads, then clearly nearer the input (by a
+  // tenth: else the first, whose coarser base domain has fewer
+  // extraordinary vertices; beetle.obj's retry at 4,000 target vertices was
+  // 0.00949 of d_B off against 0.00958, with 10,723 base quads and 3,946
+  // extraordinary vertices against 2,993 and 1,022).
   const bool second = again.metrics.quality.inverted != r.metrics.quality.inverted
                           ? again.metrics.quality.inverted < r.metrics.quality.inverted
-                          : again.metrics.hausdorff_over_diag < r.metrics.hausdorff_over_diag;
+                          : again.metrics.hausdorff_over_diag <
+                                kRetryNearer * r.metrics.hausdorff_over_diag;
   char why[80];
   if (far_off)
     std::snprintf(why, sizeof why, "over %.2g", options.retry_hausdorff);
@@ -909,6 +922,19 @@ RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
     r.warnings.push_back(std::to_string(reprojection_fallbacks) +
                          " refined grid vertices could not be projected from the coarser grid "
                          "and were placed through the map instead");
+  // More vertices than asked for: the base domain had more quads than the
+  // target allows cells (a chord has one cell at least), as when thin base
+  // domains were made again at smaller tolerances.
+  if (options.level == 0 && options.base_quads == 0 &&
+      double(grid.mesh.num_vertices()) > kOvershootWarning * double(options.target_vertices)) {
+    char text[240];
+    std::snprintf(text, sizeof text,
+                  "the remesh has %zu vertices for a target of %zu: its base domain has %zu "
+                  "quads, each at least one cell (base_tolerance %.3g)",
+                  grid.mesh.num_vertices(), options.target_vertices, r.base.num_faces(),
+                  bm.base_tolerance);
+    r.warnings.push_back(text);
+  }
   r.seconds.resample = seconds_since(t);
 
   // UV atlas: one chart per base quad, a rectangle as long and as wide as

@@ -629,12 +629,30 @@ TEST_CASE("remesh: a real asset with non-manifold edges is cut apart and remeshe
   CHECK(r.repairs.cut_edges == 47);
   check_guarantees(input, r);
   // A thin shell of long slivers: its base domains come out thin and are
-  // made again at smaller tolerances, and a few quads span the body's
-  // inside (README "Validation and repair"). Floors under this version's figures
-  // (median 0.77, Hausdorff/d_B 0.0095 at 4,000 vertices; 10,723 base
-  // quads, one cell each).
-  CHECK(r.metrics.quality.scaled_jacobian.median >= 0.7);
+  // made again at smaller tolerances (README "Validation and repair").
+  // Floors under this version's figures (median 0.879, Hausdorff/d_B
+  // 0.0096, 3,108 base quads).
+  CHECK(r.metrics.quality.scaled_jacobian.median >= 0.8);
   CHECK(r.metrics.hausdorff_over_diag <= 0.05);
+  // Its retry on an inverted quad came out as near with 10,723 base quads
+  // (11,181 vertices): the first attempt is kept unless the second is
+  // clearly nearer.
+  CHECK(r.remesh.num_vertices() <= 6000);
+}
+
+TEST_CASE("remesh: a base domain finer than the target says so", "[remesh]") {
+  RemeshOptions o;
+  o.target_vertices = 100;  // the knight's base domain has hundreds of quads
+  const RemeshResult r = remesh(model("decimated-knight.off"), o);
+  REQUIRE(r.remesh.num_vertices() > 150);
+  bool said = false;
+  for (const std::string& w : r.warnings)
+    said = said || w.find("for a target of 100") != std::string::npos;
+  CHECK(said);
+  // Within the target's reach, no such warning.
+  o.target_vertices = 10000;
+  for (const std::string& w : remesh(model("decimated-knight.off"), o).warnings)
+    CHECK(w.find("for a target of") == std::string::npos);
 }
 
 TEST_CASE("remesh: every model at default options keeps its guarantees", "[remesh][slow]") {
