@@ -593,6 +593,27 @@ namespace {
 RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
                          const ProgressFn& progress, const std::atomic<bool>* cancel);
 
+// Whether the retry at half the tolerance is kept over the first attempt:
+// the one within `far` of d_B (the retry's bound) over one beyond it; then
+// fewer inverted quads, except that of two that both have some, one nearer
+// by half with at most twice as many (and two) is kept (fandisk with
+// feature curves at 30 degrees: 0.0374 of d_B off with 3 inverted quads
+// against 0.0083 with 6); then nearer by a tenth, else the first, whose
+// coarser base domain has fewer extraordinary vertices (beetle.obj at
+// 4,000 target vertices: 0.00958 of d_B with 2,993 base quads and 1,022
+// extraordinary vertices against 0.00949 with 10,723 and 3,946).
+bool retry_is_better(const RemeshResult& first, const RemeshResult& again, double far) {
+  const double h1 = first.metrics.hausdorff_over_diag, h2 = again.metrics.hausdorff_over_diag;
+  const std::size_t i1 = first.metrics.quality.inverted, i2 = again.metrics.quality.inverted;
+  if (far > 0 && (h1 > far) != (h2 > far)) return h2 <= far;
+  if (i1 > 0 && i2 > 0) {
+    if (h2 <= 0.5 * h1 && i2 <= 2 * i1 + 2) return true;
+    if (h1 <= 0.5 * h2 && i1 <= 2 * i2 + 2) return false;
+  }
+  if (i1 != i2) return i2 < i1;
+  return h2 < kRetryNearer * h1;
+}
+
 }  // namespace
 
 RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const ProgressFn& progress,
@@ -657,15 +678,7 @@ RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const P
   // (Its progress goes out as "retry: <stage>": a stage the server does not
   // know, so a job's progress holds where the first attempt left it.)
   RemeshResult again = remesh_once(input, again_options, attempt_progress("retry: "), cancel);
-  // The better: fewer inverted quads, then clearly nearer the input (by a
-  // tenth: else the first, whose coarser base domain has fewer
-  // extraordinary vertices; beetle.obj's retry at 4,000 target vertices was
-  // 0.00949 of d_B off against 0.00958, with 10,723 base quads and 3,946
-  // extraordinary vertices against 2,993 and 1,022).
-  const bool second = again.metrics.quality.inverted != r.metrics.quality.inverted
-                          ? again.metrics.quality.inverted < r.metrics.quality.inverted
-                          : again.metrics.hausdorff_over_diag <
-                                kRetryNearer * r.metrics.hausdorff_over_diag;
+  const bool second = retry_is_better(r, again, options.retry_hausdorff);
   char why[80];
   if (far_off)
     std::snprintf(why, sizeof why, "over %.2g", options.retry_hausdorff);
