@@ -593,6 +593,8 @@ namespace {
 RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
                          const ProgressFn& progress, const std::atomic<bool>* cancel);
 
+}  // namespace
+
 // Whether the retry at half the tolerance is kept over the first attempt:
 // the one within `far` of d_B (the retry's bound) over one beyond it; then
 // fewer inverted quads, except that of two that both have some, one nearer
@@ -613,8 +615,6 @@ bool retry_is_better(const RemeshResult& first, const RemeshResult& again, doubl
   if (i1 != i2) return i2 < i1;
   return h2 < kRetryNearer * h1;
 }
-
-}  // namespace
 
 RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options, const ProgressFn& progress,
                     const std::atomic<bool>* cancel) {

@@ -640,6 +640,31 @@ TEST_CASE("remesh: a real asset with non-manifold edges is cut apart and remeshe
   CHECK(r.remesh.num_vertices() <= 6000);
 }
 
+TEST_CASE("remesh: the retry kept is the better of the two attempts", "[remesh]") {
+  auto attempt = [](double hausdorff, std::size_t inverted) {
+    RemeshResult r;
+    r.metrics.hausdorff_over_diag = hausdorff;
+    r.metrics.quality.inverted = inverted;
+    return r;
+  };
+  const double far = 0.05;
+  // Within the far-off bound beats beyond it, inverted quads or not.
+  CHECK(retry_is_better(attempt(0.142, 0), attempt(0.0496, 1), far));
+  CHECK_FALSE(retry_is_better(attempt(0.03, 1), attempt(0.07, 0), far));
+  // Fewer inverted quads ...
+  CHECK(retry_is_better(attempt(0.01, 17), attempt(0.012, 0), far));
+  CHECK_FALSE(retry_is_better(attempt(0.01, 0), attempt(0.002, 1), far));
+  CHECK_FALSE(retry_is_better(attempt(0.02, 3), attempt(0.015, 6), far));
+  // ... unless both have some and one is nearer by half with at most
+  // twice as many, and two.
+  CHECK(retry_is_better(attempt(0.0374, 3), attempt(0.0083, 6), far));
+  CHECK_FALSE(retry_is_better(attempt(0.0374, 3), attempt(0.0083, 9), far));
+  CHECK_FALSE(retry_is_better(attempt(0.008, 6), attempt(0.03, 3), far));
+  // As many: nearer by a tenth, else the first.
+  CHECK(retry_is_better(attempt(0.01, 1), attempt(0.0089, 1), far));
+  CHECK_FALSE(retry_is_better(attempt(0.00958, 1), attempt(0.00949, 1), far));
+}
+
 TEST_CASE("remesh: a base domain finer than the target says so", "[remesh]") {
   RemeshOptions o;
   o.target_vertices = 100;  // the knight's base domain has hundreds of quads

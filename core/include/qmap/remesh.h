@@ -221,4 +221,10 @@ BaseMap map_to_base_domain(const PolyMesh& input, const RemeshOptions& options =
 RemeshResult remesh(const PolyMesh& input, const RemeshOptions& options = {},
                     const ProgressFn& progress = {}, const std::atomic<bool>* cancel = nullptr);
 
+// remesh()'s choice between a first attempt and its retry at half the
+// tolerance (RemeshOptions::retry_hausdorff, retry_inverted), on their
+// Hausdorff distances and inverted quads; `far` is retry_hausdorff. True
+// keeps the retry. (Exposed for its test.)
+bool retry_is_better(const RemeshResult& first, const RemeshResult& again, double far);
+
 }  // namespace qmap
