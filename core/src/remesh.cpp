@@ -70,9 +70,10 @@ constexpr double kRetryNearer = 0.9;
 // issue's goal) says so in a warning, with where.
 constexpr double kFarWarning = 0.01;
 
-// A remesh with more than this times the target's vertices says so (the
-// chords' cells are rounded, so a few percent over is normal).
-constexpr double kOvershootWarning = 1.5;
+// A remesh with more than this times the target's vertices, or fewer than
+// the target over this, says so (the chords' cells are rounded, so a few
+// percent off is normal).
+constexpr double kTargetWarning = 1.5;
 
 // Most vertices a remesh may have: 2^level grids on a large base domain grow
 // fast, and the result must fit in memory and in a response.
@@ -935,17 +936,23 @@ RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
     r.warnings.push_back(std::to_string(reprojection_fallbacks) +
                          " refined grid vertices could not be projected from the coarser grid "
                          "and were placed through the map instead");
-  // More vertices than asked for: the base domain had more quads than the
-  // target allows cells (a chord has one cell at least), as when thin base
-  // domains were made again at smaller tolerances.
-  if (options.level == 0 && options.base_quads == 0 &&
-      double(grid.mesh.num_vertices()) > kOvershootWarning * double(options.target_vertices)) {
-    char text[240];
+  // Far from the target either way: cells come in whole numbers along
+  // each chord, so a base domain of few long chords has few sizes
+  // (cheburashka's second attempt: one chord through all 1,673 quads, 6,694
+  // vertices at two cells or 15,059 at three), and one of more quads than
+  // the target allows cells has one cell a quad (thin base domains made
+  // again at smaller tolerances).
+  const double out_vertices = double(grid.mesh.num_vertices());
+  if (options.level == 0 && (out_vertices > kTargetWarning * double(options.target_vertices) ||
+                             kTargetWarning * out_vertices < double(options.target_vertices))) {
+    char text[320];
     std::snprintf(text, sizeof text,
-                  "the remesh has %zu vertices for a target of %zu: its base domain has %zu "
-                  "quads, each at least one cell (base_tolerance %.3g)",
-                  grid.mesh.num_vertices(), options.target_vertices, r.base.num_faces(),
-                  bm.base_tolerance);
+                  "the remesh has %zu vertices for a target of %zu: cells come in whole numbers "
+                  "along each of the %zu chords (strips of quads) of its base domain of %zu "
+                  "quads, one a quad at the least, and this is the nearest size (base_tolerance "
+                  "%.3g)",
+                  grid.mesh.num_vertices(), options.target_vertices, chords.count,
+                  r.base.num_faces(), bm.base_tolerance);
     r.warnings.push_back(text);
   }
   r.seconds.resample = seconds_since(t);
