@@ -707,3 +707,26 @@ TEST_CASE("remesh: every model at default options keeps its guarantees", "[remes
     CHECK(r.remesh.num_vertices() <= 14000);
   }
 }
+
+TEST_CASE("remesh: real assets beyond the shipped models keep their guarantees", "[remesh]") {
+  // tests/data/assets (README "Beyond the shipped models"): floors under
+  // this version's figures.
+  struct Floor {
+    const char* file;
+    double sj_median;
+  };
+  const Floor models[] = {
+      {"assets/homer.obj", 0.95},        // 0.986
+      {"assets/cheburashka.obj", 0.93},  // 0.970, after a retry
+      {"assets/woody.obj", 0.9},         // 0.940, flat
+  };
+  for (const Floor& m : models) {
+    INFO(m.file);
+    const PolyMesh input = model(m.file);
+    const RemeshResult r = remesh(input);
+    check_guarantees(input, r);
+    CHECK(r.metrics.quality.scaled_jacobian.median >= m.sj_median);
+    CHECK(r.metrics.quality.inverted == 0);
+    CHECK(r.metrics.hausdorff_over_diag <= 0.02);
+  }
+}
