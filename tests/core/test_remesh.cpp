@@ -72,6 +72,13 @@ void check_guarantees(const PolyMesh& input, const RemeshResult& r) {
   CHECK(r.approximate == (r.metrics.quality.inverted > 0));
 }
 
+// A model's floor under its median scaled Jacobian: current figures less
+// a margin, a regression guard.
+struct Floor {
+  const char* file;
+  double sj_median;
+};
+
 }  // namespace
 
 TEST_CASE("remesh: a cube with its edges as features becomes a grid on its faces", "[remesh]") {
@@ -681,10 +688,6 @@ TEST_CASE("remesh: a base domain finer than the target says so", "[remesh]") {
 }
 
 TEST_CASE("remesh: every model at default options keeps its guarantees", "[remesh][slow]") {
-  struct Floor {
-    const char* file;
-    double sj_median;  // current figures less a margin: a regression guard
-  };
   // camelhead's base domain keeps a band of thin quads along its long
   // boundary; cells per chord keep its grid from skewing there (its median
   // was 0.59 with one size for every base quad).
@@ -711,10 +714,6 @@ TEST_CASE("remesh: every model at default options keeps its guarantees", "[remes
 TEST_CASE("remesh: real assets beyond the shipped models keep their guarantees", "[remesh]") {
   // tests/data/assets (README "Beyond the shipped models"): floors under
   // this version's figures.
-  struct Floor {
-    const char* file;
-    double sj_median;
-  };
   const Floor models[] = {
       {"assets/homer.obj", 0.95},        // 0.986
       {"assets/cheburashka.obj", 0.93},  // 0.970, after a retry
