@@ -409,7 +409,7 @@ int main(int argc, char** argv) {
   int repeats = 7;
   std::string data = QMAP_TEST_DATA_DIR;
   bool table1_only = false, map_only = false, scaling_only = false, sweep_only = false,
-       scaled_only = false;
+       scaled_only = false, assets_only = false;
   long goal = -1;  // --extraordinary-goal N: the sweeps with RemeshOptions::extraordinary_goal
   std::string only_models;  // --models a.obj,b.off: the sweeps and Table 1 on these only
   std::vector<double> scale_factors{1.0, 1.0007, 0.9993, 1.0031, 0.9969, 1.0013, 0.9987, 1.0052};
@@ -428,6 +428,8 @@ int main(int argc, char** argv) {
       table1_only = true;
     else if (!std::strcmp(argv[i], "--map"))
       map_only = true;
+    else if (!std::strcmp(argv[i], "--assets"))
+      assets_only = true;
     else if (!std::strcmp(argv[i], "--scaling"))
       scaling_only = true;
     else if (!std::strcmp(argv[i], "--sweep")) {
@@ -455,7 +457,7 @@ int main(int argc, char** argv) {
       std::fprintf(stderr,
                    "usage: qmap_bench [--repeats N] [--data DIR] [--models NAME,NAME,...] "
                    "[--extraordinary-goal N] "
-                   "[--table1 | --map | --scaling | --sweep [SIZE,SIZE,...] | --scaled "
+                   "[--table1 | --assets | --map | --scaling | --sweep [SIZE,SIZE,...] | --scaled "
                    "[FACTOR,FACTOR,...]]\n");
       return 2;
     }
@@ -475,6 +477,15 @@ int main(int argc, char** argv) {
     return 2;
   }
   try {
+    if (assets_only) {
+      // The real assets of tests/data/assets (README "Beyond the shipped
+      // models"), in Table 1's columns at default options.
+      const std::vector<const char*> assets{"assets/homer.obj", "assets/cheburashka.obj",
+                                            "assets/woody.obj", "assets/beetle.obj"};
+      std::printf("\nassets: remesh at default options, Table 1's columns\n");
+      bench_table1_at(data, assets, 0);
+      return 0;
+    }
     if (map_only) {
       bench_map(data, chosen);
       return 0;
