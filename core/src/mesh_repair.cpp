@@ -194,6 +194,14 @@ std::vector<std::array<Index, 2>> sheet_pairs(const PolyMesh& mesh, const EdgeIn
     sheets.push_back({c, std::atan2(dot(d, w), dot(d, u)), mesh.corner_vertex[c] == a});
   }
   const double pi = std::acos(-1.0);
+  // The counter-clockwise angle from sheet i to sheet j about t, and the
+  // smaller of it and its complement (pi: the two continue each other flat).
+  const auto ccw = [&](std::size_t i, std::size_t j) {
+    return std::fmod(sheets[j].angle - sheets[i].angle + 4 * pi, 2 * pi);
+  };
+  const auto gap = [&](std::size_t i, std::size_t j) {
+    return std::min(ccw(i, j), 2 * pi - ccw(i, j));
+  };
   struct Candidate {
     double score;
     std::size_t i, j;
@@ -202,12 +210,10 @@ std::vector<std::array<Index, 2>> sheet_pairs(const PolyMesh& mesh, const EdgeIn
   for (std::size_t i = 0; i < sheets.size(); ++i)
     for (std::size_t j = i + 1; j < sheets.size(); ++j) {
       if (sheets[i].forward == sheets[j].forward) continue;
-      // The wedge from the earlier face counter-clockwise to the later one
-      // lies behind both when the earlier runs the edge backward.
-      const double ccw = std::fmod(sheets[j].angle - sheets[i].angle + 4 * pi, 2 * pi);
-      const double gap = std::min(ccw, 2 * pi - ccw);
-      const bool behind = ccw <= pi ? !sheets[i].forward : !sheets[j].forward;
-      candidates.push_back({gap + (behind ? 0.01 : 0.0), i, j});
+      // The smaller wedge between them lies behind both when the face it
+      // starts from (counter-clockwise) runs the edge backward.
+      const bool behind = ccw(i, j) <= pi ? !sheets[i].forward : !sheets[j].forward;
+      candidates.push_back({gap(i, j) + (behind ? 0.01 : 0.0), i, j});
     }
   std::stable_sort(candidates.begin(), candidates.end(),
                    [](const Candidate& x, const Candidate& y) { return x.score > y.score; });
@@ -222,14 +228,11 @@ std::vector<std::array<Index, 2>> sheet_pairs(const PolyMesh& mesh, const EdgeIn
   double best = -1;
   std::array<Index, 2> pick{};
   for (std::size_t i = 0; i < sheets.size(); ++i)
-    for (std::size_t j = i + 1; j < sheets.size(); ++j) {
-      const double ccw = std::fmod(sheets[j].angle - sheets[i].angle + 4 * pi, 2 * pi);
-      const double gap = std::min(ccw, 2 * pi - ccw);
-      if (gap > best) {
-        best = gap;
+    for (std::size_t j = i + 1; j < sheets.size(); ++j)
+      if (gap(i, j) > best) {
+        best = gap(i, j);
         pick = {sheets[i].corner, sheets[j].corner};
       }
-    }
   out.push_back(pick);
   return out;
 }
@@ -259,11 +262,6 @@ void drop_faces(PolyMesh& mesh, const std::vector<bool>& drop) {
 // vertex (counted in `split`). Returns the edge index of the mesh before
 // the split.
 EdgeIndex join_and_split(PolyMesh& mesh, std::size_t& cut, std::size_t& split) {
-  // 3. The corner pairs joined across each edge: an edge's two corners, and
-  //    at a non-manifold edge (three or more faces) the sheets paired the way
-  //    solids touching there would be (sheet_pairs), the faces left over cut
-  //    loose along it. Step 4 then gives a cut face its own copies of the
-  //    edge's vertices wherever nothing else joins it to the rest there.
   EdgeIndex ix = detail::build_edge_index(mesh);
   std::vector<std::array<Index, 2>> joins;
   joins.reserve(ix.num_edges());
@@ -277,9 +275,6 @@ EdgeIndex join_and_split(PolyMesh& mesh, std::size_t& cut, std::size_t& split) {
     }
   }
 
-  // 4. Split non-manifold vertices: corners at one vertex that are not joined
-  //    through a joined edge form separate fans; each extra fan gets its own
-  //    copy.
   {
     const std::size_t nc = mesh.num_corners();
     DisjointSets fans(nc);
@@ -432,9 +427,10 @@ RepairReport repair_mesh(PolyMesh& mesh, const RepairOptions& options) {
   // Splitting never separates the two corners of a joined edge, so without
   // cuts the edge index stays valid for step 5. A face left over at a cut
   // edge that stays joined to the rest at both of its ends (through other
-  // faces around each) still shares the edge: a wall inside a solid, or
-  // a face bridging two sheets that overlap. Such faces are dropped, and
-  // the joins and splits made again.
+  // faces around each) still shares the edge: a face bridging two sheets
+  // that overlap (beetle.obj has seven). Such faces are dropped, and the
+  // joins and splits made again. (A wall inside a solid, joined to nothing
+  // but along cut edges, comes loose whole instead.)
   if (rep.cut_edges > 0) {
     ix = detail::build_edge_index(mesh);
     std::vector<bool> drop(mesh.num_faces(), false);

@@ -35,7 +35,7 @@ struct RepairReport {
   // face left over detached there with copies of the edge's vertices.
   std::size_t cut_edges = 0;
   // Faces left over at a cut edge but joined to the rest at both its ends
-  // (a wall inside a solid, a face bridging two overlapping sheets): dropped.
+  // (a face bridging two overlapping sheets): dropped.
   std::size_t bridging_faces = 0;
   std::size_t split_vertices = 0;         // vertices added by splitting non-manifold ones and cuts
   std::size_t flipped_faces = 0;          // faces reversed for consistent orientation
