@@ -291,7 +291,7 @@ components:
       required: [code, message]
       additionalProperties: false
       properties:
-        code: {type: string, pattern: "^[a-z_]+$", description: "stable machine-readable code, e.g. bad_option, non_manifold_edge, timeout"}
+        code: {type: string, pattern: "^[a-z_]+$", description: "stable machine-readable code, e.g. bad_option, non_orientable, timeout"}
         message: {type: string, minLength: 1}
     Error:
       type: object

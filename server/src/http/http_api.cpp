@@ -568,7 +568,7 @@ void HttpApi::Impl::post_job(const httplib::Request& req, httplib::Response& res
     throw HttpError{422, "too_many_faces",
                     "the mesh has " + std::to_string(faces) + " faces; the limit is " +
                         std::to_string(config.max_faces) + " (--max-faces)"};
-  // Validation with the foundation's messages (non-manifold edges, ...) now,
+  // Validation with the foundation's messages (non-orientable, ...) now,
   // as a 422, rather than as a failed job later.
   repair_mesh(input.mesh);
   if (queue_full()) {
