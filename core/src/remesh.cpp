@@ -916,6 +916,10 @@ RemeshResult remesh_once(const PolyMesh& input, const RemeshOptions& options,
     if (li + 1 == sizes.size()) {
       TightenOptions to;
       to.threads = unsigned(options.threads);
+      // Six rounds, not three: over the 80 remeshes of `qmap_bench
+      // --scaled`, within 1% 41 -> 45, Hausdorff/d_B mean 0.0121 -> 0.0115,
+      // all four gates 27 -> 29, remeshes without an inverted quad 78 = 78.
+      to.rounds = 6;
       relaxer.tighten(surface_mesh.positions, cover_tol, cancel, to);
     }
     hosts = relaxer.host_triangles();
