@@ -481,7 +481,8 @@ int main(int argc, char** argv) {
       // The real assets of tests/data/assets (README "Beyond the shipped
       // models"), in Table 1's columns at default options.
       const std::vector<const char*> assets{"assets/homer.obj", "assets/cheburashka.obj",
-                                            "assets/woody.obj", "assets/beetle.obj"};
+                                            "assets/woody.obj", "assets/beetle.obj",
+                                            "assets/rocker-arm.obj"};
       std::printf("\nassets: remesh at default options, Table 1's columns\n");
       bench_table1_at(data, assets, 0);
       return 0;

@@ -714,18 +714,23 @@ TEST_CASE("remesh: every model at default options keeps its guarantees", "[remes
 TEST_CASE("remesh: real assets beyond the shipped models keep their guarantees", "[remesh]") {
   // tests/data/assets (README "Beyond the shipped models"): floors under
   // this version's figures.
-  const Floor models[] = {
-      {"assets/homer.obj", 0.95},        // 0.986
-      {"assets/cheburashka.obj", 0.93},  // 0.970, after a retry
-      {"assets/woody.obj", 0.9},         // 0.940, flat
+  struct Asset {
+    Floor floor;
+    double hausdorff;  // at most this over d_B
   };
-  for (const Floor& m : models) {
-    INFO(m.file);
-    const PolyMesh input = model(m.file);
+  const Asset models[] = {
+      {{"assets/homer.obj", 0.95}, 0.02},        // 0.986, 0.0080
+      {{"assets/cheburashka.obj", 0.93}, 0.02},  // 0.970, 0.0093, after a retry
+      {{"assets/woody.obj", 0.9}, 0.02},         // 0.940, 0.0052, flat
+      {{"assets/rocker-arm.obj", 0.93}, 0.05},   // 0.969, 0.0286: quads span its slot
+  };
+  for (const Asset& m : models) {
+    INFO(m.floor.file);
+    const PolyMesh input = model(m.floor.file);
     const RemeshResult r = remesh(input);
     check_guarantees(input, r);
-    CHECK(r.metrics.quality.scaled_jacobian.median >= m.sj_median);
+    CHECK(r.metrics.quality.scaled_jacobian.median >= m.floor.sj_median);
     CHECK(r.metrics.quality.inverted == 0);
-    CHECK(r.metrics.hausdorff_over_diag <= 0.02);
+    CHECK(r.metrics.hausdorff_over_diag <= m.hausdorff);
   }
 }
