@@ -12,6 +12,11 @@ namespace {
 // two corners around it than kStraight of the chord's length. Fewer than
 // two corners: not a polygon.
 constexpr double kStraight = 0.02;
+
+// A small loop's turn back on itself, as the cosine of the turn over r
+// (more than 120 degrees): a slit's ends; a round hole turns by 45 degrees
+// over an eighth of its length, a rounded square by about 90.
+constexpr double kHairpin = -0.5;
 bool straight_between(const std::vector<Vec3>& points, const std::vector<std::size_t>& corners) {
   if (corners.size() < 2) return false;
   const std::size_t m = points.size() - 1;  // distinct points
@@ -62,6 +67,12 @@ std::vector<std::size_t> polyline_corners(const std::vector<Vec3>& points, bool 
     return points[i] * (1 - w) + points[i + 1] * w;
   };
   constexpr double kCos60 = 0.5;
+  // The turn over r at vertex i: the cosine between the directions from the
+  // point r before it and to the point r after it.
+  auto turn = [&](std::size_t i) {
+    const Vec3& x = points[i];
+    return dot(normalized(x - at(length[i] - r)), normalized(at(length[i] + r) - x));
+  };
   const std::size_t first = closed ? 0 : 1, last = n - 1;
   std::vector<std::pair<std::size_t, double>> found;  // vertex, cosine of the turn
   for (std::size_t i = first; i < last; ++i) {
@@ -69,23 +80,35 @@ std::vector<std::size_t> polyline_corners(const std::vector<Vec3>& points, bool 
     const Vec3& before = points[i == 0 ? n - 2 : i - 1];
     const Vec3& after = points[i + 1];
     if (dot(normalized(x - before), normalized(after - x)) > kCos60) continue;
-    const Vec3 far_in = normalized(x - at(length[i] - r));
-    const Vec3 far_out = normalized(at(length[i] + r) - x);
-    const double c = dot(far_in, far_out);
+    const double c = turn(i);
     if (c <= kCos60) found.push_back({i, c});
   }
   // One corner per turn: of those within r of each other along the curve,
   // the sharpest (a rounded corner, or a zigzag, has several).
-  for (const auto& [i, c] : found) {
-    bool sharpest = true;
-    for (const auto& [j, d] : found) {
-      double apart = std::fabs(length[i] - length[j]);
-      if (closed) apart = std::min(apart, total - apart);
-      if (apart < r && (d < c || (d == c && j < i))) sharpest = false;
+  const auto sharpest = [&](const std::vector<std::pair<std::size_t, double>>& turns) {
+    std::vector<std::size_t> out;
+    for (const auto& [i, c] : turns) {
+      bool best = true;
+      for (const auto& [j, d] : turns) {
+        double apart = std::fabs(length[i] - length[j]);
+        if (closed) apart = std::min(apart, total - apart);
+        if (apart < r && (d < c || (d == c && j < i))) best = false;
+      }
+      if (best) out.push_back(i);
     }
-    if (sharpest) corners.push_back(i);
+    return out;
+  };
+  corners = sharpest(found);
+  if (small_loop && !straight_between(points, corners)) {
+    // Not a polygon; but the ends of a slit, where the loop turns back on
+    // itself (more than kHairpin over r, however round the end is at its
+    // own vertices), are corners: the Bunny's base has a slit whose remesh
+    // had one edge across its end without them, 1% of d_B off the input.
+    std::vector<std::pair<std::size_t, double>> hairpins;
+    for (std::size_t i = first; i < last; ++i)
+      if (const double c = turn(i); c <= kHairpin) hairpins.push_back({i, c});
+    corners = sharpest(hairpins);
   }
-  if (small_loop && !straight_between(points, corners)) corners.clear();
   return corners;
 }
 

@@ -670,7 +670,8 @@ class Simplifier {
   }
 
   // Corners of M's boundary loops (polyline_corners at 5% of d_B: a sheet's
-  // corners, not a hole's or a scan's zigzag). No operation removes them, so
+  // corners and a slit's ends, not a round hole's or a scan's zigzag). No
+  // operation removes them, so
   // the base domain's outline keeps them and the map can stay exact there.
   void detect_boundary_corners() {
     boundary_corner_.assign(pos_.size(), 0);

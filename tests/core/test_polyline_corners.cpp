@@ -50,3 +50,33 @@ TEST_CASE("polyline_corners: a small square hole keeps its corners, a small roun
     CHECK(polyline_corners(circle, true, 1.0).empty());
   }
 }
+
+TEST_CASE("polyline_corners: a small slit's two ends are corners, however round",
+          "[polyline_corners]") {
+  // A stadium 2 long and 0.2 wide (a slit in a scan): straight sides of 8
+  // segments, round ends of 6 (30 degrees at each of their vertices, under
+  // the 60 a sharp corner turns by at its vertex). Shorter than 8 radius,
+  // and not a polygon; over an eighth of its length it turns back by nearly
+  // 180 degrees at the middle of each end, and only there.
+  std::vector<Vec3> p;
+  for (int i = 0; i < 8; ++i) p.push_back({2.0 * i / 8, -0.1, 0});
+  for (int i = 0; i < 6; ++i) {
+    const double a = -std::numbers::pi / 2 + std::numbers::pi * i / 6;
+    p.push_back({2 + 0.1 * std::cos(a), 0.1 * std::sin(a), 0});
+  }
+  for (int i = 0; i < 8; ++i) p.push_back({2 - 2.0 * i / 8, 0.1, 0});
+  for (int i = 0; i < 6; ++i) {
+    const double a = std::numbers::pi / 2 + std::numbers::pi * i / 6;
+    p.push_back({0.1 * std::cos(a), 0.1 * std::sin(a), 0});
+  }
+  p.push_back(p.front());
+  // The ends' middle points: (2.1, 0) is point 11, (-0.1, 0) point 25.
+  REQUIRE(p[11].x == Approx(2.1));
+  REQUIRE(p[25].x == Approx(-0.1));
+  CHECK(polyline_corners(p, true, 1.0) == std::vector<std::size_t>{11, 25});
+  // The same slit widened to a round-ended hole 2 x 1.4 turns back by less
+  // than 120 degrees over an eighth of its length: none.
+  std::vector<Vec3> wide = p;
+  for (Vec3& q : wide) q.y *= 7;
+  CHECK(polyline_corners(wide, true, 1.0).empty());
+}

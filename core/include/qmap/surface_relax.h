@@ -77,9 +77,11 @@ class SurfaceProjector {
   // turns by more than 60 degrees both at the vertex (its two segments) and
   // over a larger scale (the directions to its points an arc length r away
   // on either side, r = 5% of the surface's bounding-box diagonal or an
-  // eighth of the polyline, whichever is shorter; a closed polyline shorter
-  // than 40% of the diagonal has none). A square's corners are corners; the
-  // zigzag of a scanned outline, a round or a small hole have none.
+  // eighth of the polyline, whichever is shorter; polyline_corners at 5%
+  // of the diagonal). A square's corners are corners, and a small hole's
+  // only if it runs straight between them, else only where it turns back on
+  // itself (a slit's ends); the zigzag of a scanned outline and a round hole
+  // have none.
   const std::vector<double>& curve_corners(Index polyline) const {
     return polyline_path_[polyline].corners;
   }
