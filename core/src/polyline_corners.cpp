@@ -7,16 +7,17 @@ namespace qmap {
 
 namespace {
 
+// A small loop's turn back on itself, as the cosine of the turn over r
+// (more than 120 degrees): a slit's ends; a round hole turns by 45 degrees
+// over an eighth of its length, a rounded square by about 90.
+constexpr double kHairpin = -0.5;
+
 // Whether a closed polyline (first point repeated last) runs straight
 // between consecutive corners: no point farther from the chord joining the
 // two corners around it than kStraight of the chord's length. Fewer than
 // two corners: not a polygon.
 constexpr double kStraight = 0.02;
 
-// A small loop's turn back on itself, as the cosine of the turn over r
-// (more than 120 degrees): a slit's ends; a round hole turns by 45 degrees
-// over an eighth of its length, a rounded square by about 90.
-constexpr double kHairpin = -0.5;
 bool straight_between(const std::vector<Vec3>& points, const std::vector<std::size_t>& corners) {
   if (corners.size() < 2) return false;
   const std::size_t m = points.size() - 1;  // distinct points
@@ -104,10 +105,17 @@ std::vector<std::size_t> polyline_corners(const std::vector<Vec3>& points, bool 
     // itself (more than kHairpin over r, however round the end is at its
     // own vertices), are corners: the Bunny's base has a slit whose remesh
     // had one edge across its end without them, 1% of d_B off the input.
-    std::vector<std::pair<std::size_t, double>> hairpins;
-    for (std::size_t i = first; i < last; ++i)
-      if (const double c = turn(i); c <= kHairpin) hairpins.push_back({i, c});
-    corners = sharpest(hairpins);
+    // Only where r is at least half the radius (a loop of 4 radius or
+    // more): a smaller hole is a few cells of the remesh across, and a
+    // corner there put a quad's corner on a straight stretch of its
+    // boundary (the Bunny's hole of 0.03, 12% of d_B: scaled Jacobian 1e-13).
+    corners.clear();
+    if (r >= 0.5 * radius) {
+      std::vector<std::pair<std::size_t, double>> hairpins;
+      for (std::size_t i = first; i < last; ++i)
+        if (const double c = turn(i); c <= kHairpin) hairpins.push_back({i, c});
+      corners = sharpest(hairpins);
+    }
   }
   return corners;
 }

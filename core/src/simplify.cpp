@@ -671,8 +671,8 @@ class Simplifier {
 
   // Corners of M's boundary loops (polyline_corners at 5% of d_B: a sheet's
   // corners and a slit's ends, not a round hole's or a scan's zigzag). No
-  // operation removes them, so
-  // the base domain's outline keeps them and the map can stay exact there.
+  // operation removes them, so the base domain's outline keeps them and the
+  // map can stay exact there.
   void detect_boundary_corners() {
     boundary_corner_.assign(pos_.size(), 0);
     // Boundary edges u -> w: no quad has w -> u. next_[u] = w.

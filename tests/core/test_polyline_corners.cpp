@@ -55,9 +55,10 @@ TEST_CASE("polyline_corners: a small slit's two ends are corners, however round"
           "[polyline_corners]") {
   // A stadium 2 long and 0.2 wide (a slit in a scan): straight sides of 8
   // segments, round ends of 6 (30 degrees at each of their vertices, under
-  // the 60 a sharp corner turns by at its vertex). Shorter than 8 radius,
-  // and not a polygon; over an eighth of its length it turns back by nearly
-  // 180 degrees at the middle of each end, and only there.
+  // the 60 a sharp corner turns by at its vertex). Shorter than 8 radius
+  // (4.6 against 8) but not than 4, and not a polygon; over an eighth of
+  // its length it turns back by nearly 180 degrees at the middle of each
+  // end, and only there.
   std::vector<Vec3> p;
   for (int i = 0; i < 8; ++i) p.push_back({2.0 * i / 8, -0.1, 0});
   for (int i = 0; i < 6; ++i) {
@@ -74,6 +75,9 @@ TEST_CASE("polyline_corners: a small slit's two ends are corners, however round"
   REQUIRE(p[11].x == Approx(2.1));
   REQUIRE(p[25].x == Approx(-0.1));
   CHECK(polyline_corners(p, true, 1.0) == std::vector<std::size_t>{11, 25});
+  // Under 4 radius long (radius 2: an eighth of it is under half the
+  // radius) the slit is a few cells of a remesh across: none.
+  CHECK(polyline_corners(p, true, 2.0).empty());
   // The same slit widened to a round-ended hole 2 x 1.4 turns back by less
   // than 120 degrees over an eighth of its length: none.
   std::vector<Vec3> wide = p;

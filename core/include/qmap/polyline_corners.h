@@ -17,11 +17,11 @@ namespace qmap {
 // length r away on either side, r = `radius` or an eighth of the polyline,
 // whichever is shorter), one per turn (the sharpest of those closer than r
 // along the curve). A closed polyline shorter than 8 `radius` (a small hole)
-// keeps them only if it runs straight between them (a square hole); else its
-// corners are where it turns back on itself, by more than 120 degrees over r
-// (the two ends of a slit, rounded or not); a round one has none. The two
-// ends of an open polyline are never reported (they are curve ends, kept
-// anyway).
+// keeps them only if it runs straight between them (a square hole); else,
+// if it is 4 `radius` long or more, its corners are where it turns back on
+// itself, by more than 120 degrees over r (the two ends of a slit, rounded
+// or not); a round one has none, nor a shorter one. The two ends of an
+// open polyline are never reported (they are curve ends, kept anyway).
 std::vector<std::size_t> polyline_corners(const std::vector<Vec3>& points, bool closed,
                                           double radius);
 
